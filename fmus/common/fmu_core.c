@@ -346,12 +346,9 @@ static FmuStatus update_outputs(FmuInstance *I, const char *fn) {
     if (!I->s.outputs_dirty) return FMU_OK;
     now = now_of(I);
     model_outputs(&I->s.model, &now);
-    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
-        const FmuVariable *v = &fmu_variables[i];
-        double x;
-        if (v->type != FMU_FLOAT64) continue;
-        if (v->causality != FMU_OUTPUT && v->causality != FMU_LOCAL) continue;
-        x = *(const double *)field_of(I, v);
+    for (i = 0; i < MODEL_NUM_CALCULATED_F64; i++) {
+        const FmuVariable *v = &fmu_variables[fmu_calculated_f64[i]];
+        const double x = *(const double *)field_of(I, v);
         if (!isfinite(x))
             return fmu_fail(I, "%s: the model computed %s = %g at t = %.17g (tick %lld): not finite",
                             fn, v->name, x, now.time, (long long)now.tick);

@@ -33,6 +33,9 @@ typedef struct {
 } FmuVariable;
 
 FMU_HIDDEN extern const FmuVariable fmu_variables[MODEL_NUM_VARIABLES];
+/* indices into fmu_variables of the Float64 outputs and locals (one spare entry: C has no
+ * zero-length arrays) */
+FMU_HIDDEN extern const uint32_t fmu_calculated_f64[MODEL_NUM_CALCULATED_F64 + 1];
 FMU_HIDDEN void fmu_set_start_values(ModelData *m);
 
 /* Modes (bit masks, so that a front end lists the modes a call is allowed in). */

@@ -846,6 +846,7 @@ def c_header(spec: ModelSpec, token: str) -> str:
         f"#define MODEL_TS_RESOLUTION UINT64_C({ts_fraction.denominator})",
         f"#define MODEL_SUBSTEPS {spec.substeps} /* continuous sub-steps per tick */",
         f"#define MODEL_NUM_VARIABLES {len(spec.variables)}u",
+        f"#define MODEL_NUM_CALCULATED_F64 {len(_calculated_f64(spec))}u",
         f"#define MODEL_VR_TIME {VR_TIME}u",
         f"#define MODEL_VR_TICK {VR_TICK}u",
         f"#define MODEL_VR_FIRST {VR_FIRST}u",
@@ -876,6 +877,15 @@ def c_header(spec: ModelSpec, token: str) -> str:
     return "\n".join(lines)
 
 
+def _calculated_f64(spec: ModelSpec) -> list[int]:
+    """Indices into the variable table of the Float64 outputs and locals."""
+    return [
+        i
+        for i, v in enumerate(spec.variables)
+        if v.type == "Float64" and v.causality in ("output", "local")
+    ]
+
+
 def c_table(spec: ModelSpec) -> str:
     """``model_vars.c``: the variable table and the start values, read by fmu_core.c."""
     lines = [
@@ -897,8 +907,15 @@ def c_table(spec: ModelSpec) -> str:
             f"{'true' if v.clocked else 'false'}, offsetof(ModelData, {v.c_field}), "
             f"{', '.join(bounds)}}},"
         )
+    calculated = _calculated_f64(spec)
     lines += [
         "};",
+        "",
+        "/* the Float64 outputs and locals, whose finiteness fmu_core.c checks after every",
+        " * model_outputs() -- listed so that the check need not walk the whole table */",
+        "const uint32_t fmu_calculated_f64[MODEL_NUM_CALCULATED_F64 + 1] = {"
+        + "".join(f"{i}u, " for i in calculated)
+        + "0u};",
         "",
         "void fmu_set_start_values(ModelData *m) {",
         "    memset(m, 0, sizeof *m);",
