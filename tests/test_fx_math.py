@@ -126,7 +126,9 @@ def test_python_twin_equals_c_bitwise(lib):
     from flexobs import fxmath
 
     g = np.random.default_rng(7)
-    xs = np.concatenate([TRIG, g.uniform(-600, 600, 2000), [0.0, -0.0, np.nan]])
+    # the atan kernel switches polynomials at |t| = 1/16: t = a below 7/16, t = -1/a above 2.4375
+    edges = [s * np.nextafter(e, d) for e in (16.0, 0.0625) for d in (0, 1e9) for s in (1, -1)]
+    xs = np.concatenate([TRIG, g.uniform(-600, 600, 2000), [0.0, -0.0, np.nan, 16.0], edges])
     for py, c in ((fxmath.sin, lib.t_sin), (fxmath.cos, lib.t_cos), (fxmath.atan, lib.t_atan)):
         a = np.array([py(float(x)) for x in xs])
         b = np.array([c(float(x)) for x in xs])
@@ -137,3 +139,18 @@ def test_python_twin_equals_c_bitwise(lib):
         assert fxmath.exp(float(x)) == lib.t_exp(float(x))
     for x in 10 ** g.uniform(-300, 300, 2000):
         assert fxmath.log(float(x)) == lib.t_log(float(x))
+
+
+def test_coefficients_are_the_derived_fits():
+    """The kernels' literals are tools/fit_fx_math.py's fits, not hand-edited numbers."""
+    import importlib.util
+
+    from flexobs import fxmath
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "fit_fx_math.py"
+    spec = importlib.util.spec_from_file_location("fit_fx_math", path)
+    fit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fit)
+    literals = {"A": fxmath._A, "A_SMALL": fxmath._A_SMALL, "S": fxmath._S, "C": fxmath._C}
+    for name, coeffs in literals.items():
+        assert fit.fit(name)[0] == coeffs, name

@@ -6,8 +6,11 @@
  * -ffp-contract=off (no FMA contraction) they give identical results everywhere.
  *
  * Accuracy: under one ulp over the arguments the models meet (checked against mpmath in
- * tests/test_fx_math.py). Method: argument reduction into a double-double, then a Taylor
- * polynomial (coefficients 1/n! and 1/(2k+1), rounded to double) on the small reduced range.
+ * tests/test_fx_math.py). Method: argument reduction into a double-double, then a polynomial
+ * on the small reduced range: for sin, cos and atan a Chebyshev fit (tools/fit_fx_math.py
+ * derives the coefficients; 7, 6 and 12 terms where the Taylor series needs 12, 12 and 24,
+ * which is what an FMU tick spends most of its time on), for exp and log the Taylor series
+ * (coefficients 1/n! and 1/(2k+1), rounded to double).
  * fx_sin/fx_cos reduce by pi/2 split into four 24-bit parts, exact for |x| < 2^29 pi/2; beyond
  * that they return NaN, which the FMUs report as an error rather than answer wrongly.
  */
@@ -37,27 +40,23 @@ static inline double fx__poly(const double *c, int n, double z) {
 
 /* sin and cos on |r| <= pi/4 of r = hi + lo (|lo| <= ulp(hi)). */
 static inline double fx__sin_kernel(double hi, double lo) {
-    static const double S[12] = {
-        -0x1.5555555555555p-3,  0x1.1111111111111p-7,  -0x1.a01a01a01a01ap-13,
-        0x1.71de3a556c734p-19,  -0x1.ae64567f544e4p-26, 0x1.6124613a86d09p-33,
-        -0x1.ae7f3e733b81fp-41, 0x1.952c77030ad4ap-49,  -0x1.2f49b46814157p-57,
-        0x1.71b8ef6dcf572p-66,  -0x1.761b41316381ap-75, 0x1.3f3ccdd165fa9p-84};
+    static const double S[7] = {
+        -0x1.5555555555555p-3, 0x1.1111111111110p-7, -0x1.a01a01a019937p-13, 0x1.71de3a54607a5p-19,
+        -0x1.ae64541295cdfp-26, 0x1.61217ee5cca1bp-33, -0x1.ab17bdcbd3414p-41};
     double z = hi * hi;
     /* sin(hi + lo) = sin(hi) + cos(hi) lo, cos(hi) ~ 1 - z/2 */
-    return hi + (hi * z * fx__poly(S, 12, z) + lo * (1.0 - 0.5 * z));
+    return hi + (hi * z * fx__poly(S, 7, z) + lo * (1.0 - 0.5 * z));
 }
 
 static inline double fx__cos_kernel(double hi, double lo) {
-    static const double C[12] = {
-        0x1.5555555555555p-5,   -0x1.6c16c16c16c17p-10, 0x1.a01a01a01a01ap-16,
-        -0x1.27e4fb7789f5cp-22, 0x1.1eed8eff8d898p-29,  -0x1.93974a8c07c9dp-37,
-        0x1.ae7f3e733b81fp-45,  -0x1.6827863b97d97p-53, 0x1.e542ba4020225p-62,
-        -0x1.0ce396db7f853p-70, 0x1.f2cf01972f578p-80,  -0x1.88e85fc6a4e5ap-89};
+    static const double C[6] = {
+        0x1.5555555555555p-5, -0x1.6c16c16c16967p-10, 0x1.a01a019f4e9b4p-16, -0x1.27e4fa17bf139p-22,
+        0x1.1eeb68cd22f56p-29, -0x1.907d8f29fe831p-37};
     double z = hi * hi;
     double hz = 0.5 * z;
     double w = 1.0 - hz;
     /* (1 - w) - hz recovers the rounding error of w exactly (Fast2Sum); cos(hi+lo) ~ - hi lo */
-    return w + (((1.0 - w) - hz) + (z * z * fx__poly(C, 12, z) - hi * lo));
+    return w + (((1.0 - w) - hz) + (z * z * fx__poly(C, 6, z) - hi * lo));
 }
 
 /* x = k pi/2 + (hi + lo), |hi + lo| <= ~pi/4; returns k mod 4, or -1 when out of range. */
@@ -102,17 +101,17 @@ static inline double fx_cos(double x) {
     }
 }
 
-/* atan(t) - t for |t| <= 7/16 */
+/* atan(t) - t for |t| <= 7/16; a shorter fit where |t| <= 1/16 (most calls: t = -1/|dq2m|) */
 static inline double fx__atan_tail(double t) {
-    static const double A[24] = {
-        -0x1.5555555555555p-2, 0x1.999999999999ap-3,  -0x1.2492492492492p-3, 0x1.c71c71c71c71cp-4,
-        -0x1.745d1745d1746p-4, 0x1.3b13b13b13b14p-4,  -0x1.1111111111111p-4, 0x1.e1e1e1e1e1e1ep-5,
-        -0x1.af286bca1af28p-5, 0x1.8618618618618p-5,  -0x1.642c8590b2164p-5, 0x1.47ae147ae147bp-5,
-        -0x1.2f684bda12f68p-5, 0x1.1a7b9611a7b96p-5,  -0x1.0842108421084p-5, 0x1.f07c1f07c1f08p-6,
-        -0x1.d41d41d41d41dp-6, 0x1.bacf914c1bad0p-6,  -0x1.a41a41a41a41ap-6, 0x1.8f9c18f9c18fap-6,
-        -0x1.7d05f417d05f4p-6, 0x1.6c16c16c16c17p-6,  -0x1.5c9882b931057p-6, 0x1.4e5e0a72f0539p-6};
+    static const double A[12] = {
+        -0x1.5555555555555p-2, 0x1.99999999998c5p-3, -0x1.24924924854d3p-3, 0x1.c71c71bd297ddp-4,
+        -0x1.745d154c29613p-4, 0x1.3b1375c51724bp-4, -0x1.110c9c528646fp-4, 0x1.e17074088e2d1p-5,
+        -0x1.ab5964d962e7bp-5, 0x1.70003d828e51ep-5, -0x1.0f5fd11677ccbp-5, 0x1.e40ade8e6b30dp-7};
+    static const double A_SMALL[5] = {
+        -0x1.5555555555553p-2, 0x1.999999998a567p-3, -0x1.249248aa71337p-3, 0x1.c719c5628982cp-4,
+        -0x1.714da24e2f3a8p-4};
     double z = t * t;
-    return t * z * fx__poly(A, 24, z);
+    return t * z * (z <= 0x1p-8 ? fx__poly(A_SMALL, 5, z) : fx__poly(A, 12, z));
 }
 
 static inline double fx_atan(double x) {

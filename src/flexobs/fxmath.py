@@ -27,24 +27,20 @@ INV_LN2 = _h("0x1.71547652b82fep+0")
 QUARTER_PI = 0.785398163397448
 
 _S = [_h(c) for c in (
-    "-0x1.5555555555555p-3", "0x1.1111111111111p-7", "-0x1.a01a01a01a01ap-13",
-    "0x1.71de3a556c734p-19", "-0x1.ae64567f544e4p-26", "0x1.6124613a86d09p-33",
-    "-0x1.ae7f3e733b81fp-41", "0x1.952c77030ad4ap-49", "-0x1.2f49b46814157p-57",
-    "0x1.71b8ef6dcf572p-66", "-0x1.761b41316381ap-75", "0x1.3f3ccdd165fa9p-84")]  # fmt: skip
+    "-0x1.5555555555555p-3", "0x1.1111111111110p-7", "-0x1.a01a01a019937p-13",
+    "0x1.71de3a54607a5p-19", "-0x1.ae64541295cdfp-26", "0x1.61217ee5cca1bp-33",
+    "-0x1.ab17bdcbd3414p-41")]  # fmt: skip
 _C = [_h(c) for c in (
-    "0x1.5555555555555p-5", "-0x1.6c16c16c16c17p-10", "0x1.a01a01a01a01ap-16",
-    "-0x1.27e4fb7789f5cp-22", "0x1.1eed8eff8d898p-29", "-0x1.93974a8c07c9dp-37",
-    "0x1.ae7f3e733b81fp-45", "-0x1.6827863b97d97p-53", "0x1.e542ba4020225p-62",
-    "-0x1.0ce396db7f853p-70", "0x1.f2cf01972f578p-80", "-0x1.88e85fc6a4e5ap-89")]  # fmt: skip
+    "0x1.5555555555555p-5", "-0x1.6c16c16c16967p-10", "0x1.a01a019f4e9b4p-16",
+    "-0x1.27e4fa17bf139p-22", "0x1.1eeb68cd22f56p-29", "-0x1.907d8f29fe831p-37")]  # fmt: skip
 _A = [_h(c) for c in (
-    "-0x1.5555555555555p-2", "0x1.999999999999ap-3", "-0x1.2492492492492p-3",
-    "0x1.c71c71c71c71cp-4", "-0x1.745d1745d1746p-4", "0x1.3b13b13b13b14p-4",
-    "-0x1.1111111111111p-4", "0x1.e1e1e1e1e1e1ep-5", "-0x1.af286bca1af28p-5",
-    "0x1.8618618618618p-5", "-0x1.642c8590b2164p-5", "0x1.47ae147ae147bp-5",
-    "-0x1.2f684bda12f68p-5", "0x1.1a7b9611a7b96p-5", "-0x1.0842108421084p-5",
-    "0x1.f07c1f07c1f08p-6", "-0x1.d41d41d41d41dp-6", "0x1.bacf914c1bad0p-6",
-    "-0x1.a41a41a41a41ap-6", "0x1.8f9c18f9c18fap-6", "-0x1.7d05f417d05f4p-6",
-    "0x1.6c16c16c16c17p-6", "-0x1.5c9882b931057p-6", "0x1.4e5e0a72f0539p-6")]  # fmt: skip
+    "-0x1.5555555555555p-2", "0x1.99999999998c5p-3", "-0x1.24924924854d3p-3",
+    "0x1.c71c71bd297ddp-4", "-0x1.745d154c29613p-4", "0x1.3b1375c51724bp-4",
+    "-0x1.110c9c528646fp-4", "0x1.e17074088e2d1p-5", "-0x1.ab5964d962e7bp-5",
+    "0x1.70003d828e51ep-5", "-0x1.0f5fd11677ccbp-5", "0x1.e40ade8e6b30dp-7")]  # fmt: skip
+_A_SMALL = [_h(c) for c in (
+    "-0x1.5555555555553p-2", "0x1.999999998a567p-3", "-0x1.249248aa71337p-3",
+    "0x1.c719c5628982cp-4", "-0x1.714da24e2f3a8p-4")]  # fmt: skip
 _E = [_h(c) for c in (
     "0x1.0000000000000p-1", "0x1.5555555555555p-3", "0x1.5555555555555p-5",
     "0x1.1111111111111p-7", "0x1.6c16c16c16c17p-10", "0x1.a01a01a01a01ap-13",
@@ -62,8 +58,9 @@ _AT_HI = [_h(c) for c in (
 _AT_LO = [_h(c) for c in (
     "0x1.a2b7f222f65e2p-56", "0x1.1a62633145c07p-55", "0x1.007887af0cbbdp-56",
     "0x1.1a62633145c07p-54")]  # fmt: skip
-_S_R, _C_R, _A_R, _E_R, _G_R = (c[-2::-1] for c in (_S, _C, _A, _E, _G))
-_S_L, _C_L, _A_L, _E_L, _G_L = (c[-1] for c in (_S, _C, _A, _E, _G))
+_S_R, _C_R, _A_R, _AS_R, _E_R, _G_R = (c[-2::-1] for c in (_S, _C, _A, _A_SMALL, _E, _G))
+_S_L, _C_L, _A_L, _AS_L, _E_L, _G_L = (c[-1] for c in (_S, _C, _A, _A_SMALL, _E, _G))
+Z_SMALL = 2.0**-8  # |t| <= 1/16: fx__atan_tail's short fit
 
 
 def _poly(last: float, rest: list[float], z):
@@ -136,9 +133,14 @@ def cos(x: float) -> float:
     return math.nan
 
 
-def _atan_tail(t):
+def _atan_tail(t: float) -> float:
     z = t * t
-    return t * z * _poly(_A_L, _A_R, z)
+    return t * z * (_poly(_AS_L, _AS_R, z) if z <= Z_SMALL else _poly(_A_L, _A_R, z))
+
+
+def _atan_tail_v(t: np.ndarray) -> np.ndarray:
+    z = t * t
+    return t * z * np.where(z <= Z_SMALL, _poly(_AS_L, _AS_R, z), _poly(_A_L, _A_R, z))
 
 
 def atan(x: float) -> float:
@@ -254,7 +256,7 @@ def _atan_v(x: np.ndarray) -> np.ndarray:
     t = np.choose(i, [t0, t1, t2, t3])
     hi = np.take(_AT_HI, i)
     lo = np.take(_AT_LO, i)
-    r = np.where(a < 0.4375, a + _atan_tail(a), hi + (t + (_atan_tail(t) + lo)))
+    r = np.where(a < 0.4375, a + _atan_tail_v(a), hi + (t + (_atan_tail_v(t) + lo)))
     r = np.where(x < 0, -r, r)
     return np.where(np.isnan(x), x, r)
 
