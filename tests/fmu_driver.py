@@ -138,3 +138,16 @@ class Driver:
             # upstream but unreleased): pythonfmu instances are left alive.
             return
         self.fmu.freeInstance()
+
+
+def skip_shutdown() -> None:
+    """End a fresh-process pythonfmu case once its results are printed, without the interpreter's
+    shutdown: pythonfmu instances are never freed (Driver.free), and with two or more of them
+    alive pythonfmu 0.6/0.7 now and then corrupts the heap during shutdown ("corrupted
+    double-linked list", about 1 case in 50 under pytest), after the results are out."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from fmu_driver import Driver, Unzipped
+from fmu_driver import Driver, Unzipped, skip_shutdown
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
@@ -75,7 +75,8 @@ def main() -> None:
             rows = [["refused", type(exc).__name__, d.messages]]
     else:
         raise SystemExit(f"unknown case {case}")
-    print(json.dumps(rows))
+    print(json.dumps(rows), flush=True)
+    skip_shutdown()
 
 
 if __name__ == "__main__":

@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import sys
 
+from fmu_driver import skip_shutdown
+
 from flexobs.cosim import Master
 from flexobs.simulation import SIGNALS, variant_parameters
 
@@ -18,7 +20,8 @@ def main() -> None:
     extra.update(variant_parameters(variant, set(), params))
     with Master(ssp, extra_parameters=extra, record=list(SIGNALS.values()), progress=False) as m:
         out = m.run(stop)
-    print(json.dumps({k: v.tolist() for k, v in out.items()}))
+    print(json.dumps({k: v.tolist() for k, v in out.items()}), flush=True)
+    skip_shutdown()
 
 
 if __name__ == "__main__":
