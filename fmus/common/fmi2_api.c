@@ -31,7 +31,7 @@
     const char *FN = name;                                                                      \
     (void)FN;                                                                                   \
     if (!I) return fmi2Error;                                                                   \
-    if (!fmu_allowed(I, FN, (modes))) return fmi2Error
+    if (!(I->s.mode & (modes)) && !fmu_allowed(I, FN, (modes))) return fmi2Error
 
 #define UNSUPPORTED(name)                                                                       \
     FmuInstance *I = (FmuInstance *)c;                                                          \

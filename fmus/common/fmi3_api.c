@@ -30,7 +30,7 @@
     const char *FN = name;                                                                      \
     (void)FN;                                                                                   \
     if (!I) return fmi3Error;                                                                   \
-    if (!fmu_allowed(I, FN, (modes))) return fmi3Error
+    if (!(I->s.mode & (modes)) && !fmu_allowed(I, FN, (modes))) return fmi3Error
 
 #define UNSUPPORTED(name)                                                                       \
     FmuInstance *I = (FmuInstance *)instance;                                                   \

@@ -137,9 +137,8 @@ FmuStatus fmu_fail(FmuInstance *I, const char *fmt, ...) {
     return FMU_ERROR;
 }
 
-void fmu_debug(FmuInstance *I, const char *fmt, ...) {
+void fmu_log_debug(FmuInstance *I, const char *fmt, ...) {
     va_list ap;
-    if (!(I->logging_on && I->log_events)) return;
     va_start(ap, fmt);
     vlog(I, FMU_OK, "logEvents", fmt, ap);
     va_end(ap);

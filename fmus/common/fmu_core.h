@@ -95,7 +95,12 @@ FMU_HIDDEN void fmu_destroy(FmuInstance *inst);
 
 /* Logging.  Errors are always forwarded; debug messages only with logging on (logEvents). */
 FMU_HIDDEN FmuStatus fmu_fail(FmuInstance *inst, const char *fmt, ...) FMU_PRINTF(2, 3);
-FMU_HIDDEN void fmu_debug(FmuInstance *inst, const char *fmt, ...) FMU_PRINTF(2, 3);
+FMU_HIDDEN void fmu_log_debug(FmuInstance *inst, const char *fmt, ...) FMU_PRINTF(2, 3);
+/* the debug trace: arguments evaluated only when logEvents is on (it is off in every tick) */
+#define fmu_debug(inst, ...)                                                                     \
+    do {                                                                                        \
+        if ((inst)->logging_on && (inst)->log_events) fmu_log_debug((inst), __VA_ARGS__);       \
+    } while (0)
 FMU_HIDDEN FmuStatus fmu_set_debug_logging(FmuInstance *inst, const char *fn, bool on,
                                            size_t n, const char *const categories[]);
 
