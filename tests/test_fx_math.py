@@ -134,6 +134,7 @@ def test_python_twin_equals_c_bitwise(lib):
         b = np.array([c(float(x)) for x in xs])
         assert np.array_equal(a, b, equal_nan=True), py.__name__
     assert np.array_equal(fxmath.sin_v(xs), [lib.t_sin(float(x)) for x in xs], equal_nan=True)
+    assert np.array_equal(fxmath.cos_v(xs), [lib.t_cos(float(x)) for x in xs], equal_nan=True)
     assert np.array_equal(fxmath.atan_v(xs), [lib.t_atan(float(x)) for x in xs], equal_nan=True)
     for x in g.uniform(-700, 700, 2000):
         assert fxmath.exp(float(x)) == lib.t_exp(float(x))

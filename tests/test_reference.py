@@ -74,6 +74,37 @@ def test_multisine_rms_and_seed():
     assert not np.allclose(a, b)
 
 
+def test_multisine_blocks_are_the_multisine():
+    """current() evaluates sin(w t_k + p) by the addition theorem from its block's first tick:
+    equal to the direct sum to rounding, exactly at the blocks' first ticks, and the scalar
+    current_at (pythonfmu) equals the vector form to the bit in any order of ticks."""
+    import mpmath as mp
+
+    from flexobs import fxmath
+    from flexobs.reference import MULTISINE_BLOCK
+
+    ex = Excitation(ExcitationConfig(noise_rms=0.0, seed=5))
+    k = np.arange(0, int(round(30.0 / TS)), 7)
+    t = k * TS
+    direct = sum(fxmath.sin_v(w * t + p) for w, p in zip(ex.omegas, ex.phases, strict=True))
+    got = ex.current(k)
+    # against the exact multisine at t_k = k Ts: within the rounding of the phases w t_k + p
+    # (1.5 ulp each, ~1e-12 rad at 30 s) and a few ulp of each sine
+    mp.mp.prec = 120
+    for kk, g in list(zip(k, got, strict=True))[::50]:
+        tk = mp.mpf(int(kk)) * mp.mpf(TS)
+        w_p = zip(ex.omegas, ex.phases, strict=True)
+        theta = [mp.mpf(float(w)) * tk + mp.mpf(float(p)) for w, p in w_p]
+        exact = ex.amplitude * mp.fsum(mp.sin(x) for x in theta)
+        bound = ex.amplitude * sum(1.5 * abs(np.spacing(float(x))) + 4 * 2.0**-53 for x in theta)
+        assert abs(g - exact) <= bound, kk
+    first = k % MULTISINE_BLOCK == 0
+    assert first.sum() > 100 and np.array_equal(got[first], ex.amplitude * direct[first])
+    rng = np.random.default_rng(0)
+    ticks = np.concatenate([rng.integers(0, 10**6, 40), np.arange(30, 70), [0, 15, 16, 17]])
+    assert [ex.current_at(int(x)) for x in ticks] == Excitation(ex.config).current(ticks).tolist()
+
+
 def test_slow_profile_moves_back_and_forth_with_stops():
     cfg = ExcitationConfig(kind="slow", noise_rms=0.0)
     pr = run_plant(Plant(NOMINAL), stop_time=2.0, excitation=Excitation(cfg))

@@ -111,7 +111,13 @@ static inline double fx__atan_tail(double t) {
         -0x1.5555555555553p-2, 0x1.999999998a567p-3, -0x1.249248aa71337p-3, 0x1.c719c5628982cp-4,
         -0x1.714da24e2f3a8p-4};
     double z = t * t;
-    return t * z * (z <= 0x1p-8 ? fx__poly(A_SMALL, 5, z) : fx__poly(A, 12, z));
+    if (z <= 0x1p-8) {
+        /* Estrin's scheme: the plant's RK4 stages wait on this atan, so its depth counts */
+        double z2 = z * z;
+        return t * z * ((A_SMALL[0] + A_SMALL[1] * z) +
+                        z2 * ((A_SMALL[2] + A_SMALL[3] * z) + z2 * A_SMALL[4]));
+    }
+    return t * z * fx__poly(A, 12, z);
 }
 
 static inline double fx_atan(double x) {

@@ -7,6 +7,9 @@
 
 #define TWO_PI 0x1.921fb54442d18p+2
 #define NYQUIST (0.5 / MODEL_TS)
+/* multisine ticks per block: sin(omega_i t_k + phase_i) comes from the block's first tick a and
+ * the offset j = k - a by the addition theorem (model_outputs); 16 x 256 x 2 table entries */
+#define BLOCK 16
 
 const char *model_validate(const ModelData *m, FmuMsg *msg) {
     int i;
@@ -38,6 +41,14 @@ void model_initialize(ModelData *m) {
         m->omega[i] = TWO_PI * f;
         m->phase[i] = TWO_PI * fx_rng_uniform((uint64_t)m->seed, FX_STREAM_PHASE, (uint64_t)i);
     }
+    for (s = 0; s < BLOCK; s++) {
+        const double tj = (double)s * MODEL_TS;
+        for (i = 0; i < n; i++) {
+            m->sin_b[s][i] = fx_sin(m->omega[i] * tj);
+            m->cos_b[s][i] = fx_cos(m->omega[i] * tj);
+        }
+    }
+    m->block = -1;
     m->amplitude = m->rms / sqrt((double)n / 2.0);
     /* slow profile: per speed and direction ramp up, hold, ramp down, dwell */
     m->n_seg = 0;
@@ -65,8 +76,23 @@ void model_outputs(ModelData *m, const FmuTime *now) {
         m->noise_rms * fx_rng_normal((uint64_t)m->seed, FX_STREAM_EXCITATION, (uint64_t)now->tick);
     int i;
     if (m->kind == 0) {
+        /* sin(w t_k + p) = sin(w t_a + p) cos(w t_j) + cos(w t_a + p) sin(w t_j), k = a + j:
+         * two fx_sin/fx_cos per component and block instead of one fx_sin per tick, as
+         * accurate (a few ulp of 1; the phase w t_k + p itself is rounded to ~1e-13 rad) */
+        const int64_t a = now->tick / BLOCK * BLOCK;
+        const int j = (int)(now->tick - a);
         double s = 0.0;
-        for (i = 0; i < m->n_components; i++) s = s + fx_sin(m->omega[i] * t + m->phase[i]);
+        if (a != m->block) {
+            const double ta = (double)a * MODEL_TS;
+            for (i = 0; i < m->n_components; i++) {
+                const double theta = m->omega[i] * ta + m->phase[i];
+                m->sin_a[i] = fx_sin(theta);
+                m->cos_a[i] = fx_cos(theta);
+            }
+            m->block = a;
+        }
+        for (i = 0; i < m->n_components; i++)
+            s = s + (m->sin_a[i] * m->cos_b[j][i] + m->cos_a[i] * m->sin_b[j][i]);
         m->Iref2 = m->amplitude * s + noise;
     } else {
         const double tt = fmod(t, m->seg[m->n_seg - 1][1]);

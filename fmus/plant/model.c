@@ -49,6 +49,8 @@ void model_initialize(ModelData *m) {
     m->minv[0] = m->M33 / det;
     m->minv[1] = -m->M23 / det;
     m->minv[2] = m->M22 / det;
+    m->inv_Ntr2 = 1.0 / m->Ntr2;
+    m->inv_Jm2 = 1.0 / m->Jm2;
     m->quantum = m->encoder_bits > 0 ? TWO_PI * ldexp(1.0, -m->encoder_bits) : 0.0;
     m->delay_substeps = (int32_t)floor(m->delay / MODEL_H + 0.5);
 }
@@ -65,8 +67,8 @@ static double motor_friction(const ModelData *m, double dq2m) {
 
 static void derivative(const ModelData *m, const double *x, double current, double *dx) {
     const double dq2 = x[0], dq3 = x[1], dq2m = x[2], q2 = x[3], q3 = x[4], q2m = x[5];
-    const double N = m->Ntr2;
-    const double tau_l2 = m->K22 * (q2m / N - q2) + m->beta_ml22 * (dq2m / N - dq2);
+    const double N = m->Ntr2, iN = m->inv_Ntr2;
+    const double tau_l2 = m->K22 * (q2m * iN - q2) + m->beta_ml22 * (dq2m * iN - dq2);
     const double tau_l3 = -m->K33 * q3 - m->beta_ml33 * dq3;
     /* gravity off (the paper's scenario): skip sin/cos, g*sin = 0 anyway (reference does too) */
     const double tau_ext = (m->g_sin22 != 0.0 || m->g_cos22 != 0.0)
@@ -77,7 +79,7 @@ static void derivative(const ModelData *m, const double *x, double current, doub
     if (m->beta_lc22 != 0.0) r2 = r2 - m->beta_lc22 * fx_atan(N * dq2);
     dx[0] = m->minv[0] * r2 + m->minv[1] * r3;
     dx[1] = m->minv[1] * r2 + m->minv[2] * r3;
-    dx[2] = (m->Kt2 * current - motor_friction(m, dq2m) - tau_l2 / N) / m->Jm2;
+    dx[2] = (m->Kt2 * current - motor_friction(m, dq2m) - tau_l2 * iN) * m->inv_Jm2;
     dx[3] = dq2;
     dx[4] = dq3;
     dx[5] = dq2m;

@@ -13,7 +13,9 @@ import math
 
 import numpy as np
 
-__all__ = ["sin", "cos", "atan", "exp", "log", "pow_pos", "sin_v", "atan_v", "pow_pos_v"]
+__all__ = [
+    "sin", "cos", "atan", "exp", "log", "pow_pos", "sin_v", "cos_v", "atan_v", "pow_pos_v",
+]  # fmt: skip
 
 _h = float.fromhex
 PIO2_1 = _h("0x1.921fb40000000p+0")
@@ -58,8 +60,8 @@ _AT_HI = [_h(c) for c in (
 _AT_LO = [_h(c) for c in (
     "0x1.a2b7f222f65e2p-56", "0x1.1a62633145c07p-55", "0x1.007887af0cbbdp-56",
     "0x1.1a62633145c07p-54")]  # fmt: skip
-_S_R, _C_R, _A_R, _AS_R, _E_R, _G_R = (c[-2::-1] for c in (_S, _C, _A, _A_SMALL, _E, _G))
-_S_L, _C_L, _A_L, _AS_L, _E_L, _G_L = (c[-1] for c in (_S, _C, _A, _A_SMALL, _E, _G))
+_S_R, _C_R, _A_R, _E_R, _G_R = (c[-2::-1] for c in (_S, _C, _A, _E, _G))
+_S_L, _C_L, _A_L, _E_L, _G_L = (c[-1] for c in (_S, _C, _A, _E, _G))
 Z_SMALL = 2.0**-8  # |t| <= 1/16: fx__atan_tail's short fit
 
 
@@ -133,14 +135,21 @@ def cos(x: float) -> float:
     return math.nan
 
 
+def _atan_small(z):
+    # Estrin's scheme, as fx__atan_tail
+    a = _A_SMALL
+    z2 = z * z
+    return (a[0] + a[1] * z) + z2 * ((a[2] + a[3] * z) + z2 * a[4])
+
+
 def _atan_tail(t: float) -> float:
     z = t * t
-    return t * z * (_poly(_AS_L, _AS_R, z) if z <= Z_SMALL else _poly(_A_L, _A_R, z))
+    return t * z * (_atan_small(z) if z <= Z_SMALL else _poly(_A_L, _A_R, z))
 
 
 def _atan_tail_v(t: np.ndarray) -> np.ndarray:
     z = t * t
-    return t * z * np.where(z <= Z_SMALL, _poly(_AS_L, _AS_R, z), _poly(_A_L, _A_R, z))
+    return t * z * np.where(z <= Z_SMALL, _atan_small(z), _poly(_A_L, _A_R, z))
 
 
 def atan(x: float) -> float:
@@ -214,10 +223,18 @@ def sin_v(x: np.ndarray) -> np.ndarray:
     """fx_sin elementwise (numpy ufuncs are exactly rounded and never fused)."""
     x = np.asarray(x, dtype=np.float64)
     with np.errstate(over="ignore", invalid="ignore"):
-        return _sin_v(x)
+        return _trig_v(x, 0)
 
 
-def _sin_v(x: np.ndarray) -> np.ndarray:
+def cos_v(x: np.ndarray) -> np.ndarray:
+    """fx_cos elementwise."""
+    x = np.asarray(x, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _trig_v(x, 1)
+
+
+def _trig_v(x: np.ndarray, shift: int) -> np.ndarray:
+    # cos(x) = sin(x + pi/2): the quadrant of fx_cos is fx_sin's plus one
     k = np.floor(x * TWO_OVER_PI + 0.5)
     small = np.abs(x) <= QUARTER_PI
     k = np.where(small, 0.0, k)
@@ -233,7 +250,7 @@ def _sin_v(x: np.ndarray) -> np.ndarray:
     lo = lo - (h - h2)
     h = np.where(small, x, h)
     lo = np.where(small, 0.0, lo)
-    q = np.where(np.abs(k) < 536870912.0, k, 0.0).astype(np.int64) & 3
+    q = (np.where(np.abs(k) < 536870912.0, k, 0.0).astype(np.int64) + shift) & 3
     s = _sin_kernel(h, lo)
     c = _cos_kernel(h, lo)
     out = np.select([q == 0, q == 1, q == 2, q == 3], [s, c, -s, -c])

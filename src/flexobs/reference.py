@@ -111,8 +111,12 @@ class ExcitationConfig:
             raise ParameterError(f"slow profile speeds must be positive, got {self.speeds}")
 
 
+#: multisine ticks per block (fmus/excitation/model.c BLOCK): Excitation.current
+MULTISINE_BLOCK = 16
+
+
 class Excitation:
-    """Iref2(k) as a pure function of the tick (no state)."""
+    """Iref2(k) as a pure function of the tick (no state but a cache)."""
 
     def __init__(self, config: ExcitationConfig | None = None) -> None:
         self.config = c = config or ExcitationConfig()
@@ -128,6 +132,12 @@ class Excitation:
         self.amplitude = c.rms / math.sqrt(n / 2.0)
         self._omegas = [float(w) for w in self.omegas]
         self._phases = [float(p) for p in self.phases]
+        tj = [float(j) * TS for j in range(MULTISINE_BLOCK)]
+        self._sin_b = np.array([[fxmath.sin(w * t) for w in self._omegas] for t in tj])
+        self._cos_b = np.array([[fxmath.cos(w * t) for w in self._omegas] for t in tj])
+        self._block = -1  # current_at's cache: the block's first tick and its sin/cos
+        self._sin_a: list[float] = []
+        self._cos_a: list[float] = []
         self._segments = _profile_segments(c) if c.kind == "slow" else []
 
     def current(self, k: np.ndarray | int) -> np.ndarray:
@@ -137,10 +147,17 @@ class Excitation:
         t = ks.astype(np.float64) * TS
         noise = c.noise_rms * rng.normal_v(c.seed, rng.STREAM_EXCITATION, ks)
         if c.kind == "multisine":
-            # sum in component order: the C code does the same
+            # sin(w t_k + p) = sin(w t_a + p) cos(w t_j) + cos(w t_a + p) sin(w t_j) with the
+            # block's first tick a and k = a + j, summed in component order, as the C code does
+            a = ks // MULTISINE_BLOCK * MULTISINE_BLOCK
+            j = ks - a
+            blocks, which = np.unique(a, return_inverse=True)
+            ta = blocks.astype(np.float64) * TS
             s = np.zeros(t.shape)
-            for w, ph in zip(self.omegas, self.phases, strict=True):
-                s = s + fxmath.sin_v(w * t + ph)
+            for i, (w, ph) in enumerate(zip(self.omegas, self.phases, strict=True)):
+                theta = w * ta + ph
+                sa, ca = fxmath.sin_v(theta)[which], fxmath.cos_v(theta)[which]
+                s = s + (sa * self._cos_b[j, i] + ca * self._sin_b[j, i])
             return self.amplitude * s + noise
         v, a = self.profile(t)
         vm, am = c.Ntr_ff * v, c.Ntr_ff * a
@@ -154,10 +171,19 @@ class Excitation:
         noise = c.noise_rms * rng.normal(c.seed, rng.STREAM_EXCITATION, k)
         if c.kind != "multisine":
             return float(self.current(np.array([k]))[0])
-        t = float(k) * TS
+        a = k // MULTISINE_BLOCK * MULTISINE_BLOCK
+        j = k - a
+        if a != self._block:
+            ta = float(a) * TS
+            theta = [w * ta + ph for w, ph in zip(self._omegas, self._phases, strict=True)]
+            self._sin_a = [fxmath.sin(x) for x in theta]
+            self._cos_a = [fxmath.cos(x) for x in theta]
+            self._block = a
         s = 0.0
-        for w, ph in zip(self._omegas, self._phases, strict=True):
-            s = s + fxmath.sin(w * t + ph)
+        for sa, ca, cb, sb in zip(
+            self._sin_a, self._cos_a, self._cos_b[j].tolist(), self._sin_b[j].tolist(), strict=True
+        ):
+            s = s + (sa * cb + ca * sb)
         return self.amplitude * s + noise
 
     def profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,6 +280,9 @@ class Plant:
         self.quantum = 2.0 * math.pi * 2.0**-self.encoder_bits if self.encoder_bits else 0.0
         det = p.M22 * p.M33 - p.M23 * p.M23
         self._mi = (p.M33 / det, -p.M23 / det, p.M22 / det)  # M^-1 = [[a, b], [b, c]]
+        # products, not quotients, in the derivative: a division's latency is on the RK4
+        # stages' critical path (the Plant FMU does the same)
+        self._inv_N, self._inv_Jm2 = 1.0 / p.Ntr2, 1.0 / p.Jm2
         self._hist_len = self.delay_substeps // SUBSTEPS + 2
 
     def initial_state(self) -> PlantState:
@@ -274,8 +303,8 @@ class Plant:
         """dx/dt for motor current ``current`` [A] (already delayed)."""
         p = self.params
         dq2, dq3, dq2m, q2, q3, q2m = x
-        N = p.Ntr2
-        tau_l2 = p.K22 * (q2m / N - q2) + p.beta_ml22 * (dq2m / N - dq2)
+        N, iN = p.Ntr2, self._inv_N
+        tau_l2 = p.K22 * (q2m * iN - q2) + p.beta_ml22 * (dq2m * iN - dq2)
         tau_l3 = -p.K33 * q3 - p.beta_ml33 * dq3
         # gravity off (the paper's scenario): skip sin/cos, as the Plant FMU does
         tau_ext = (
@@ -290,7 +319,7 @@ class Plant:
         a, b, c = self._mi
         ddq2 = a * r2 + b * r3
         ddq3 = b * r2 + c * r3
-        ddq2m = (p.Kt2 * current - self.motor_friction(dq2m) - tau_l2 / N) / p.Jm2
+        ddq2m = (p.Kt2 * current - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
         return (ddq2, ddq3, ddq2m, dq2, dq3, dq2m)
 
     def _rk4(self, x: list[float], u: float, h: float) -> list[float]:
