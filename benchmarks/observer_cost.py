@@ -16,7 +16,7 @@ engine's profile (which adds ~2 timer reads per call).
 Multiply-add count (MAC), read off the C code:
   observer  outputs  y_hat = C x_hat                                        n
             update   x+ = Phi x + G1 u1 + G2 u2 + Gd d + Gp tp + L e        n^2 + 5n
-            (+ Coulomb: d -= Cw atan(x_i): 1 MAC + fx_atan, ~27 MAC and one division)
+            (+ Coulomb: d -= Cw atan(x_i): 1 MAC + fx_atan, ~10 MAC and one division)
   DO        outputs  d_hat = C_do z                                         n_do
             update   z+ = A_do z + B_do e                                   n_do^2 + n_do
 so n^2 + 6n for the observer and n_do^2 + 2 n_do for the DO (n_do = n + m, m = 1 here).
@@ -45,7 +45,10 @@ BUDGET_NS = 400_000.0
 BASES = ("4L", "5L", "6L", "5K", "6K", "7K")
 SUFFIXES = ("", "+coulomb", "+do", "+coulomb+do")
 FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
-ATAN_MAC = 27  # fx_atan: 23-step Horner + t*z*p + the reduction's products (plus one division)
+# fx_atan where |t| <= 1/16 (t = -1/|x| for speeds above 16 rad/s, most ticks): z, z^2, the
+# 5-term Estrin kernel (4), t*z*p (2) and the reduction's sums (3), plus one division; the
+# 12-term branch for slower speeds is ~16
+ATAN_MAC = 10
 
 
 def build_harness(model: str, out: Path) -> Path:
@@ -204,8 +207,8 @@ def main() -> None:
             f"{min(empties):.1f}-{max(empties):.1f} ns per tick, included above"
         )
         print(
-            "MAC obs includes 1 + ~27 for the Coulomb term (fx_atan, plus one division); "
-            "the DO's n_do = n + 1 (m = 1)."
+            "MAC obs includes 1 + ~10 for the Coulomb term (fx_atan at |x| > 16, plus one "
+            "division); the DO's n_do = n + 1 (m = 1)."
         )
         if ssp is not None:
             print(
