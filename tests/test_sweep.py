@@ -76,6 +76,25 @@ def test_small_sweep_equals_direct_runs_resumes_and_records_failures(ssps, tmp_p
     assert {r["status"] for r in table.rows.values()} == {"ok", "failed"}
 
 
+def test_native_engine_sweep_equals_the_python_loop(ssps, tmp_path):
+    """--engine native: the compiled tick loop in the dask workers, the same rows to the bit."""
+    data = {
+        "experiment": {"name": "engines", "ssp": str(ssps["fmi3"])},
+        "defaults": {"stop_time": STOP},
+        "cases": [{"variant": "6L+coulomb+do"}, {"variant": "4L", "seed": 3}],
+    }
+    py = run_sweep(parse_spec(data), tmp_path / "py.parquet", workers=0)
+    nat = run_sweep(parse_spec(data), tmp_path / "native.parquet", workers=2, engine="native")
+    assert nat.workers == 2
+    for a, b in zip(py.rows, nat.rows, strict=True):
+        assert a["status"] == b["status"] == "ok", (a["error"], b["error"])
+        assert (a["key"], a["fit"], a["err_rms"]) == (b["key"], b["fit"], b["err_rms"])
+        assert (a["engine"], b["engine"]) == ("python", "native")
+    assert ResultsTable(tmp_path / "native.parquet").rows[nat.rows[0]["key"]]["engine"] == "native"
+    with pytest.raises(InputError, match="engine"):
+        run_sweep(parse_spec(data), tmp_path / "x.parquet", workers=0, engine="fast")
+
+
 def test_resume_runs_only_what_is_missing_and_retry_failed(ssps, tmp_path):
     data = small_spec(str(ssps["fmi2"]))
     data["grid"] = {"seed": [3]}
@@ -201,6 +220,15 @@ def test_cli_sweep_handler(ssps, tmp_path, capsys):
     assert args.func(args) == 0
     text = capsys.readouterr().out
     assert "1 runs, 1 ok, 0 failed" in text and out.is_file()
+    fast = tmp_path / "native.parquet"
+    argv = ["sweep", str(spec), "--workers", "0", "--out", str(fast), "--engine", "native"]
+    args = parser.parse_args(argv)
+    assert args.func(args) == 0
+    (row,) = ResultsTable(fast).rows.values()
+    assert (
+        row["engine"] == "native"
+        and row["fit"] == next(iter(ResultsTable(out).rows.values()))["fit"]
+    )
     args = parser.parse_args(["sweep", str(tmp_path / "missing.toml"), "--workers", "0"])
     with pytest.raises(InputError, match="cannot read the sweep spec"):
         args.func(args)

@@ -61,6 +61,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         ssp=args.ssp,
         retry_failed=args.retry_failed,
         progress=args.progress,
+        engine=args.engine,
     )
     print(format_outcome(outcome))
     return 0
@@ -79,6 +80,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         fresh=args.fresh,
         progress=args.progress,
         experiments_dir=args.experiments,
+        engine=args.engine,
     )
     for outcome in result.outcomes.values():
         print(format_outcome(outcome))
@@ -96,6 +98,13 @@ def _add_cluster_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler, tcp://...")
     p.add_argument("--build-dir", default="build", help="where flexobs-fmi3/fmi2.ssp live")
     p.add_argument("--quick", action="store_true", help="the specs' [quick] overrides")
+    p.add_argument(
+        "--engine",
+        choices=("python", "native"),
+        default="python",
+        help="the master's tick loop in every run: python (default) or native (compiled; the "
+        "same results bit for bit)",
+    )
     p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,

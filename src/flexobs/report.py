@@ -700,8 +700,10 @@ def make_report(
     fresh: bool = False,
     progress: bool | None = None,
     experiments_dir: str | os.PathLike[str] | None = None,
+    engine: str = "python",
 ) -> ReportResult:
-    """Run the experiments (resumable), make the figures, write ``out/report.md``."""
+    """Run the experiments (resumable), make the figures, write ``out/report.md``.
+    ``engine``: the master's tick loop of the sweeps (:func:`flexobs.sweep.run_sweep`)."""
     from .sweep import cluster_client, load_spec, resolve_ssp, run_sweep
 
     t0 = time.perf_counter()
@@ -737,6 +739,7 @@ def make_report(
                 build_dir=build_dir,
                 progress=progress,
                 client=client,
+                engine=engine,
             )
     ssp = resolve_ssp(specs["simulation"].ssp, build_dir)
     fig_dir = out / "figures"

@@ -714,19 +714,25 @@ def _materialise(blob: _SspBlob | str) -> str:
     return str(path)
 
 
-def execute_run(run: Run, ssp: _SspBlob | str, iref2: np.ndarray | None = None) -> dict[str, Any]:
-    """Run one co-simulation and return its table row; never raises for a failed run."""
+def execute_run(
+    run: Run, ssp: _SspBlob | str, iref2: np.ndarray | None = None, engine: str = "python"
+) -> dict[str, Any]:
+    """Run one co-simulation and return its table row; never raises for a failed run.
+
+    ``engine``: the master's tick loop, ``"python"`` or ``"native"`` (the same results to the
+    bit, so not part of the run's key; the row records it beside ``us_per_tick``)."""
     from .metrics import rms
     from .reference import FIT_START
     from .simulation import simulate_ssp
 
     row: dict[str, Any] = run.row_inputs()
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["engine"] = engine
     t0 = time.perf_counter()
     try:
         if run.trajectory_def is not None and iref2 is None:
             iref2 = trajectory_iref2(run)
-        r = simulate_ssp(_materialise(ssp), **run.simulate_kwargs(iref2))
+        r = simulate_ssp(_materialise(ssp), engine=engine, **run.simulate_kwargs(iref2))
         k0 = int(round(FIT_START / TS))
         err = r.signals["dq2"][k0:] - r.signals["dq2_hat"][k0:]
         row.update(
@@ -792,6 +798,7 @@ _COLUMNS: dict[str, str] = {
     "ref_rms": "float64",
     "wall_s": "float64",
     "us_per_tick": "float64",
+    "engine": "string",
     "error_type": "string",
     "error": "string",
     "worker": "string",
@@ -864,6 +871,10 @@ class SweepOutcome:
         return [r for r in self.rows if r["status"] != "ok"]
 
 
+#: the master's tick loops (flexobs.cosim.Master.run)
+ENGINES = ("python", "native")
+
+
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
     """A flavour name (``fmi3``/``fmi2``: DIR/flexobs-<flavour>.ssp) or a path to an .ssp."""
     if ssp == "pythonfmu" or ssp.endswith("pythonfmu.ssp"):
@@ -889,6 +900,7 @@ def run_sweep(
     progress: bool | None = None,
     on_row: Callable[[dict[str, Any]], None] | None = None,
     client: Any = None,
+    engine: str = "python",
 ) -> SweepOutcome:
     """Run the spec's runs not yet in the results table ``out`` (default ``<name>.parquet``).
 
@@ -897,7 +909,8 @@ def run_sweep(
     the spec's .ssp; ``client``: an existing dask Client (see ``cluster_client``) instead of a
     new cluster. Runs already in the table are skipped (failed ones too, unless
     ``retry_failed``). The table is rewritten as results arrive, so an interrupted sweep keeps
-    what it finished.
+    what it finished. ``engine``: the master's tick loop in every run, ``"python"`` or
+    ``"native"`` (the compiled loop; equal results, see :func:`execute_run`).
     """
     from .cosim.progress import Progress
 
@@ -915,6 +928,8 @@ def run_sweep(
     skipped = len(runs) - len(todo)
     if workers < 0:
         raise InputError(f"workers={workers} must be >= 0")
+    if engine not in ENGINES:
+        raise InputError(f"engine={engine!r} must be one of {', '.join(ENGINES)}")
     bar = Progress(len(todo), progress, delay=0.5, label=f"sweep {spec.name}")
     done = 0
     last_flush = time.perf_counter()
@@ -934,12 +949,12 @@ def run_sweep(
     n_workers = workers
     try:
         if todo and client is not None:
-            n_workers = _run_dask(todo, ssp_path, record, client)
+            n_workers = _run_dask(todo, ssp_path, record, client, engine)
         elif todo and scheduler is None and workers == 0:
-            _run_inline(todo, str(ssp_path), record)
+            _run_inline(todo, str(ssp_path), record, engine)
         elif todo:
             with cluster_client(workers, scheduler) as c:
-                n_workers = _run_dask(todo, ssp_path, record, c)
+                n_workers = _run_dask(todo, ssp_path, record, c, engine)
     finally:
         bar.close()
         table.flush()
@@ -956,7 +971,9 @@ def run_sweep(
     )
 
 
-def _run_inline(todo: Sequence[Run], ssp: str, record: Callable[[dict[str, Any]], None]) -> None:
+def _run_inline(
+    todo: Sequence[Run], ssp: str, record: Callable[[dict[str, Any]], None], engine: str
+) -> None:
     cache: dict[str, np.ndarray] = {}
     for run in todo:
         iref2 = None
@@ -968,7 +985,7 @@ def _run_inline(todo: Sequence[Run], ssp: str, record: Callable[[dict[str, Any]]
                 except Exception:
                     cache.pop(tk, None)  # execute_run generates it again and records why
             iref2 = cache.get(tk)
-        record(execute_run(run, ssp, iref2))
+        record(execute_run(run, ssp, iref2, engine))
 
 
 @contextmanager
@@ -1018,6 +1035,7 @@ def _run_dask(
     ssp_path: Path,
     record: Callable[[dict[str, Any]], None],
     client: Any,
+    engine: str,
 ) -> int:
     from dask.distributed import as_completed
 
@@ -1034,7 +1052,7 @@ def _run_dask(
             if tk not in traj_f:
                 traj_f[tk] = client.submit(_trajectory_task, run, key=tk, pure=False)
             dep = traj_f[tk]
-        f = client.submit(execute_run, run, blob_f, dep, key=f"run-{run.key}", pure=False)
+        f = client.submit(execute_run, run, blob_f, dep, engine, key=f"run-{run.key}", pure=False)
         futures[f] = run
     try:
         for f in as_completed(list(futures)):
@@ -1044,6 +1062,7 @@ def _run_dask(
             except Exception as exc:  # the worker died, or the trajectory failed
                 row = run.row_inputs()
                 row.update(
+                    engine=engine,
                     status="failed",
                     error_type=type(exc).__name__,
                     error=str(exc) or repr(exc),
