@@ -15,6 +15,7 @@ fit errors and a sampled ulp check of the Python twin against mpmath).
 
 from __future__ import annotations
 
+import inspect
 import sys
 
 import mpmath as mp
@@ -57,11 +58,13 @@ KERNELS = {
 def fit(name: str) -> tuple[list[float], float]:
     """Fewest-term fit within TARGET: coefficients lowest first, rounded to double."""
     f, top, power = KERNELS[name]
+    # mpmath >= 1.4 asks for asc=True (ascending powers); 1.3 returns descending powers only
+    asc = "asc" in inspect.signature(mp.chebyfit).parameters
     with mp.workprec(PREC):
         for n in range(2, 40):
-            poly, err = mp.chebyfit(f, [0, top], n, error=True)
+            poly, err = mp.chebyfit(f, [0, top], n, error=True, **({"asc": True} if asc else {}))
             if err * top**power < TARGET:
-                return [float(c) for c in reversed(poly)], float(err)
+                return [float(c) for c in (poly if asc else reversed(poly))], float(err)
     raise SystemExit(f"{name}: no fit within {TARGET}")
 
 
