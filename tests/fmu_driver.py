@@ -142,9 +142,10 @@ class Driver:
 
 def skip_shutdown() -> None:
     """End a fresh-process pythonfmu case once its results are printed, without the interpreter's
-    shutdown: pythonfmu instances are never freed (Driver.free), and with two or more of them
-    alive pythonfmu 0.6/0.7 now and then corrupts the heap during shutdown ("corrupted
-    double-linked list", about 1 case in 50 under pytest), after the results are out."""
+    shutdown: Driver.free leaves pythonfmu instances alive, and with one alive pythonfmu 0.6/0.7
+    now and then corrupts the heap during shutdown ("corrupted double-linked list", about 1
+    case in 50 under pytest), after the results are out. (Our master frees its instances; 25
+    `flexobs simulate build/flexobs-pythonfmu.ssp` runs all exited 0.)"""
     import os
     import sys
 

@@ -125,13 +125,14 @@ def test_build_after_a_pythonfmu_fmu_ran_in_the_process(built_fmus, tmp_path):
 import sys, tempfile, zipfile
 sys.path.insert(0, {str(HERE)!r})
 from pathlib import Path
-from fmu_driver import Driver, Unzipped
+from fmu_driver import Driver, Unzipped, skip_shutdown
 d = Driver(Unzipped(Path({str(built_fmus["Excitation"]["py"])!r}), Path(tempfile.mkdtemp())))
 d.initialize()
 d.tick()
 from flexobs.build_pythonfmu import build_pythonfmus
 fmu = build_pythonfmus({str(tmp_path)!r}, ["excitation"], force=True)["Excitation"]
 print(sorted(n for n in zipfile.ZipFile(fmu).namelist() if n.startswith("binaries/")))
+skip_shutdown()  # the Excitation instance stays alive (see fmu_driver.skip_shutdown)
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
