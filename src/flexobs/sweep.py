@@ -871,10 +871,6 @@ class SweepOutcome:
         return [r for r in self.rows if r["status"] != "ok"]
 
 
-#: the master's tick loops (flexobs.cosim.Master.run)
-ENGINES = ("python", "native")
-
-
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
     """A flavour name (``fmi3``/``fmi2``: DIR/flexobs-<flavour>.ssp) or a path to an .ssp."""
     if ssp == "pythonfmu" or ssp.endswith("pythonfmu.ssp"):
@@ -912,6 +908,7 @@ def run_sweep(
     what it finished. ``engine``: the master's tick loop in every run, ``"python"`` or
     ``"native"`` (the compiled loop; equal results, see :func:`execute_run`).
     """
+    from .cosim.native import ENGINES
     from .cosim.progress import Progress
 
     t0 = time.perf_counter()
