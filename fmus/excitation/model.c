@@ -41,7 +41,7 @@ void model_initialize(ModelData *m) {
         m->omega[i] = TWO_PI * f;
         m->phase[i] = TWO_PI * fx_rng_uniform((uint64_t)m->seed, FX_STREAM_PHASE, (uint64_t)i);
     }
-    for (s = 0; s < BLOCK; s++) {
+    for (s = 0; m->kind == 0 && s < BLOCK; s++) {
         const double tj = (double)s * MODEL_TS;
         for (i = 0; i < n; i++) {
             m->sin_b[s][i] = fx_sin(m->omega[i] * tj);

@@ -132,7 +132,7 @@ class Excitation:
         self.amplitude = c.rms / math.sqrt(n / 2.0)
         self._omegas = [float(w) for w in self.omegas]
         self._phases = [float(p) for p in self.phases]
-        tj = [float(j) * TS for j in range(MULTISINE_BLOCK)]
+        tj = [float(j) * TS for j in range(MULTISINE_BLOCK if c.kind == "multisine" else 0)]
         self._sin_b = np.array([[fxmath.sin(w * t) for w in self._omegas] for t in tj])
         self._cos_b = np.array([[fxmath.cos(w * t) for w in self._omegas] for t in tj])
         self._block = -1  # current_at's cache: the block's first tick and its sin/cos
