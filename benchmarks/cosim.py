@@ -2,7 +2,7 @@
 wall-clock second ("N x real time").
 
 Scenario: 10 s of the default multisine (seed 0), nominal plant (20-bit encoder), observer
-variant 6L+do, Ts = 400 us (25 000 ticks), the nine signals of flexobs.simulation.SIGNALS
+variant 6L+do, Ts = 400 us (25 000 ticks), the nine signals of flexobs.ssp.simulation.SIGNALS
 recorded where the engine records.
 
     (a) the numpy reference (flexobs.reference.simulate): one Python loop, no FMUs
@@ -48,9 +48,11 @@ from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from flexobs.constants import TS  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))  # support.importers: the third-party importer drivers
 VARIANT = "6L+do"
-TS = 4e-4
 
 # one run of our master in a fresh process (pythonfmu); prints one JSON line
 CHILD = """
@@ -108,10 +110,10 @@ def timed(fn: Callable[[], object]) -> tuple[object, float, float]:
 def run_ours(ssp: str | Path, engine: str, stop: float, variant: str = VARIANT) -> dict:
     """One run of our master as simulate_ssp sets it up (nominal plant, the variant's .ssv
     files, the SIGNALS recorded); loop wall/CPU time from RunStats, e2e around everything."""
+    from flexobs.constants import FIT_START
     from flexobs.cosim import Master
-    from flexobs.metrics import fit_percent
-    from flexobs.reference import FIT_START
-    from flexobs.simulation import SIGNALS
+    from flexobs.model.metrics import fit_percent
+    from flexobs.ssp.simulation import SIGNALS
 
     t0 = time.perf_counter()
     extra = {  # the .ssp's stored design, as simulate_ssp uses it
@@ -158,7 +160,7 @@ def ours_fresh_process(row: Row, ssp: Path, engine: str, stop: float, reps: int)
 
 def reference(row: Row, stop: float, reps: int) -> None:
     from flexobs.design import design_observer
-    from flexobs.params import NOMINAL
+    from flexobs.model.params import NOMINAL
     from flexobs.reference import simulate
 
     design = design_observer(VARIANT, NOMINAL)  # not timed: the FMU runs get it from an .ssv
@@ -178,7 +180,7 @@ def fmpy_ssp(row: Row, ssp: Path, stop: float, reps: int) -> None:
 
 def bound_ssp(ssp: Path, out: Path, **kw: object) -> Path:
     """The FMI 2 .ssp with the 6L+do design bound (the .ssp binds 6L+coulomb+do)."""
-    from flexobs.importers import rebind_ssp
+    from support.importers import rebind_ssp
 
     return rebind_ssp(
         ssp,
@@ -192,7 +194,7 @@ def bound_ssp(ssp: Path, out: Path, **kw: object) -> Path:
 
 
 def libcosim(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
-    from flexobs.importers import ImporterUnavailable, load_libcosimpy
+    from support.importers import ImporterUnavailable, load_libcosimpy
 
     try:
         execution = load_libcosimpy()
@@ -217,7 +219,7 @@ def libcosim(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
 
 
 def ecos(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
-    from flexobs.importers import ImporterUnavailable, load_ecospy
+    from support.importers import ImporterUnavailable, load_ecospy
 
     try:
         ecospy = load_ecospy()
@@ -269,7 +271,7 @@ def main() -> None:
     stop, reps, slow = args.stop_time, args.reps, args.slow_reps
 
     from flexobs.cosim.native import build_native
-    from flexobs.product import build_all
+    from flexobs.ssp.product import build_all
 
     ssps = build_all(REPO / "build")
     build_native()
@@ -370,7 +372,7 @@ def decompose(wall_s_per_tick: float, cpu_s_per_tick: float, ssp: Path) -> None:
     from flexobs.cosim import Master
     from flexobs.design import design_observer
     from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
-    from flexobs.params import NOMINAL
+    from flexobs.model.params import NOMINAL
     from flexobs.reference import Excitation, Plant, run_observer, run_plant
 
     d = design_observer(VARIANT, NOMINAL)

@@ -47,7 +47,7 @@ def main() -> None:
     if len(sys.argv) == 4:  # child: one pythonfmu measurement
         print(measure(Path(sys.argv[2]), sys.argv[3]))
         return
-    from flexobs.product import build_all
+    from flexobs.ssp.product import build_all
 
     build = Path(sys.argv[1] if len(sys.argv) > 1 else "build")
     build_all(build)

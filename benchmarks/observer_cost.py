@@ -53,7 +53,7 @@ ATAN_MAC = 10
 
 def build_harness(model: str, out: Path) -> Path:
     """Compile the harness against fmus/<model>/model.c and its generated model_vars.[ch]."""
-    from flexobs import fmi_description
+    from flexobs.fmu import spec as fmi_description
 
     spec = fmi_description.load_model(REPO / "fmus" / model)
     gen = out / f"{model}-gen"
@@ -123,7 +123,7 @@ def main() -> None:
     from flexobs.design import design_observer
     from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
     from flexobs.errors import DesignError
-    from flexobs.params import NOMINAL
+    from flexobs.model.params import NOMINAL
     from flexobs.reference import Plant, run_observer, run_plant
 
     model = "unknown"
@@ -142,7 +142,7 @@ def main() -> None:
 
     ssp = None
     if not args.no_fmi:
-        from flexobs.product import build_all
+        from flexobs.ssp.product import build_all
 
         ssp = build_all(REPO / "build", pythonfmu=False)["fmi3"]
 

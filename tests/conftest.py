@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import Plant, run_plant
 
 
@@ -17,8 +17,8 @@ def multisine_run():
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
     """The four product FMUs, FMI 3 and FMI 2, built once per test session."""
-    from flexobs.build import build_fmus
-    from flexobs.build_pythonfmu import build_pythonfmus
+    from flexobs.fmu.build import build_fmus
+    from flexobs.fmu.pythonfmu.build import build_pythonfmus
 
     out = tmp_path_factory.mktemp("fmus")
     built = build_fmus(out)
@@ -47,8 +47,8 @@ def fmu(built_fmus, tmp_path_factory):
 @pytest.fixture(scope="session")
 def ssps(built_fmus):
     """The three .ssp archives, packaged once from the session's FMUs."""
-    from flexobs.product import ssp_folder
-    from flexobs.system import package_ssp
+    from flexobs.ssp.product import ssp_folder
+    from flexobs.ssp.system import package_ssp
 
     out = built_fmus["_dir"]
     return {

@@ -15,9 +15,9 @@ from fmu_driver import Driver, Unzipped, skip_shutdown
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_plant
-from flexobs.system import excitation_parameters
+from flexobs.ssp.system import excitation_parameters
 
 K_TICKS = 2500
 

@@ -11,7 +11,7 @@ import sys
 from fmu_driver import skip_shutdown
 
 from flexobs.cosim import Master
-from flexobs.simulation import SIGNALS, variant_parameters
+from flexobs.ssp.simulation import SIGNALS, variant_parameters
 
 
 def main() -> None:

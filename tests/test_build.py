@@ -31,9 +31,9 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from fmu_driver import _calloc, _free  # FMI 2 memory callbacks straight to libc
 
-from flexobs.build import build_fmus, fmus_root
 from flexobs.errors import FMUError
-from flexobs.fmi_description import VR_TICK, load_model
+from flexobs.fmu.build import build_fmus, fmus_root
+from flexobs.fmu.spec import VR_TICK, load_model
 
 FIXTURE = Path(__file__).parent / "fixtures" / "counter"
 TS = 0.0004

@@ -85,7 +85,7 @@ def test_design_refusals_exit_2_with_one_line(argv, needle):
 
 
 def test_design_writes_ssv(tmp_path, capsys):
-    from flexobs.ssv import read_ssv
+    from flexobs.ssp.ssv import read_ssv
 
     assert (
         main(

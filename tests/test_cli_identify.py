@@ -1,4 +1,4 @@
-"""``flexobs identify`` and ``flexobs experiment`` (flexobs.cli_identify)."""
+"""``flexobs identify`` and ``flexobs experiment`` (flexobs.cli.identify)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexobs import cli_identify
-from flexobs.discretize import TS
-from flexobs.experiment import run_friction_experiment, write_csv
-from flexobs.params import NOMINAL
+from flexobs.cli import identify as cli_identify
+from flexobs.identify.experiment import run_friction_experiment, write_csv
+from flexobs.model.discretize import TS
+from flexobs.model.params import NOMINAL
 
 IDENTIFY = ["--time", "time", "--position", "q2m", "--current", "Iref2", "--kt", "0.6"]
 TRUTH = {
@@ -115,7 +115,11 @@ def _csv(tmp_path, name, columns) -> Path:
 
 
 def _trapezoid_log(speeds, stroke):
-    from flexobs.experiment import FrictionExperimentConfig, profile_pieces, reference_profile
+    from flexobs.identify.experiment import (
+        FrictionExperimentConfig,
+        profile_pieces,
+        reference_profile,
+    )
 
     cfg = FrictionExperimentConfig(speeds=speeds, stroke=stroke)
     t = np.arange(int((sum(p[0] for p in profile_pieces(cfg)) + cfg.dwell) / TS)) * TS
@@ -263,7 +267,7 @@ def test_subprocess_error_is_one_line_without_traceback(tmp_path):
     path = tmp_path / "text.csv"
     path.write_text("time,q2m,Iref2\n0,0,0\n0.0004,0,nan\n")
     proc = subprocess.run(
-        [sys.executable, "-m", "flexobs.cli_identify", "identify", str(path), *IDENTIFY],
+        [sys.executable, "-m", "flexobs.cli.identify", "identify", str(path), *IDENTIFY],
         capture_output=True,
         text=True,
         timeout=120,

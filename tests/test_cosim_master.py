@@ -290,4 +290,7 @@ def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
             else:
                 continue
             for name in names:
+                if name.startswith("flexobs."):  # itself and the typed errors, nothing else
+                    assert name.startswith(("flexobs.cosim", "flexobs.errors")), (path.name, name)
+                    continue
                 assert name.split(".")[0] in allowed, (path.name, name)

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from flexobs.discretize import DELAY, TS, discretize
 from flexobs.errors import DesignError
-from flexobs.models import build_model
-from flexobs.params import NOMINAL
+from flexobs.model.discretize import DELAY, TS, discretize
+from flexobs.model.models import build_model
+from flexobs.model.params import NOMINAL
 
 
 def _rk4_fine(A, b, x0, u_of_t, T, steps):

@@ -4,7 +4,7 @@ import pytest
 from flexobs.design import design_observer
 from flexobs.design.disturbance import loop_gain_pv
 from flexobs.errors import DesignError
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import run_observer
 
 FEASIBLE = ["4L", "6L", "6K"]

@@ -1,4 +1,4 @@
-"""flexobs.experiment: the Sec. 5.3 friction experiment on the plant, and its CSV logs."""
+"""flexobs.identify.experiment: the Sec. 5.3 friction experiment on the plant, and its CSV logs."""
 
 from __future__ import annotations
 
@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from flexobs.discretize import TS
 from flexobs.errors import InputError, ParameterError
-from flexobs.experiment import (
+from flexobs.identify.experiment import (
     LOG_COLUMNS,
     FrictionExperimentConfig,
     profile_pieces,
@@ -18,8 +17,9 @@ from flexobs.experiment import (
     run_friction_experiment,
     write_csv,
 )
-from flexobs.friction import friction_torque
-from flexobs.params import NOMINAL
+from flexobs.identify.friction import friction_torque
+from flexobs.model.discretize import TS
+from flexobs.model.params import NOMINAL
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,9 @@ from fmu_driver import Driver
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
-from flexobs.system import DEFAULT_VARIANT, excitation_parameters, variant_names
+from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -37,7 +37,7 @@ PLANT_OUT = ["q2m", "dq2", "dq3", "dq2m", "q2", "q3", "tau_f"]
 def close(a, b):
     """Equal to the bit. The acceptance is 1e-12 relative, but C and reference share their
     order of operations and their transcendental functions (fmus/common/fx_math.h and
-    flexobs.fxmath), so any difference at all is a bug."""
+    flexobs.reference.fxmath), so any difference at all is a bug."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     if np.array_equal(a, b):
         return True

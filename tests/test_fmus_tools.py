@@ -11,7 +11,7 @@ from fmpy import simulate_fmu
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import observer_parameters
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
 
 K = 2500

@@ -1,4 +1,4 @@
-"""flexobs.friction: least-squares friction/gravity identification (paper Sec. 5.3, App. B)."""
+"""flexobs.identify.friction: least-squares friction and gravity identification (Sec. 5.3)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from flexobs.discretize import TS
 from flexobs.errors import InputError, ParameterError
-from flexobs.experiment import (
+from flexobs.identify.experiment import (
     FrictionExperimentConfig,
     profile_pieces,
     read_csv,
@@ -18,7 +17,7 @@ from flexobs.experiment import (
     run_friction_experiment,
     write_csv,
 )
-from flexobs.friction import (
+from flexobs.identify.friction import (
     DEFAULT_TERMS,
     IdentificationError,
     detect_segments,
@@ -28,7 +27,8 @@ from flexobs.friction import (
     least_squares,
     parse_terms,
 )
-from flexobs.params import IDENTIFIED, NOMINAL
+from flexobs.model.discretize import TS
+from flexobs.model.params import IDENTIFIED, NOMINAL
 from flexobs.reference import Plant
 
 GRAVITY = {"g_sin22": 25.0, "g_cos22": 5.0}  # the experiment's default, link side

@@ -10,7 +10,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-from flexobs import rng
+from flexobs.reference import rng
 
 COMMON = Path(__file__).resolve().parents[1] / "fmus" / "common"
 
@@ -122,8 +122,8 @@ def test_c_random_numbers_equal_python_bitwise(lib):
 
 
 def test_python_twin_equals_c_bitwise(lib):
-    """flexobs.fxmath must return the C functions' bits: the reference relies on it."""
-    from flexobs import fxmath
+    """flexobs.reference.fxmath must return the C functions' bits: the reference relies on it."""
+    from flexobs.reference import fxmath
 
     g = np.random.default_rng(7)
     # the atan kernel switches polynomials at |t| = 1/16: t = a below 7/16, t = -1/a above 2.4375
@@ -146,7 +146,7 @@ def test_coefficients_are_the_derived_fits():
     """The kernels' literals are tools/fit_fx_math.py's fits, not hand-edited numbers."""
     import importlib.util
 
-    from flexobs import fxmath
+    from flexobs.reference import fxmath
 
     path = Path(__file__).resolve().parents[1] / "tools" / "fit_fx_math.py"
     spec = importlib.util.spec_from_file_location("fit_fx_math", path)

@@ -3,7 +3,7 @@
 Both run ``flexobs-fmi2.ssp`` as built (ecos: see the parameter-set test) and are compared with
 our Gauss-Seidel master over 1 s (2500 ticks). Both are Jacobi: each FMU steps with the inputs
 of the last exchange, and an output is read right after its FMU's ``doStep``. What that must
-cause here (see :mod:`flexobs.importers`), and what is asserted:
+cause here (see :mod:`support.importers`), and what is asserted:
 
 * outputs without direct feed-through are exact at the end of the step, so the Excitation and
   the whole Plant are **bit-identical** to our master: the plant gets Iref2(k) at tick k, *not*
@@ -12,7 +12,7 @@ cause here (see :mod:`flexobs.importers`), and what is asserted:
 * the only feed-through output, Observer.e = q2m - C x_hat, is read with the previous tick's
   q2m, so the DisturbanceObserver is fed ``e_in(k) = q2m(k-1) - C x_hat(k)``: a spurious error
   of q2m(k-1) - q2m(k), about -Ts*dq2m (up to 0.144 rad, against |e| <= 9e-4 rad in ours). The
-  observer and its DO then equal, to the bit, :func:`flexobs.importers.jacobi_observer` (the
+  observer and its DO then equal, to the bit, :func:`support.importers.jacobi_observer` (the
   numpy reference with exactly that input) and are useless for the +do variants: with
   6L+coulomb+do, d_hat is off by 241 A (ours spans 0.26 A), dq2_hat by 27.5 rad/s (5.8 times
   the range of ours), and the fit after 0.2 s is -761 % instead of 98.7 % (4L+do with the
@@ -39,12 +39,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.importers import jacobi_observer, rebind_ssp
 
 from flexobs.cosim import Master
 from flexobs.design import design_observer
-from flexobs.importers import jacobi_observer, rebind_ssp
-from flexobs.metrics import fit_percent
-from flexobs.params import IDENTIFIED, NOMINAL
+from flexobs.model.metrics import fit_percent
+from flexobs.model.params import IDENTIFIED, NOMINAL
 from flexobs.reference import Plant, run_plant
 
 HERE = Path(__file__).parent
@@ -237,7 +237,7 @@ def test_libcosim_applies_the_ssd_bindings(systems, ours, importer):
 def test_libcosim_takes_the_step_from_an_osp_annotation(systems, ours, importer):
     """libcosim takes its step size only from an OSP annotation in DefaultExperiment; our SSD
     has none, so every run above passes 400 us explicitly (without it, from_ssp_file crashes
-    the process). With the annotation added (:func:`flexobs.importers.rebind_ssp`), the SSD
+    the process). With the annotation added (:func:`support.importers.rebind_ssp`), the SSD
     still validates against the SSP 1.0 schema, our master runs it unchanged, and libcosim
     needs no step size: its run is bit-identical to the one with the explicit step."""
     from lxml import etree

@@ -5,7 +5,7 @@ import pytest
 from flexobs.design import design_observer
 from flexobs.design.kalman import measurement_variance
 from flexobs.errors import DesignError
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 
 
 @pytest.mark.parametrize("n", [5, 6, 7])

@@ -5,7 +5,7 @@ from scipy.optimize import linear_sum_assignment
 from flexobs.design import design_observer
 from flexobs.design.luenberger import POLE_PRESETS, pole_targets
 from flexobs.errors import DesignError
-from flexobs.params import IDENTIFIED, NOMINAL
+from flexobs.model.params import IDENTIFIED, NOMINAL
 
 
 def _max_pole_error(actual, target):

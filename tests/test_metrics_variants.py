@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from flexobs.errors import DesignError
-from flexobs.metrics import fit_percent
-from flexobs.variants import Variant
+from flexobs.model.metrics import fit_percent
+from flexobs.model.variants import Variant
 
 
 def test_fit_percent():

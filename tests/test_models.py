@@ -5,8 +5,8 @@ import pytest
 import scipy.signal
 
 from flexobs.errors import DesignError
-from flexobs.models import build_model, check_observable
-from flexobs.params import NOMINAL
+from flexobs.model.models import build_model, check_observable
+from flexobs.model.params import NOMINAL
 
 
 def _motor_speed_tf(n):

@@ -17,7 +17,7 @@ from cosim_fixtures.support import Comp, FmuSet, linear, session_fmus, ssd, writ
 from flexobs.cosim import Master
 from flexobs.errors import FMUError, InputError
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
-from flexobs.simulation import SIGNALS, variant_parameters
+from flexobs.ssp.simulation import SIGNALS, variant_parameters
 
 TS = 0.0004
 STOP = 0.8
@@ -58,7 +58,7 @@ def test_native_equals_python_on_the_product(ssps, flavour, variant):
     assert_identical(py, nat)
     # and both are the reference (test_ssp_system checks every variant for the Python loop)
     from flexobs.design import design_observer
-    from flexobs.params import get_params
+    from flexobs.model.params import get_params
 
     pr = run_plant(Plant(get_params("nominal"), encoder_bits=0), Excitation().current(range(K)))
     r = run_observer(design_observer(variant, get_params("nominal")), pr.Iref2, pr.q2m)
@@ -131,7 +131,7 @@ def test_profile_and_engine_checks(ssps):
 
 
 def test_simulate_ssp_and_cli_engine(ssps):
-    from flexobs.simulation import simulate_ssp
+    from flexobs.ssp.simulation import simulate_ssp
 
     a = simulate_ssp(ssps["fmi2"], variant="4L+do", stop_time=0.4, progress=False)
     b = simulate_ssp(ssps["fmi2"], variant="4L+do", stop_time=0.4, engine="native")
@@ -150,7 +150,7 @@ def test_pythonfmu_ssp_runs_natively_in_a_fresh_process(ssps):
     script = (
         "import sys, numpy as np\n"
         "from flexobs.cosim import Master\n"
-        "from flexobs.simulation import SIGNALS, variant_parameters\n"
+        "from flexobs.ssp.simulation import SIGNALS, variant_parameters\n"
         "extra = {'Plant': ['resources/nominal.ssv', {'encoder_bits': 0}]}\n"
         "extra.update(variant_parameters('6L+coulomb+do', set(), 'nominal'))\n"
         "with Master(sys.argv[1], extra_parameters=extra, record=list(SIGNALS.values()),\n"

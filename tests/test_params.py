@@ -1,7 +1,7 @@
 import pytest
 
 from flexobs.errors import ParameterError
-from flexobs.params import IDENTIFIED, NOMINAL, PARAM_NAMES, PlantParams, get_params
+from flexobs.model.params import IDENTIFIED, NOMINAL, PARAM_NAMES, PlantParams, get_params
 
 
 def test_sets_are_valid_and_differ_realistically():

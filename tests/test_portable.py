@@ -35,8 +35,8 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 
-from flexobs.build import CROSS_TARGETS, build_fmus, cross_available, fmi_headers_dir, fmus_root
 from flexobs.errors import FMUError
+from flexobs.fmu.build import CROSS_TARGETS, build_fmus, cross_available, fmi_headers_dir, fmus_root
 
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
 VERSIONS = (2, 3)
@@ -136,9 +136,9 @@ class _Fmu:
 
 
 def test_cross_build_without_ziglang_is_refused(monkeypatch, tmp_path):
-    import flexobs.build
+    import flexobs.fmu.build
 
-    monkeypatch.setattr(flexobs.build, "cross_available", lambda: False)
+    monkeypatch.setattr(flexobs.fmu.build, "cross_available", lambda: False)
     with pytest.raises(FMUError, match="ziglang"):
         build_fmus(tmp_path, ["excitation"], cross=True)
     assert not list(tmp_path.iterdir())

@@ -1,7 +1,7 @@
 """The pythonfmu flavour (FMI 2.0) against the numpy reference, each case in a fresh process.
 
 pythonfmu 0.6/0.7 crash the process on a second instantiation of an FMU with three or more
-variables (see flexobs.pythonfmu_slaves), so every case below runs in its own interpreter.
+variables (see flexobs.fmu.pythonfmu.slaves), so every case below runs in its own interpreter.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from flexobs.design import design_observer
-from flexobs.params import NOMINAL
+from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
-from flexobs.system import variant_names
+from flexobs.ssp.system import variant_names
 
 HERE = Path(__file__).parent
 K = 2500
@@ -129,7 +129,7 @@ from fmu_driver import Driver, Unzipped, skip_shutdown
 d = Driver(Unzipped(Path({str(built_fmus["Excitation"]["py"])!r}), Path(tempfile.mkdtemp())))
 d.initialize()
 d.tick()
-from flexobs.build_pythonfmu import build_pythonfmus
+from flexobs.fmu.pythonfmu.build import build_pythonfmus
 fmu = build_pythonfmus({str(tmp_path)!r}, ["excitation"], force=True)["Excitation"]
 print(sorted(n for n in zipfile.ZipFile(fmu).namelist() if n.startswith("binaries/")))
 skip_shutdown()  # the Excitation instance stays alive (see fmu_driver.skip_shutdown)

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 
 from flexobs.design import design_observer
-from flexobs.discretize import TS, discretize
 from flexobs.errors import ParameterError
-from flexobs.models import build_model
-from flexobs.params import NOMINAL
+from flexobs.model.discretize import TS, discretize
+from flexobs.model.models import build_model
+from flexobs.model.params import NOMINAL
+from flexobs.model.variants import TABLE_VARIANTS
 from flexobs.reference import (
     Excitation,
     ExcitationConfig,
@@ -16,7 +17,6 @@ from flexobs.reference import (
     run_plant,
     simulate,
 )
-from flexobs.variants import TABLE_VARIANTS
 
 
 def test_linear_plant_equals_delayed_zoh_model():
@@ -80,8 +80,7 @@ def test_multisine_blocks_are_the_multisine():
     current_at (pythonfmu) equals the vector form to the bit in any order of ticks."""
     import mpmath as mp
 
-    from flexobs import fxmath
-    from flexobs.reference import MULTISINE_BLOCK
+    from flexobs.reference import MULTISINE_BLOCK, fxmath
 
     ex = Excitation(ExcitationConfig(noise_rms=0.0, seed=5))
     k = np.arange(0, int(round(30.0 / TS)), 7)

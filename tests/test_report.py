@@ -1,10 +1,10 @@
-"""flexobs.report: the quick report end to end, the paper's findings on the simulation sweep."""
+"""flexobs.batch.report: the quick report end to end, the findings on the simulation sweep."""
 
 from __future__ import annotations
 
 import pytest
 
-from flexobs.report import (
+from flexobs.batch.report import (
     Cell,
     fig_frequency_response,
     make_report,

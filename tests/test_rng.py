@@ -1,6 +1,6 @@
 import numpy as np
 
-from flexobs import rng
+from flexobs.reference import rng
 
 
 def test_scalar_and_vector_twins_agree_bitwise():

@@ -1,7 +1,7 @@
 """The SSP system through our master equals the numpy reference (issue: SSP and master).
 
 FMI 3 (clocked) and FMI 2 SSPs for every variant and both parameter sets, the pythonfmu SSP for
-a sample (one run per process: see flexobs.pythonfmu_slaves); fmpy's simulate_ssp is shown to
+a sample (one run per process: see flexobs.fmu.pythonfmu.slaves); fmpy's simulate_ssp is shown to
 differ (Jacobi); bad input gives one line and exit status 2 from the CLI.
 """
 
@@ -19,10 +19,10 @@ import pytest
 
 from flexobs.cosim import Master
 from flexobs.design import design_observer
-from flexobs.params import get_params
+from flexobs.model.params import get_params
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
-from flexobs.simulation import SIGNALS, variant_parameters
-from flexobs.system import variant_names
+from flexobs.ssp.simulation import SIGNALS, variant_parameters
+from flexobs.ssp.system import variant_names
 
 HERE = Path(__file__).parent
 STOP = 1.0
@@ -255,7 +255,7 @@ def test_cli_bad_input_exits_2_with_one_line(ssps, tmp_path, case):
 
 def test_cli_clocks_that_disagree(ssps, built_fmus, tmp_path):
     """An Excitation FMU clocked at 0.8 ms among 0.4 ms FMUs is refused."""
-    from flexobs.build import build_fmus, fmus_root
+    from flexobs.fmu.build import build_fmus, fmus_root
 
     src = tmp_path / "excitation"
     shutil.copytree(fmus_root() / "excitation", src)

@@ -1,4 +1,4 @@
-"""flexobs.sweep: specs, run keys, dask fan-out, exactness against direct runs, resume, failures."""
+"""flexobs.batch.runner: specs, run keys, dask fan-out, exactness, resume, failures."""
 
 from __future__ import annotations
 
@@ -7,10 +7,7 @@ import argparse
 import numpy as np
 import pytest
 
-from flexobs.errors import InputError, SSPError
-from flexobs.params import NOMINAL
-from flexobs.simulation import simulate_ssp
-from flexobs.sweep import (
+from flexobs.batch.runner import (
     ResultsTable,
     load_spec,
     make_trajectory,
@@ -18,6 +15,9 @@ from flexobs.sweep import (
     resolve_ssp,
     run_sweep,
 )
+from flexobs.errors import InputError, SSPError
+from flexobs.model.params import NOMINAL
+from flexobs.ssp.simulation import simulate_ssp
 
 STOP = 1.0  # simulated seconds per run (CI: <= 2 s per case)
 
@@ -192,7 +192,7 @@ def test_spec_errors_and_keys(tmp_path, ssps):
 
 
 def test_shipped_specs_parse_with_quick_overrides():
-    from flexobs.report import experiments_folder
+    from flexobs.batch.report import experiments_folder
 
     sim = load_spec(experiments_folder() / "simulation.toml")
     quick = load_spec(experiments_folder() / "simulation.toml", quick=True)
@@ -206,7 +206,7 @@ def test_shipped_specs_parse_with_quick_overrides():
 
 
 def test_cli_sweep_handler(ssps, tmp_path, capsys):
-    from flexobs import cli_batch
+    from flexobs.cli import batch as cli_batch
 
     spec = tmp_path / "s.toml"
     spec.write_text(

@@ -10,8 +10,8 @@ import pytest
 from lxml import etree
 
 from flexobs.reference import ExcitationConfig
-from flexobs.ssv import read_ssv
-from flexobs.system import (
+from flexobs.ssp.ssv import read_ssv
+from flexobs.ssp.system import (
     CONNECTIONS,
     excitation_parameters,
     variant_names,
@@ -53,7 +53,7 @@ def test_ssd_structure(generated):
 
 
 def test_committed_ssp_folder_is_in_sync(generated):
-    """ssp/ is generated (python -m flexobs.system ssp); a stale copy would mislead users."""
+    """ssp/ is generated (python -m flexobs.ssp.system ssp); a stale copy would mislead users."""
     names = sorted(p.name for p in generated.iterdir())
     assert names == sorted(p.name for p in REPO_SSP.iterdir())
     for name in names:

@@ -1,4 +1,4 @@
-"""Derive the polynomial coefficients of fmus/common/fx_math.h (and flexobs.fxmath).
+"""Derive the polynomial coefficients of fmus/common/fx_math.h (and flexobs.reference.fxmath).
 
 The kernels approximate, on the reduced ranges the argument reduction leaves,
 
@@ -76,7 +76,7 @@ def main() -> None:
     sys.path.insert(0, "src")
     import numpy as np
 
-    from flexobs import fxmath
+    from flexobs.reference import fxmath
 
     g = np.random.default_rng(3)
     cases = {

@@ -11,8 +11,8 @@ from flexobs.design.fmu_parameters import (
     disturbance_parameters,
     observer_parameters,
 )
-from flexobs.params import NOMINAL
-from flexobs.system import DEFAULT_VARIANT
+from flexobs.model.params import NOMINAL
+from flexobs.ssp.system import DEFAULT_VARIANT
 
 d = design_observer(DEFAULT_VARIANT, NOMINAL)
 op = observer_parameters(d)

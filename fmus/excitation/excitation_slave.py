@@ -1,11 +1,11 @@
 """pythonfmu flavour of the Excitation component.
 
-It runs the reference's step code (flexobs.pythonfmu_slaves).
+It runs the reference's step code (flexobs.fmu.pythonfmu.slaves).
 
 Built by `flexobs build` with pythonfmu; runs wherever flexobs is importable.
 """
 
-from flexobs.pythonfmu_slaves import ExcitationSlave
+from flexobs.fmu.pythonfmu.slaves import ExcitationSlave
 
 
 class Excitation(ExcitationSlave):

@@ -3,7 +3,7 @@
 FMI 2.0 test FMUs come from the pythonfmu slaves in this directory; pythonfmu writes no output
 dependencies, so :func:`patch_fmu` writes the true ones into the modelDescription (and can change
 the DefaultExperiment stepSize).  FMI 3.0 (and C FMI 2.0) FMUs come from the C framework's toy
-model ``tests/fixtures/counter`` through ``flexobs.build.build_fmus``.  Everything is built once
+model ``tests/fixtures/counter`` through ``flexobs.fmu.build.build_fmus``.  Everything is built once
 per test session (see :func:`session_fmus`).
 """
 
@@ -86,7 +86,7 @@ def patch_fmu(
 def build_counter(dest: Path, sample_time: float | None = None) -> dict[int, Path]:
     """The C framework's Counter fixture as {3: FMI 3 .fmu, 2: FMI 2 .fmu}; ``sample_time``
     builds a variant with another tick (for the disagreeing-clocks test)."""
-    from flexobs.build import build_fmus
+    from flexobs.fmu.build import build_fmus
 
     model = COUNTER
     if sample_time is not None:

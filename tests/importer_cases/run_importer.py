@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from flexobs.importers import ImporterUnavailable, run_ecos, run_libcosim
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the support package
+from support.importers import ImporterUnavailable, run_ecos, run_libcosim  # noqa: E402
 
 
 def main() -> int:

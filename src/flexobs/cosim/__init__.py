@@ -17,13 +17,13 @@ SSM, binding precedence), :mod:`.description` (modelDescription digest), :mod:`.
 :mod:`.master` (the tick loop), :mod:`.csvlog` (CSV inputs), :mod:`.progress`.
 """
 
-from .csvlog import read_csv_columns
-from .description import Clock, FmuDescription, Variable, read_fmu_description
-from .master import Master, ParameterSource, RunStats, simulate
-from .parameters import AppliedParameter, ParameterSet, ParameterValue
-from .schedule import Schedule, Step, build_schedule
-from .ssp import SSP, Component, Connection, Connector, Endpoint, load_ssp
-from .timebase import TimeBase, time_base
+from flexobs.cosim.csvlog import read_csv_columns
+from flexobs.cosim.description import Clock, FmuDescription, Variable, read_fmu_description
+from flexobs.cosim.master import Master, ParameterSource, RunStats, simulate
+from flexobs.cosim.parameters import AppliedParameter, ParameterSet, ParameterValue
+from flexobs.cosim.schedule import Schedule, Step, build_schedule
+from flexobs.cosim.ssp import SSP, Component, Connection, Connector, Endpoint, load_ssp
+from flexobs.cosim.timebase import TimeBase, time_base
 
 __all__ = [
     "SSP",

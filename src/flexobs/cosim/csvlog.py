@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from flexobs.errors import InputError
 
 __all__ = ["read_csv_columns"]
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from fmpy.model_description import ModelDescription, ValidationError, read_model_description
 from lxml import etree
 
-from ..errors import FMUError, SSPError
+from flexobs.errors import FMUError, SSPError
 
 __all__ = ["Variable", "Clock", "FmuDescription", "read_fmu_description", "SSP_TYPE"]
 

@@ -33,9 +33,9 @@ from typing import Any
 import fmpy
 from fmpy import fmi2, fmi3
 
-from ..errors import FMUError
-from .description import FmuDescription, Variable
-from .parameters import AppliedParameter
+from flexobs.cosim.description import FmuDescription, Variable
+from flexobs.cosim.parameters import AppliedParameter
+from flexobs.errors import FMUError
 
 __all__ = ["FmuInstance", "Fmi2Instance", "Fmi3Instance", "Transfer", "LogMessage", "open_fmu"]
 

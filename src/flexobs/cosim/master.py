@@ -34,19 +34,19 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FMUError, InputError, SSPError
-from .description import Variable
-from .fmu import Fmi2Instance, Fmi3Instance, FmuInstance, Transfer, open_fmu
-from .parameters import (
+from flexobs.cosim.description import Variable
+from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, Transfer, open_fmu
+from flexobs.cosim.parameters import (
     AppliedParameter,
     ParameterSet,
     parameter_set_from_mapping,
     resolve_parameters,
 )
-from .progress import Progress
-from .schedule import Schedule, build_schedule
-from .ssp import SSP, Endpoint, load_ssp, read_parameter_source
-from .timebase import TimeBase, time_base
+from flexobs.cosim.progress import Progress
+from flexobs.cosim.schedule import Schedule, build_schedule
+from flexobs.cosim.ssp import SSP, Endpoint, load_ssp, read_parameter_source
+from flexobs.cosim.timebase import TimeBase, time_base
+from flexobs.errors import FMUError, InputError, SSPError
 
 __all__ = ["Master", "RunStats", "ParameterSource", "simulate"]
 
@@ -253,7 +253,7 @@ class Master:
         if profile and engine != "native":
             raise InputError("profile=True needs engine='native'")
         if engine == "native":
-            from .native import load_native, prepare_native
+            from flexobs.cosim.native import load_native, prepare_native
 
             load_native()  # compile (first use) before any FMU is instantiated
         if stop_time is None:

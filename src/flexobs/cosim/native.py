@@ -56,12 +56,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import FMUError
-from .fmu import Fmi3Instance, FmuInstance, Transfer
-from .progress import Progress
+from flexobs.cosim.fmu import Fmi3Instance, FmuInstance, Transfer
+from flexobs.cosim.progress import Progress
+from flexobs.errors import FMUError
 
 if TYPE_CHECKING:
-    from .master import Master, _Plan
+    from flexobs.cosim.master import Master, _Plan
 
 __all__ = [
     "CHUNK",
@@ -353,7 +353,7 @@ class _NativePlan:
     """The C mirror of one ``master._Plan``; keeps every buffer it points to alive."""
 
     def __init__(self, master: Master, plan: _Plan, instances: Mapping[str, FmuInstance], n: int):
-        from .master import _MAX_EVENT_ITERATIONS
+        from flexobs.cosim.master import _MAX_EVENT_ITERATIONS
 
         self.instances = list(instances.values())
         index = {id(inst): i for i, inst in enumerate(self.instances)}
@@ -519,7 +519,7 @@ class _NativePlan:
         if e.reason == _EARLY_RETURN:
             return inst.error(name, 0, k, "returned early (earlyReturnAllowed = false)")
         if e.reason == _EVENT_ITERATIONS:
-            from .master import _MAX_EVENT_ITERATIONS
+            from flexobs.cosim.master import _MAX_EVENT_ITERATIONS
 
             return inst.error(
                 name,

@@ -39,9 +39,9 @@ from dataclasses import dataclass
 
 from lxml import etree
 
-from ..errors import SSPError
-from .description import FmuDescription, Variable
-from .xsd import NS, parse_xml, qname, validate
+from flexobs.cosim.description import FmuDescription, Variable
+from flexobs.cosim.xsd import NS, parse_xml, qname, validate
+from flexobs.errors import SSPError
 
 __all__ = [
     "ParameterValue",

@@ -22,9 +22,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from ..errors import SSPError
-from .description import FmuDescription
-from .ssp import Connection, Endpoint
+from flexobs.cosim.description import FmuDescription
+from flexobs.cosim.ssp import Connection, Endpoint
+from flexobs.errors import SSPError
 
 __all__ = ["Step", "Schedule", "build_schedule"]
 

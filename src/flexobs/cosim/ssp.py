@@ -38,9 +38,8 @@ from urllib.parse import unquote, urlparse
 
 from lxml import etree
 
-from ..errors import SSPError
-from .description import FmuDescription, read_fmu_description
-from .parameters import (
+from flexobs.cosim.description import FmuDescription, read_fmu_description
+from flexobs.cosim.parameters import (
     AppliedParameter,
     LinearTransformation,
     ParameterBinding,
@@ -54,7 +53,8 @@ from .parameters import (
     parse_transformation,
     resolve_parameters,
 )
-from .xsd import NS, parse_xml, validate
+from flexobs.cosim.xsd import NS, parse_xml, validate
+from flexobs.errors import SSPError
 
 __all__ = [
     "SSP",

@@ -14,8 +14,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from ..errors import SSPError
-from .description import FmuDescription
+from flexobs.cosim.description import FmuDescription
+from flexobs.errors import SSPError
 
 __all__ = ["TimeBase", "time_base"]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import fmpy.ssp
 from lxml import etree
 
-from ..errors import SSPError
+from flexobs.errors import SSPError
 
 __all__ = ["NS", "SCHEMA_DIR", "parse_xml", "validate", "qname"]
 

@@ -12,14 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..discretize import DELAY, TS, DiscreteModel, discretize
-from ..errors import DesignError
-from ..models import build_model
-from ..params import PlantParams
-from ..variants import Variant
-from .disturbance import DisturbanceObserverDesign, design_disturbance_observer
-from .kalman import kalman_g, kalman_gain, measurement_variance
-from .luenberger import POLE_PRESETS, luenberger_gain, pole_targets
+from flexobs.constants import DELAY, TS
+from flexobs.design.disturbance import DisturbanceObserverDesign, design_disturbance_observer
+from flexobs.design.kalman import kalman_g, kalman_gain, measurement_variance
+from flexobs.design.luenberger import POLE_PRESETS, luenberger_gain, pole_targets
+from flexobs.errors import DesignError
+from flexobs.model.discretize import DiscreteModel, discretize
+from flexobs.model.models import build_model
+from flexobs.model.params import PlantParams
+from flexobs.model.variants import Variant
 
 __all__ = ["ObserverDesign", "design_observer", "DisturbanceObserverDesign"]
 

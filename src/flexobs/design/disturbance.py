@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..discretize import DiscreteModel
-from ..errors import DesignError
+from flexobs.errors import DesignError
+from flexobs.model.discretize import DiscreteModel
 
 __all__ = ["DisturbanceObserverDesign", "design_disturbance_observer", "loop_gain_pv"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import ObserverDesign
+from flexobs.design import ObserverDesign
 
 __all__ = ["N_MAX", "N_DO_MAX", "observer_parameters", "disturbance_parameters"]
 

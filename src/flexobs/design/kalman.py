@@ -15,8 +15,8 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ..discretize import DiscreteModel
-from ..errors import DesignError
+from flexobs.errors import DesignError
+from flexobs.model.discretize import DiscreteModel
 
 __all__ = ["KALMAN_G_PRESETS", "measurement_variance", "kalman_gain", "kalman_g"]
 

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..discretize import DiscreteModel
-from ..errors import DesignError
+from flexobs.errors import DesignError
+from flexobs.model.discretize import DiscreteModel
 
 __all__ = ["POLE_PRESETS", "pole_targets", "luenberger_gain", "ZETA"]
 
@@ -71,7 +71,7 @@ def luenberger_gain(dm: DiscreteModel, poles_z: np.ndarray) -> np.ndarray:
     of states whose units differ by the gear ratio) keeps the observability matrix well
     conditioned. The result is checked against the targets.
     """
-    from ..models import check_observable
+    from flexobs.model.models import check_observable
 
     Phi, C = dm.Phi, dm.C
     n = dm.n

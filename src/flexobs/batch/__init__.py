@@ -1,0 +1,1 @@
+"""Batch runs: sweep specifications, the dask.distributed runner and the report."""

@@ -1,0 +1,5 @@
+import sys
+
+from flexobs.cli import main
+
+sys.exit(main())

@@ -1,0 +1,578 @@
+"""Builds the native FMUs: FMI 3.0 and FMI 2.0 Co-Simulation, binary and source, per model.
+
+Each ``fmus/<name>/`` with a ``description.toml`` and a ``model.c`` becomes
+``<out>/fmi3/<Name>.fmu`` and ``<out>/fmi2/<Name>.fmu``.  Both are compiled from the same model
+file and the shared framework in ``fmus/common/``; only the FMI front end differs
+(``fmi3_api.c`` or ``fmi2_api.c``), so the two flavours compute bit-identical numbers.
+
+Portable by default: when the ``ziglang`` package is installed, every FMU carries binaries for
+all of :data:`CROSS_TARGETS` (Linux x86_64 against glibc 2.17, Windows x86_64, macOS x86_64 and
+arm64), cross-compiled with ``zig cc`` in the folders each FMI version prescribes (FMI 3:
+``x86_64-linux``, ``x86_64-windows``, ``x86_64-darwin``, ``aarch64-darwin``; FMI 2: ``linux64``,
+``win64`` and ``darwin64``, the latter a universal Mach-O with both macOS slices, since FMI 2
+has no arm64 folder and importers such as fmpy look in ``darwin64`` on every Mac).
+``cross=False`` builds the host platform only, with the system compiler (``$CC`` or gcc).
+
+Every FMU also carries its ``sources/`` (framework, model, generated ``model_vars.[ch]`` and
+``buildDescription.xml``; the FMI 2 flavour lists them in ``<SourceFiles>`` as well), so an
+importer on another platform can rebuild it, e.g. with ``fmpy compile``.  The FMI headers are
+not shipped: they are taken from the installed fmpy package at build time, and every importer
+supplies its own.
+
+A build is skipped when a hash of everything that goes into the FMU (sources, generated files,
+compiler commands and versions, FMI headers) equals the one stored beside it.  Cross-compiled
+binaries are also kept in a small content-addressed cache (:func:`binary_cache_dir`), so that
+rebuilding unchanged sources elsewhere (e.g. in every test's temporary directory) costs no
+compilation.  This module compiles and packages; it never runs a simulation.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+
+from flexobs.data import shipped_folder
+from flexobs.errors import FMUError
+from flexobs.fmu import spec as fmi_description
+from flexobs.fmu.spec import ModelSpec
+
+__all__ = [
+    "COMPILE_FLAGS",
+    "CROSS_TARGETS",
+    "Target",
+    "binary_cache_dir",
+    "build_fmus",
+    "cross_available",
+    "common_dir",
+    "discover_models",
+    "fmi_headers_dir",
+    "fmus_root",
+    "universal_macho",
+]
+
+#: C99, all warnings as errors, no floating-point contraction and no fast-math, so that results
+#: do not depend on the compiler's whims; hidden visibility keeps everything but the fmi*
+#: entry points private to the shared library.
+COMPILE_FLAGS: tuple[str, ...] = (
+    "-std=c99",
+    "-O2",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-ffp-contract=off",
+    "-fPIC",
+    "-shared",
+    "-fvisibility=hidden",
+)
+#: Only libm; -z defs turns a missing model callback into a build error, not a load error.
+LINK_FLAGS: tuple[str, ...] = (("-Wl,-z,defs",) if sys.platform.startswith("linux") else ()) + (
+    "-lm",
+)
+
+
+def _one_unit(c_files: list[str]) -> list[str]:
+    """The sources as one translation unit: each but the last is ``-include``d into the last
+    (gcc and clang search the working directory, the FMU's sources/, first). The compiler can
+    then inline the framework and the model into the FMI entry points: a tick of the clocked
+    system costs ~10 % less. The FMU's sources/ stay the separate files."""
+    return [a for f in c_files[:-1] for a in ("-include", f)] + c_files[-1:]
+
+
+@dataclass(frozen=True)
+class Target:
+    """One platform of a portable build."""
+
+    zig: str  #: ``zig cc -target``
+    fmi3: str  #: FMI 3 platform tuple: the folder under ``binaries/``
+    fmi2: str  #: FMI 2 folder under ``binaries/`` (shared by both macOS slices: universal)
+    extension: str  #: of the shared library
+    flags: tuple[str, ...] = ()  #: beyond COMPILE_FLAGS; ``{library}`` is the library's name
+
+
+#: The platforms of a portable build.  Linux against glibc 2.17 (the manylinux2014 baseline);
+#: Windows with no PDB (``-s``: also makes the DLL independent of the build directory); macOS
+#: 11.0 (the first with arm64), with a relocatable install name instead of the build path.
+CROSS_TARGETS: tuple[Target, ...] = (
+    Target("x86_64-linux-gnu.2.17", "x86_64-linux", "linux64", ".so", ("-Wl,-z,defs",)),
+    Target("x86_64-windows-gnu", "x86_64-windows", "win64", ".dll", ("-s",)),
+    Target(
+        "x86_64-macos.11.0",
+        "x86_64-darwin",
+        "darwin64",
+        ".dylib",
+        ("-Wl,-install_name,@rpath/{library}",),
+    ),
+    Target(
+        "aarch64-macos.11.0",
+        "aarch64-darwin",
+        "darwin64",
+        ".dylib",
+        ("-Wl,-install_name,@rpath/{library}",),
+    ),
+)
+#: zig emits DWARF by default, with the build directory in it: off, like gcc without -g.
+_ZIG_FLAGS = ("-g0",)
+_CACHE_MAX_ENTRIES = 600  # about 100 MB of binaries; the least recently used go first
+
+_FRAMEWORK_FILES = ("fmu_model.h", "fmu_core.h", "fmu_core.c")
+_GENERATED_FILES = ("model_vars.h", "model_vars.c")
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed, so that identical inputs give identical archives
+
+
+def fmus_root() -> Path:
+    """The installed ``fmus/`` folder (package data ``flexobs.data.fmus``)."""
+    root = shipped_folder("fmus")
+    if not (root / "common").is_dir():
+        raise FMUError(f"{root}: no common/ here; the flexobs installation is incomplete")
+    return root
+
+
+def common_dir() -> Path:
+    """``fmus/common/``: the shared C framework."""
+    return fmus_root() / "common"
+
+
+def fmi_headers_dir() -> Path:
+    """The FMI 2.0 / 3.0 headers of the installed fmpy package (never committed here)."""
+    try:
+        import fmpy
+    except ImportError as e:  # pragma: no cover - fmpy is a dependency
+        raise FMUError(f"fmpy is needed for the FMI headers: {e}") from None
+    path = Path(fmpy.__file__).parent / "c-code"
+    if not (path / "fmi3Functions.h").is_file() or not (path / "fmi2Functions.h").is_file():
+        raise FMUError(f"{path}: the FMI headers fmi2Functions.h / fmi3Functions.h are missing")
+    return path
+
+
+def discover_models(root: Path | None = None) -> list[Path]:
+    """Every ``fmus/<name>/`` that has a ``description.toml``, sorted by name."""
+    root = fmus_root() if root is None else Path(root)
+    return sorted(p.parent for p in root.glob("*/description.toml"))
+
+
+def _platform() -> tuple[str, str, str]:
+    """(FMI 2 platform folder, FMI 3 platform tuple, shared-library extension), as fmpy has them."""
+    import fmpy
+
+    return fmpy.platform, fmpy.platform_tuple, fmpy.sharedLibraryExtension
+
+
+@functools.lru_cache(maxsize=4)
+def _compiler(cc: str) -> tuple[str, str]:
+    """(path, version text) of the C compiler; both are part of the build hash."""
+    path = shutil.which(cc)
+    if path is None:
+        raise FMUError(f"C compiler {cc!r} not found (set CC or install gcc)")
+    try:
+        out = subprocess.run(
+            [path, "--version"], capture_output=True, text=True, check=True, timeout=60
+        )
+    except (OSError, subprocess.SubprocessError) as e:
+        raise FMUError(f"{path} --version failed: {e}") from None
+    return path, out.stdout.strip()
+
+
+def cross_available() -> bool:
+    """Whether the ``ziglang`` package (``python -m ziglang cc``) is installed."""
+    return importlib.util.find_spec("ziglang") is not None
+
+
+@functools.lru_cache(maxsize=1)
+def _zig() -> tuple[tuple[str, ...], str]:
+    """(command prefix of ``zig cc``, zig version); the version is part of the build hash."""
+    zig = (sys.executable, "-m", "ziglang")
+    try:
+        out = subprocess.run(
+            [*zig, "version"], capture_output=True, text=True, check=True, timeout=120
+        )
+    except (OSError, subprocess.SubprocessError) as e:
+        raise FMUError(f"python -m ziglang version failed: {e}") from None
+    return (*zig, "cc"), out.stdout.strip()
+
+
+def binary_cache_dir() -> Path | None:
+    """Where cross-compiled binaries are cached by the hash of all their inputs.
+
+    ``$FLEXOBS_BUILD_CACHE`` if set (empty or ``0``: no cache), else
+    ``$XDG_CACHE_HOME/flexobs/binaries`` (default ``~/.cache/flexobs/binaries``).  An entry is a
+    pure function of its key (sources, command, zig version, FMI headers), so the cache can be
+    deleted at any time; ``build_fmus(..., force=True)`` bypasses it.
+    """
+    setting = os.environ.get("FLEXOBS_BUILD_CACHE")
+    if setting is not None:
+        return None if setting.strip() in ("", "0") else Path(setting)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "flexobs" / "binaries"
+
+
+def _cache_get(key: str, dest: Path) -> bool:
+    cache = binary_cache_dir()
+    entry = None if cache is None else cache / key
+    if entry is None or not entry.is_file():
+        return False
+    try:
+        shutil.copyfile(entry, dest)
+        os.utime(entry)  # least recently used goes first
+    except OSError:
+        return False
+    return True
+
+
+def _cache_put(key: str, src: Path) -> None:
+    cache = binary_cache_dir()
+    if cache is None:
+        return
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        tmp = cache / f".{key}.{os.getpid()}.{id(src)}.tmp"
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, cache / key)
+        entries = sorted(
+            (p for p in cache.iterdir() if not p.name.startswith(".")),
+            key=lambda p: p.stat().st_mtime,
+        )
+        for old in entries[: max(0, len(entries) - _CACHE_MAX_ENTRIES)]:
+            old.unlink(missing_ok=True)
+    except OSError:  # a cache is an optimisation: never fail a build for it
+        pass
+
+
+_MACHO_64 = 0xFEEDFACF
+_FAT_MAGIC = 0xCAFEBABE
+_FAT_ALIGN = 14  # 16 KiB, the arm64 page size (lipo's choice)
+
+
+def universal_macho(slices: Sequence[bytes]) -> bytes:
+    """A universal ("fat") Mach-O of thin 64-bit slices, as ``lipo -create`` writes it."""
+    header = struct.pack(">II", _FAT_MAGIC, len(slices))
+    arches = b""
+    body = b""
+    offset = 1 << _FAT_ALIGN
+    for data in slices:
+        magic, cputype, cpusubtype = struct.unpack_from("<III", data)
+        if magic != _MACHO_64:
+            raise FMUError("universal_macho: a slice is not a thin 64-bit Mach-O")
+        arches += struct.pack(">IIIII", cputype, cpusubtype, offset, len(data), _FAT_ALIGN)
+        body += b"\0" * (offset - (1 << _FAT_ALIGN) - len(body)) + data
+        offset = -(-(offset + len(data)) // (1 << _FAT_ALIGN)) << _FAT_ALIGN
+    head = header + arches
+    return head + b"\0" * ((1 << _FAT_ALIGN) - len(head)) + body
+
+
+def _resolve_models(models: Iterable[str | os.PathLike[str]] | None) -> list[Path]:
+    if models is None:
+        models = discover_models()
+        if not models:
+            raise FMUError(f"{fmus_root()}: no fmus/<name>/description.toml found")
+    dirs = []
+    for entry in models:
+        text = os.fspath(entry)
+        candidate = Path(text)
+        if isinstance(entry, str) and os.sep not in text and "/" not in text:
+            named = fmus_root() / text
+            if named.is_dir():
+                candidate = named
+        if not (candidate / "description.toml").is_file():
+            raise FMUError(f"{candidate}: not a model directory (no description.toml)")
+        if not (candidate / "model.c").is_file():
+            raise FMUError(f"{candidate}: no model.c")
+        dirs.append(candidate.resolve())
+    return dirs
+
+
+def _sources(spec: ModelSpec, fmi_version: int) -> dict[str, bytes]:
+    """The files of ``sources/`` except the generated ones, by name (a flat directory)."""
+    common = common_dir()
+    other = 2 if fmi_version == 3 else 3
+    files: dict[str, bytes] = {}
+    names = [*_FRAMEWORK_FILES, f"fmi{fmi_version}_api.c"]
+    # further shared helpers (e.g. a small linear-algebra header) travel along; the other FMI
+    # version's front end does not
+    for p in sorted(common.iterdir()):
+        if (
+            p.suffix in (".c", ".h")
+            and p.name not in names
+            and not p.name.startswith(f"fmi{other}_")
+        ):
+            names.append(p.name)
+    for name in names:
+        path = common / name
+        if not path.is_file():
+            raise FMUError(f"{path}: framework file missing")
+        files[name] = path.read_bytes()
+    for path in spec.source_files:
+        if path.name in files or path.name in _GENERATED_FILES:
+            raise FMUError(f"{path}: clashes with a framework or generated file of the same name")
+        files[path.name] = path.read_bytes()
+    return files
+
+
+def _token(spec: ModelSpec) -> str:
+    """The instantiation token: a hash of the description and of every source file."""
+    parts = [(spec.directory / "description.toml").read_bytes()]
+    for p in (*spec.source_files, *sorted(common_dir().glob("*.[ch]"))):
+        parts += [p.name.encode(), p.read_bytes()]
+    return fmi_description.make_token(parts)
+
+
+def _write_zip(path: Path, root: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            for file in sorted(p for p in root.rglob("*") if p.is_file()):
+                info = zipfile.ZipInfo(file.relative_to(root).as_posix(), _ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o755 if file.suffix in (".so", ".dylib", ".dll") else 0o644
+                info.external_attr <<= 16
+                zf.writestr(info, file.read_bytes())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@dataclass
+class _Compile:
+    """One compiler run of ``command`` in ``cwd``, writing ``output``."""
+
+    label: str
+    command: list[str]
+    cwd: Path
+    output: Path
+    cache_key: str | None  # cross builds: key into binary_cache_dir()
+    force: bool
+
+    def run(self) -> None:
+        self.output.parent.mkdir(parents=True, exist_ok=True)
+        if self.cache_key and not self.force and _cache_get(self.cache_key, self.output):
+            return
+        try:
+            result = subprocess.run(
+                self.command, cwd=self.cwd, capture_output=True, text=True, timeout=900
+            )
+        except (OSError, subprocess.SubprocessError) as e:
+            raise FMUError(f"{self.label}: running {self.command[0]} failed: {e}") from None
+        if result.returncode != 0:
+            raise FMUError(
+                f"{self.label}: compilation failed (exit status {result.returncode}):\n"
+                f"{result.stderr.strip() or result.stdout}"
+            )
+        if self.cache_key:
+            _cache_put(self.cache_key, self.output)
+
+
+@dataclass
+class _Plan:
+    """One FMU to be (re)built: its archive tree under ``root``, compiles, then packaging."""
+
+    fmu_path: Path
+    hash_path: Path
+    fingerprint: str
+    root: Path  # the archive's tree (sources/ and modelDescription.xml written already)
+    compiles: list[_Compile]
+    # binaries/<folder>/<library> -> the compile outputs it is made of (2: universal Mach-O)
+    binaries: dict[str, list[Path]]
+
+
+def _host_compiles(
+    label: str, src: Path, scratch: Path, library: str, fmi_version: int, force: bool
+) -> tuple[dict, list[_Compile], dict[str, list[Path]]]:
+    platform2, platform3, _ = _platform()
+    platform = platform3 if fmi_version == 3 else platform2
+    cc, cc_version = _compiler(os.environ.get("CC", "gcc"))
+    headers = fmi_headers_dir()
+    c_files = sorted(p.name for p in src.glob("*.c"))
+    output = scratch / platform / library
+    command = [cc, *COMPILE_FLAGS, "-I.", f"-I{headers}", *_one_unit(c_files), "-o", str(output)]
+    command += LINK_FLAGS
+    manifest = {
+        "command": [c if c != str(output) else library for c in command if c != f"-I{headers}"],
+        "compiler": cc_version,
+        "platform": platform,
+    }
+    job = _Compile(label, command, src, output, None, force)
+    return manifest, [job], {f"{platform}/{library}": [output]}
+
+
+def _cross_compiles(
+    label: str,
+    src: Path,
+    scratch: Path,
+    identifier: str,
+    fmi_version: int,
+    inputs_hash: str,
+    force: bool,
+) -> tuple[dict, list[_Compile], dict[str, list[Path]]]:
+    zig_cc, zig_version = _zig()
+    headers = fmi_headers_dir()
+    c_files = sorted(p.name for p in src.glob("*.c"))
+    manifest: dict = {"compiler": f"zig {zig_version}", "targets": {}}
+    jobs = []
+    binaries: dict[str, list[Path]] = {}
+    for target in CROSS_TARGETS:
+        library = f"{identifier}{target.extension}"
+        flags = [f.format(library=library) for f in target.flags]
+        output = scratch / target.zig / library
+        command = [*zig_cc, "-target", target.zig, *COMPILE_FLAGS, *_ZIG_FLAGS, *flags]
+        command += ["-I.", f"-I{headers}", *_one_unit(c_files), "-o", str(output), "-lm"]
+        # what the binary depends on, without paths of this machine or build
+        portable = ["zig", "cc", *command[len(zig_cc) :]]
+        portable = [c for c in portable if c != f"-I{headers}"]
+        portable = [library if c == str(output) else c for c in portable]
+        manifest["targets"][target.zig] = portable
+        key = hashlib.sha256(
+            json.dumps([inputs_hash, zig_version, portable], sort_keys=True).encode()
+        ).hexdigest()
+        jobs.append(_Compile(f"{label} [{target.zig}]", command, src, output, key, force))
+        folder = target.fmi3 if fmi_version == 3 else target.fmi2
+        binaries.setdefault(f"{folder}/{library}", []).append(output)
+    return manifest, jobs, binaries
+
+
+def _plan(
+    spec: ModelSpec,
+    fmi_version: int,
+    token: str,
+    generated: dict[str, bytes],
+    out_dir: Path,
+    force: bool,
+    cross: bool,
+    work: Path,
+) -> _Plan | Path:
+    """Everything up to compiling; the path of the FMU if it is up to date."""
+    headers = fmi_headers_dir()
+    sources = {**_sources(spec, fmi_version), **generated}
+    c_files = sorted(n for n in sources if n.endswith(".c"))
+    sources["buildDescription.xml"] = fmi_description.build_description_xml(spec, c_files)
+    model_description = fmi_description.model_description_xml(spec, fmi_version, token, c_files)
+
+    inputs = {
+        "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(sources.items())},
+        "headers": {
+            p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(headers.glob(f"fmi{fmi_version}*.h"))
+        },
+    }
+    inputs_hash = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+
+    root = work / f"{spec.name}-fmi{fmi_version}"
+    src = root / "fmu" / "sources"
+    src.mkdir(parents=True)
+    for name, content in sources.items():
+        (src / name).write_bytes(content)
+    (root / "fmu" / "modelDescription.xml").write_bytes(model_description)
+    label = f"{spec.name} (FMI {fmi_version})"
+    # compile exactly the shipped sources/, so that the source FMU is known to build
+    if cross:
+        manifest, jobs, binaries = _cross_compiles(
+            label, src, root / "out", spec.identifier, fmi_version, inputs_hash, force
+        )
+    else:
+        library = f"{spec.identifier}{_platform()[2]}"
+        manifest, jobs, binaries = _host_compiles(
+            label, src, root / "out", library, fmi_version, force
+        )
+    manifest.update(inputs)
+    manifest["modelDescription.xml"] = hashlib.sha256(model_description).hexdigest()
+    fingerprint = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
+
+    target_dir = out_dir / f"fmi{fmi_version}"
+    fmu_path = target_dir / f"{spec.name}.fmu"
+    hash_path = target_dir / f"{spec.name}.fmu.sha256"
+    if not force and fmu_path.is_file() and hash_path.is_file():
+        if hash_path.read_text().strip() == fingerprint:
+            return fmu_path
+    return _Plan(fmu_path, hash_path, fingerprint, root / "fmu", jobs, binaries)
+
+
+def _package(plan: _Plan) -> Path:
+    for name, parts in plan.binaries.items():
+        dest = plan.root / "binaries" / name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if len(parts) == 1:
+            shutil.copyfile(parts[0], dest)
+        else:
+            dest.write_bytes(universal_macho([p.read_bytes() for p in parts]))
+    plan.fmu_path.parent.mkdir(parents=True, exist_ok=True)
+    _write_zip(plan.fmu_path, plan.root)
+    plan.hash_path.write_text(plan.fingerprint + "\n")
+    return plan.fmu_path
+
+
+def build_fmus(
+    out_dir: str | os.PathLike[str],
+    models: Iterable[str | os.PathLike[str]] | None = None,
+    fmi_versions: Sequence[int] = (3, 2),
+    force: bool = False,
+    cross: bool | None = None,
+) -> dict[str, dict[int, Path]]:
+    """Builds ``out_dir/fmi3/<Name>.fmu`` and ``out_dir/fmi2/<Name>.fmu`` per model.
+
+    Args:
+        out_dir: where the ``fmi3/`` and ``fmi2/`` folders go (created if needed).
+        models: model directories, or names of directories under ``fmus/``; ``None`` builds
+            every ``fmus/<name>/`` with a ``description.toml``.
+        fmi_versions: any of 3 and 2.
+        force: rebuild (and recompile, bypassing the binary cache) even if the stored input
+            hash says the FMU is up to date.
+        cross: ``True``: binaries for every platform of :data:`CROSS_TARGETS`, cross-compiled
+            with ``zig cc`` (the ziglang package); ``False``: for this platform only, with the
+            system compiler (``$CC``, default gcc); ``None`` (default): ``True`` if ziglang is
+            installed.
+
+    Returns:
+        ``{model name: {fmi version: path of the .fmu}}``.
+
+    Raises:
+        FMUError: an invalid description (all problems listed), a missing file, a missing
+            ziglang with ``cross=True``, or a compiler error (with the compiler's message).
+    """
+    versions = tuple(dict.fromkeys(int(v) for v in fmi_versions))
+    if not versions or any(v not in (2, 3) for v in versions):
+        raise FMUError(f"fmi_versions must be drawn from (3, 2), got {tuple(fmi_versions)}")
+    cross = cross_available() if cross is None else bool(cross)
+    if cross and not cross_available():
+        raise FMUError(
+            "cross-compilation needs the ziglang package (pip install ziglang); "
+            "build_fmus(..., cross=False) builds for this platform only"
+        )
+    out = Path(out_dir)
+    results: dict[str, dict[int, Path]] = {}
+    with ExitStack() as stack:
+        work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
+        plans: list[tuple[str, int, _Plan | Path]] = []
+        for directory in _resolve_models(models):
+            spec = fmi_description.load_model(directory)
+            if spec.name in results:
+                raise FMUError(f"{directory}: a second model named {spec.name!r}")
+            results[spec.name] = {}
+            token = _token(spec)
+            generated = {
+                "model_vars.h": fmi_description.c_header(spec, token).encode(),
+                "model_vars.c": fmi_description.c_table(spec).encode(),
+            }
+            for v in versions:
+                plan = _plan(spec, v, token, generated, out, force, cross, work)
+                plans.append((spec.name, v, plan))
+        jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
+        if jobs:
+            workers = max(1, min(len(jobs), os.cpu_count() or 1, 8))
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for future in [pool.submit(job.run) for job in jobs]:
+                    future.result()  # the first failure, in build order
+        for name, v, plan in plans:
+            results[name][v] = _package(plan) if isinstance(plan, _Plan) else plan
+    return results

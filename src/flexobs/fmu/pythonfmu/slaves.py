@@ -1,0 +1,312 @@
+"""The pythonfmu (FMI 2.0) flavour of the four components: the reference's step code as FMUs.
+
+Each slave registers exactly the variables of its component's ``fmus/<name>/description.toml``
+(names, types, causalities, start values) and runs the step classes of ``flexobs.reference``:
+outputs are computed on demand from the state and the inputs set at t_k, and ``do_step(t_k, Ts)``
+is the tick's update followed by the continuous step to t_k + Ts, as in the C flavour. It serves
+Python users and cross-checks the C code; the FMUs need flexobs importable where they run.
+
+The scripts under ``fmus/<name>/<name>_slave.py`` subclass these classes (pythonfmu builds a
+script, not a library class); ``flexobs build`` corrects the modelDescription pythonfmu writes.
+
+Limitation (pythonfmu 0.6.9 and 0.7.0, not ours): a second fmi2Instantiate of a pythonfmu FMU
+with three or more variables in the same process corrupts the interpreter's heap and crashes
+it, even with the first instance alive (reproduced with a three-output slave of pythonfmu's
+own kind; upstream NTNU-IHB/PythonFMU#213/#228). Instantiate each pythonfmu FMU once per
+process; the tests run every pythonfmu case in a fresh process.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+from typing import Any
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+from flexobs import reference as ref
+from flexobs.constants import TS
+from flexobs.model.params import PlantParams
+
+__all__ = ["PlantSlave", "ObserverSlave", "DisturbanceObserverSlave", "ExcitationSlave"]
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "local": Fmi2Causality.local,
+}
+_VARIABILITY = {
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+    "discrete": Fmi2Variability.discrete,
+    "continuous": Fmi2Variability.continuous,
+}
+
+
+#: descriptions read once per process and folder (pythonfmu builds an instance per
+#: fmi2Instantiate).
+_SPECS: dict[str, Any] = {}
+
+
+def _spec(resources: str | None, component: str) -> Any:
+    """The component's description.toml from the FMU's own resources/ folder.
+
+    ``flexobs build`` packs description.toml into every pythonfmu FMU (and pythonfmu's build
+    instantiates the slave in fmus/<component>/, which holds it), so an FMU describes itself
+    with the very file it was built from, wherever it runs.
+    """
+    from flexobs.fmu.spec import load_model
+
+    if not resources:
+        raise RuntimeError(f"{component}: the importer passed no resources folder")
+    if resources not in _SPECS:
+        _SPECS[resources] = load_model(resources)
+    return _SPECS[resources]
+
+
+class _ReferenceSlave(Fmi2Slave):
+    """Registers the component's variables from its description; values live in ``self.v``."""
+
+    component = ""  # directory under fmus/
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        spec = _spec(self.resources, self.component)
+        self.description = spec.description
+        self.v: dict[str, Any] = {}
+        self.spec = spec
+        for var in spec.variables:
+            self.v[var.name] = var.start if var.start is not None else _zero(var.type)
+            kind = {"Float64": Real, "Int32": Integer, "Boolean": Boolean}[var.type]
+            extra: dict[str, Any] = {}
+            if var.causality == "output":
+                extra["getter"] = self._output_getter(var.name)
+            else:
+                extra["getter"] = self._value_getter(var.name)
+            if var.causality in ("parameter", "input"):
+                extra["setter"] = self._value_setter(var.name, var.type, var.causality)
+            variability = var.variability
+            if var.causality == "output" and var.clocked:
+                variability = "discrete"
+            self.register_variable(
+                kind(
+                    var.name,
+                    causality=_CAUSALITY[var.causality],
+                    variability=_VARIABILITY[variability],
+                    description=var.description or None,
+                    **extra,
+                ),
+                nested=False,
+            )
+        self.state: Any = None
+        self.k = 0
+
+    # -- variable access ------------------------------------------------------------------
+    def _value_getter(self, name: str):
+        return lambda: self.v[name]
+
+    def _output_getter(self, name: str):
+        return lambda: self.output(name)
+
+    def _value_setter(self, name: str, type_: str, causality: str):
+        def setter(value: Any) -> None:
+            if type_ == "Float64" and not math.isfinite(float(value)):
+                # refused like the C flavour: the call returns fmi2Error, the value is not taken
+                raise ValueError(f"{name} = {value} is not finite")
+            if causality == "parameter" and self.state is not None:
+                raise ValueError(f"parameter {name} cannot change after initialisation")
+            self.v[name] = value
+
+        return setter
+
+    def vec(self, base: str, n: int) -> list[float]:
+        return [float(self.v[f"{base}[{i + 1}]"]) for i in range(n)]
+
+    def mat(self, base: str, n: int) -> list[list[float]]:
+        return [[float(self.v[f"{base}[{i + 1},{j + 1}]"]) for j in range(n)] for i in range(n)]
+
+    # -- FMI --------------------------------------------------------------------------------
+    def exit_initialization_mode(self) -> None:
+        self.setup()  # raises on invalid parameters: pythonfmu returns fmi2Error
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.state is None:
+            raise RuntimeError("do_step before initialisation")
+        if abs(step_size - TS) > 1e-9 * TS:
+            raise ValueError(f"communication step {step_size} s must equal Ts = {TS} s")
+        if abs(current_time - self.k * TS) > 1e-9 * max(1.0, current_time):
+            raise ValueError(f"doStep at t = {current_time} s, expected {self.k * TS} s")
+        self.tick()
+        self.k += 1
+        return True
+
+    # pythonfmu serialises FMU states with JSON; ours hold numpy arrays and dataclasses
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        return pickle.dumps(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        return pickle.loads(state)
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {"v": dict(self.v), "k": self.k, "state": copy.deepcopy(self.state)}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        self.v = dict(state["v"])
+        self.k = state["k"]
+        self.state = copy.deepcopy(state["state"])
+
+    # -- per model --------------------------------------------------------------------------
+    def setup(self) -> None:
+        raise NotImplementedError
+
+    def output(self, name: str) -> Any:
+        raise NotImplementedError
+
+    def tick(self) -> None:
+        raise NotImplementedError
+
+
+def _zero(type_: str) -> Any:
+    return {"Float64": 0.0, "Int32": 0, "Boolean": False}[type_]
+
+
+class PlantSlave(_ReferenceSlave):
+    component = "plant"
+
+    def setup(self) -> None:
+        v = self.v
+        params = PlantParams(**{k: v[k] for k in PlantParams.__dataclass_fields__})
+        self.plant = ref.Plant(
+            params,
+            delay=v["delay"],
+            encoder_bits=v["encoder_bits"],
+            noise_std=v["noise_std"],
+            seed=v["seed"],
+            beta_s22=v["beta_s22"],
+            v_s22=v["v_s22"],
+            beta_lc22=v["beta_lc22"],
+        )
+        self.state = self.plant.initial_state()
+
+    def output(self, name: str) -> float:
+        if self.state is None:
+            return 0.0
+        x = self.state.x
+        if name == "q2m":
+            return self.plant.encoder(self.state)
+        if name == "tau_f":
+            return self.plant.motor_friction(float(x[2]))
+        return float(x[("dq2", "dq3", "dq2m", "q2", "q3").index(name)])
+
+    def tick(self) -> None:
+        self.plant.update(self.state, float(self.v["Iref2"]))
+
+
+class ObserverSlave(_ReferenceSlave):
+    component = "observer"
+
+    def setup(self) -> None:
+        v = self.v
+        n = int(v["n"])
+        if n not in (4, 5, 6, 7):
+            raise ValueError(f"n = {n} must be 4, 5, 6 or 7")
+        if not 1 <= int(v["comp_index"]) <= n:
+            raise ValueError(f"comp_index = {v['comp_index']} must lie in 1..n = {n}")
+        full = self.mat("Phi", 7)
+        for i in range(7):
+            for j in range(7):
+                if (i >= n or j >= n) and full[i][j] != 0.0:
+                    raise ValueError(f"Phi[{i + 1},{j + 1}] lies beyond n = {n} and must be 0")
+        obs = ref.Observer.__new__(ref.Observer)  # the reference's step code on FMU parameters
+        obs.n = n
+        obs.Phi = [row[:n] for row in full[:n]]
+        obs.G1, obs.G2, obs.Gd, obs.Gp, obs.C, obs.L = (
+            self.vec(b, 7)[:n] for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "C", "L")
+        )
+        obs.coulomb = bool(v["coulomb"])
+        obs.Cw = float(v["Cw"])
+        obs.i = int(v["comp_index"]) - 1
+        obs.g_sin, obs.g_cos, obs.Ntr = float(v["g_sin22"]), float(v["g_cos22"]), float(v["Ntr2"])
+        obs.dq2_index = 0
+        obs._rows = range(n)
+        self.obs = obs
+        self.state = ref.ObserverState([0.0] * n)
+
+    def output(self, name: str) -> float:
+        if self.state is None:
+            return 0.0
+        if name == "e":
+            return self.obs.output_error(self.state, float(self.v["q2m"]))
+        if name == "q2m_hat":
+            return self.obs.output_estimate(self.state)
+        if name == "dq2_hat":
+            return float(self.state.x_hat[0])
+        i = int(name[len("x_hat[") : -1]) - 1
+        return float(self.state.x_hat[i]) if i < self.obs.n else 0.0
+
+    def tick(self) -> None:
+        v = self.v
+        self.obs.update(
+            self.state, float(v["Iref2"]), float(v["q2m"]), float(v["tau_pred"]), float(v["d_hat"])
+        )
+
+
+class DisturbanceObserverSlave(_ReferenceSlave):
+    component = "disturbance_observer"
+
+    def setup(self) -> None:
+        n = int(self.v["n_do"])
+        if not 0 <= n <= 9:
+            raise ValueError(f"n_do = {n} must lie in 0..9")
+        A = np.array(self.mat("A_do", 9))
+        self.do = ref.DisturbanceObserver(
+            A[:n, :n], np.array(self.vec("B_do", 9)[:n]), np.array(self.vec("C_do", 9)[:n])
+        )
+        self.state = self.do.initial_state()
+
+    def output(self, name: str) -> float:
+        return 0.0 if self.state is None else self.do.output(self.state)
+
+    def tick(self) -> None:
+        self.state = self.do.update(self.state, float(self.v["e"]))
+
+
+class ExcitationSlave(_ReferenceSlave):
+    component = "excitation"
+
+    def setup(self) -> None:
+        v = self.v
+        speeds = tuple(self.vec("speed", 5)[: int(v["n_speeds"])])
+        cfg = ref.ExcitationConfig(
+            kind="multisine" if int(v["kind"]) == 0 else "slow",
+            rms=v["rms"],
+            noise_rms=v["noise_rms"],
+            f_min=v["f_min"],
+            f_max=v["f_max"],
+            n_components=int(v["n_components"]),
+            seed=int(v["seed"]),
+            speeds=speeds,
+            accel=v["accel"],
+            hold=v["hold"],
+            dwell=v["dwell"],
+            J_ff=v["J_ff"],
+            Ntr_ff=v["Ntr_ff"],
+            Kt_ff=v["Kt_ff"],
+            beta_m_ff=v["beta_m_ff"],
+            beta_c_ff=v["beta_c_ff"],
+        )
+        self.excitation = ref.Excitation(cfg)
+        self.state = {"k": 0}
+
+    def output(self, name: str) -> float:
+        if self.state is None:
+            return 0.0
+        return self.excitation.current_at(self.k)
+
+    def tick(self) -> None:
+        pass

@@ -1,0 +1,271 @@
+"""The friction-identification experiment of the paper's Sec. 5.3, run on the simulated plant.
+
+A movement program drives axis 2 back and forth at constant speed over a significant angle,
+five times with a different speed ("the measurement cycle is repeated 5 times by changing the
+speed"). Here the program is a trapezoidal link-speed profile per speed: ramp up, hold at
+constant speed, ramp down, dwell at rest, then the same stroke backwards, so both directions
+cover the same angles. A simple PD position loop on the motor encoder (400 us tick) tracks it,
+with a feed-forward of the reference acceleration times the rigid-body inertia but NO gravity
+and NO friction feed-forward: the logged current therefore holds friction and gravity, which
+is what the identification (``flexobs.identify.friction``) has to separate.
+
+Gravity is ON: the paper's simulation scenario has none, but its robot does, and method 2 of
+Sec. 5.3 exists to remove it. The default link-2 gravity g_sin22 = 25 N m, g_cos22 = 5 N m is
+illustrative (not Comau's data), an option of the config.
+
+Only axis 2 can run: the plant brakes axis 3's motor (DESIGN Sec. 3).
+
+This module also reads and writes the plain CSV logs (one header row of column names, one row
+per tick) that ``flexobs identify`` consumes.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flexobs.constants import TS
+from flexobs.errors import InputError, ParameterError
+from flexobs.model.params import NOMINAL, PlantParams
+from flexobs.reference import Plant, run_position_loop
+
+__all__ = [
+    "FrictionExperimentConfig",
+    "ExperimentLog",
+    "profile_pieces",
+    "reference_profile",
+    "run_friction_experiment",
+    "write_csv",
+    "read_csv",
+    "LOG_COLUMNS",
+]
+
+#: Column order of the experiment's CSV log.
+LOG_COLUMNS: tuple[str, ...] = ("time", "q2m", "Iref2", "dq2m", "tau_f", "q2m_ref")
+
+
+@dataclass(frozen=True)
+class FrictionExperimentConfig:
+    """Settings of the Sec. 5.3 movement program (link-side units unless named otherwise).
+
+    ``speeds`` [rad/s link] one back-and-forth stroke pair per speed (motor speed = Ntr2 times);
+    ``stroke`` [rad link] the longest constant-speed section and ``hold`` [s] its longest
+    duration: each section lasts min(hold, stroke/speed), so the slow speeds do not make the log
+    long; ``accel`` [rad/s^2 link] of the ramps; ``dwell`` [s] at rest after each stroke;
+    ``settle`` [s] at rest before the first one (the plant starts at x = 0, off its gravity
+    equilibrium). ``g_sin22``, ``g_cos22`` [N m, link side] replace the parameter set's gravity.
+    ``bandwidth_hz`` and ``damping`` place the PD loop's rigid-body poles. 12 Hz is below the
+    first resonance (zero 17.8 Hz, pole 22 Hz) and stays stable with it, because the loop is
+    collocated (motor encoder, motor torque); it must not be much lower, because near zero
+    speed the atan friction acts as a damper of slope beta_c22 = 0.34 N m s/rad, ~13 times the
+    loop's Kd at 5 Hz, and the low-speed strokes would creep to their plateau over ~1 s.
+    ``encoder_bits``, ``noise_std`` [rad], ``seed`` go to the plant's encoder.
+    """
+
+    axis: int = 2
+    speeds: tuple[float, ...] = (0.04, 0.1, 0.2, 0.4, 0.8)
+    stroke: float = 0.6
+    hold: float = 1.0
+    accel: float = 4.0
+    dwell: float = 0.25
+    settle: float = 0.4
+    g_sin22: float = 25.0
+    g_cos22: float = 5.0
+    bandwidth_hz: float = 12.0
+    damping: float = 1.0
+    encoder_bits: int = 20
+    noise_std: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.axis != 2:
+            raise ParameterError(
+                f"axis {self.axis} is not supported: the plant brakes axis 3's motor (DESIGN "
+                "Sec. 3), so only --axis 2 can run the friction experiment"
+            )
+        speeds = tuple(float(s) for s in self.speeds)
+        if not speeds or any(not (math.isfinite(s) and s > 0) for s in speeds):
+            raise ParameterError(f"experiment speeds must be positive rad/s, got {self.speeds}")
+        object.__setattr__(self, "speeds", speeds)
+        for name in ("stroke", "hold", "accel", "bandwidth_hz", "damping"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"experiment parameter {name}={v} must be > 0")
+        for name in ("dwell", "settle", "noise_std"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"experiment parameter {name}={v} must be >= 0")
+        for name in ("g_sin22", "g_cos22"):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f"experiment parameter {name} must be finite")
+        if self.bandwidth_hz >= 0.1 / TS:
+            raise ParameterError(
+                f"position-loop bandwidth {self.bandwidth_hz} Hz is too high for the "
+                f"{TS * 1e6:.0f} us tick (keep it below {0.1 / TS:.0f} Hz)"
+            )
+
+
+def profile_pieces(config: FrictionExperimentConfig) -> list[tuple[float, float, float]]:
+    """(duration [s], start speed [rad/s], acceleration [rad/s^2]) pieces, link side."""
+    c = config
+    pieces: list[tuple[float, float, float]] = [(c.settle, 0.0, 0.0)]
+    for v in c.speeds:
+        ramp = v / c.accel
+        hold = min(c.hold, c.stroke / v)
+        for sign in (1.0, -1.0):
+            pieces += [
+                (ramp, 0.0, sign * c.accel),
+                (hold, sign * v, 0.0),
+                (ramp, sign * v, -sign * c.accel),
+                (c.dwell, 0.0, 0.0),
+            ]
+    return pieces
+
+
+def reference_profile(
+    config: FrictionExperimentConfig, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Link-side reference position, speed and acceleration of the program at times ``t``."""
+    t = np.asarray(t, dtype=float)
+    q = np.zeros_like(t)
+    v = np.zeros_like(t)
+    a = np.zeros_like(t)
+    t0 = q0 = 0.0
+    for dt, v0, acc in profile_pieces(config):
+        m = (t >= t0) & (t < t0 + dt)
+        tau = t[m] - t0
+        q[m] = q0 + v0 * tau + 0.5 * acc * tau**2
+        v[m] = v0 + acc * tau
+        a[m] = acc
+        q0 += v0 * dt + 0.5 * acc * dt**2
+        t0 += dt
+    q[t >= t0] = q0  # at rest after the program
+    return q, v, a
+
+
+@dataclass
+class ExperimentLog:
+    """One run of the experiment, sampled at the ticks k = 0..K-1.
+
+    ``q2m`` is the encoder reading [rad motor], ``Iref2`` the commanded current [A];
+    ``dq2m`` [rad/s], ``tau_f`` [N m] (the plant's motor friction) and ``q2m_ref`` are the truth
+    and the reference, kept for checking an identification, not for it.
+    """
+
+    time: np.ndarray
+    q2m: np.ndarray
+    Iref2: np.ndarray
+    dq2m: np.ndarray
+    tau_f: np.ndarray
+    q2m_ref: np.ndarray
+    params: PlantParams
+    config: FrictionExperimentConfig
+    truth: dict[str, float] = field(default_factory=dict)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in LOG_COLUMNS}
+
+
+def run_friction_experiment(
+    params: PlantParams = NOMINAL, config: FrictionExperimentConfig | None = None
+) -> ExperimentLog:
+    """Run the plant (``flexobs.reference.Plant``) under the PD loop through the program.
+
+    The loop, at each tick k: I(k) = (J a_ref + Kp (r - y) + Kd (dr - dy)) / Kt2, with y the
+    encoder reading, dy its backward difference, r, dr, a_ref the motor-side reference, and
+    J = Jm2 + M22/Ntr2^2 the rigid-body inertia seen by the motor. The current reaches the
+    motor 650 us later (the plant's delay).
+    """
+    c = config or FrictionExperimentConfig()
+    p = params.replace(g_sin22=c.g_sin22, g_cos22=c.g_cos22)
+    plant = Plant(p, encoder_bits=c.encoder_bits, noise_std=c.noise_std, seed=c.seed)
+    N = p.Ntr2
+    J = p.Jm2 + p.M22 / N**2
+    w = 2.0 * math.pi * c.bandwidth_hz
+    kp, kd = J * w * w, 2.0 * c.damping * J * w
+
+    duration = sum(piece[0] for piece in profile_pieces(c)) + c.dwell
+    K = int(math.ceil(duration / TS)) + 1
+    t = np.arange(K) * TS
+    ql, vl, al = reference_profile(c, t)
+    r, dr, ar = N * ql, N * vl, N * al
+
+    u, y, X = run_position_loop(plant, r, dr, ar, inertia=J, kp=kp, kd=kd, Kt=p.Kt2)
+    dq2m = X[:, 2]
+    tau_f = np.array([plant.motor_friction(float(v)) for v in dq2m])
+    truth = {
+        "beta_m22": p.beta_m22,
+        "beta_c22": p.beta_c22,
+        "g_sin22": p.g_sin22,
+        "g_cos22": p.g_cos22,
+        "Kt2": p.Kt2,
+        "Ntr2": N,
+        "inertia": J,
+    }
+    return ExperimentLog(t, y, u, dq2m, tau_f, r, p, c, truth)
+
+
+# ------------------------------------------------------------------------------- CSV logs
+
+
+def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
+    """Write equal-length columns as a plain CSV: a header row, then one row per sample.
+
+    Values are written with 17 significant digits, so a float64 round-trips exactly.
+    """
+    names = list(columns)
+    arrays = [np.asarray(columns[n], dtype=float) for n in names]
+    if not arrays or any(a.shape != arrays[0].shape or a.ndim != 1 for a in arrays):
+        raise InputError("CSV columns must be 1-D arrays of equal length")
+    try:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(names)
+            for row in zip(*arrays, strict=True):
+                w.writerow([repr(float(v)) for v in row])
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def read_csv(path: str | Path, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Read the named columns of a CSV log with one header row; every value must be a finite
+    number (an empty cell, text, NaN or inf is an ``InputError`` naming the row and column).
+    """
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path} is not a readable CSV file: {exc}") from None
+    # (line number, cells) of the non-blank lines; line numbers are 1-based, as editors show
+    lines = [(i + 1, r) for i, r in enumerate(rows) if r and any(cell.strip() for cell in r)]
+    if not lines:
+        raise InputError(f"{path} is empty (expected a header row of column names)")
+    header = [h.strip() for h in lines[0][1]]
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise InputError(
+            f"{path}: missing column(s) {', '.join(missing)}; the header has "
+            f"{', '.join(header) or '(nothing)'}"
+        )
+    index = {n: header.index(n) for n in names}
+    out = {n: np.empty(len(lines) - 1) for n in names}
+    for i, (line, row) in enumerate(lines[1:]):
+        for n, j in index.items():
+            cell = row[j].strip() if j < len(row) else ""
+            try:
+                v = float(cell)
+            except ValueError:
+                raise InputError(
+                    f"{path}: line {line}, column {n}: {cell!r} is not a number"
+                ) from None
+            if not math.isfinite(v):
+                raise InputError(f"{path}: line {line}, column {n}: value {cell} is not finite")
+            out[n][i] = v
+    return out

@@ -1,0 +1,189 @@
+"""Physical parameter sets of the two-axis (axes 2 and 3) elastic-joint robot, in SI units.
+
+The names are those of the plant FMU's parameters (paper Eqs. (1)-(4), axis-3 motor braked):
+inertia matrix ``M22 M23 M33`` [kg m^2] of links 2-3 at the pose q0, motor inertia ``Jm2``
+[kg m^2], gear ratio ``Ntr2`` [-], torque constant ``Kt2`` [N m/A], joint stiffnesses ``K22 K33``
+[N m/rad], link viscous friction ``beta_l22 beta_l33`` and joint damping ``beta_ml22 beta_ml33``
+[N m s/rad], motor viscous friction ``beta_m22`` [N m s/rad] and Coulomb coefficient ``beta_c22``
+[N m] of F = beta_c22*atan(dq2m) + beta_m22*dq2m (Sec. 5.1), and the link-2 gravity torque
+g_sin22*sin(q2) + g_cos22*cos(q2) [N m].
+
+The values are illustrative, not Comau's data: the paper publishes only the friction (Table 2).
+``NOMINAL`` is the set of DESIGN.md; ``IDENTIFIED`` differs from it by realistic identification
+errors (a few percent on inertias, 5-12 % on stiffness and damping, friction from the paper's
+"method 1/2" spread) and plays the real robot in later experiments.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from flexobs.errors import ParameterError
+
+__all__ = ["PlantParams", "NOMINAL", "IDENTIFIED", "PARAM_NAMES", "get_params"]
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """One physical parameter set (SI units); validated on construction."""
+
+    M22: float
+    M23: float
+    M33: float
+    Jm2: float
+    Ntr2: float
+    Kt2: float
+    K22: float
+    K33: float
+    beta_l22: float
+    beta_l33: float
+    beta_ml22: float
+    beta_ml33: float
+    beta_m22: float
+    beta_c22: float
+    g_sin22: float = 0.0
+    g_cos22: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise ParameterError(f"parameter {f.name}={v!r} is not a number") from None
+            if not math.isfinite(v):
+                raise ParameterError(f"parameter {f.name}={v} is not finite")
+            object.__setattr__(self, f.name, v)
+        for name in ("M22", "M33", "Jm2", "Ntr2", "Kt2", "K22", "K33"):
+            if getattr(self, name) <= 0.0:
+                raise ParameterError(
+                    f"parameter {name}={getattr(self, name)} must be positive "
+                    "(inertia, gear ratio, torque constant and stiffness are > 0)"
+                )
+        for name in ("beta_l22", "beta_l33", "beta_ml22", "beta_ml33", "beta_m22", "beta_c22"):
+            if getattr(self, name) < 0.0:
+                raise ParameterError(
+                    f"parameter {name}={getattr(self, name)} must not be negative "
+                    "(damping and friction dissipate energy)"
+                )
+        det = self.M22 * self.M33 - self.M23 * self.M23
+        if det <= 0.0:
+            raise ParameterError(
+                f"inertia matrix M(q0)=[[{self.M22}, {self.M23}], [{self.M23}, {self.M33}]] "
+                f"is not positive definite (det M = {det:.6g})"
+            )
+
+    @property
+    def M(self) -> np.ndarray:
+        """Link inertia matrix M(q0) of Eq. (4), symmetric by construction."""
+        return np.array([[self.M22, self.M23], [self.M23, self.M33]])
+
+    @property
+    def Cw(self) -> float:
+        """Coulomb coefficient in current units, Cw = beta_c(2,2)/Kt(2,2) (Eq. (27))."""
+        return self.beta_c22 / self.Kt2
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    def replace(self, **changes: float) -> PlantParams:
+        unknown = sorted(set(changes) - set(PARAM_NAMES))
+        if unknown:
+            raise ParameterError(f"unknown parameter name(s): {', '.join(unknown)}")
+        return replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, float], base: PlantParams | None = None) -> PlantParams:
+        """Build a set from ``values``; names missing there come from ``base`` (if given)."""
+        unknown = sorted(set(values) - set(PARAM_NAMES))
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter name(s): {', '.join(unknown)}; known: {', '.join(PARAM_NAMES)}"
+            )
+        merged = base.to_dict() if base is not None else {}
+        merged.update(values)
+        missing = [n for n in PARAM_NAMES if n not in merged and n not in ("g_sin22", "g_cos22")]
+        if missing:
+            raise ParameterError(f"missing parameter(s): {', '.join(missing)}")
+        return cls(**merged)
+
+
+PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in fields(PlantParams))
+
+#: DESIGN.md's default set; friction from the paper's Table 2 (averages); gravity off as in the
+#: paper's simulation scenario (Sec. 6).
+NOMINAL = PlantParams(
+    M22=3.9675,
+    M23=0.875,
+    M33=0.875,
+    Jm2=1.5e-4,
+    Ntr2=120.0,
+    Kt2=0.6,
+    K22=8.0e4,
+    K33=1.5e4,
+    beta_l22=0.5,
+    beta_l33=0.5,
+    beta_ml22=10.0,
+    beta_ml33=2.0,
+    beta_m22=0.0080129,
+    beta_c22=0.34342,
+)
+
+#: "Identified" set: plays the real robot. Inertias within a few percent, stiffnesses -7 % / +9 %,
+#: joint damping -15 % / +25 %, friction from the paper's method-1 viscous value and a Coulomb
+#: coefficient between its methods 1 and 2 (Table 2).
+IDENTIFIED = PlantParams(
+    M22=4.12,
+    M23=0.83,
+    M33=0.91,
+    Jm2=1.56e-4,
+    Ntr2=120.0,
+    Kt2=0.615,
+    K22=7.45e4,
+    K33=1.63e4,
+    beta_l22=0.6,
+    beta_l33=0.45,
+    beta_ml22=8.5,
+    beta_ml33=2.5,
+    beta_m22=0.0081085,
+    beta_c22=0.37,
+)
+
+_NAMED = {"nominal": NOMINAL, "identified": IDENTIFIED}
+
+
+def get_params(spec: str | Path | PlantParams) -> PlantParams:
+    """Resolve ``nominal``, ``identified``, a JSON file or an ``.ssv`` file to a parameter set.
+
+    Files may hold a subset of the names; the rest come from ``NOMINAL``.
+    """
+    if isinstance(spec, PlantParams):
+        return spec
+    key = str(spec)
+    if key in _NAMED:
+        return _NAMED[key]
+    path = Path(key)
+    if not path.exists():
+        raise ParameterError(
+            f"unknown parameter set {key!r}: use 'nominal', 'identified' or a .json/.ssv file"
+        )
+    if path.suffix.lower() == ".ssv":
+        from flexobs.ssp.ssv import read_ssv
+
+        values = {k: float(v) for k, v in read_ssv(path).items()}
+        values = {k: v for k, v in values.items() if k in PARAM_NAMES}
+    else:
+        import json
+
+        try:
+            values = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"cannot read parameter file {path}: {exc}") from None
+        if not isinstance(values, dict):
+            raise ParameterError(f"parameter file {path} must hold a JSON object of name: value")
+    return PlantParams.from_dict(values, base=NOMINAL)

@@ -1,0 +1,223 @@
+"""Runs of the flexobs SSP through the co-simulation master (DESIGN Sec. 5).
+
+``flexobs.cosim`` is generic; this module knows the product: which .ssv files select an
+observer variant, a plant parameter set and an excitation, which signals to record, and the
+fit. A variant whose parameter sets are not in the .ssp is designed on the fly.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexobs.constants import FIT_START, TS
+from flexobs.errors import InputError, SSPError
+from flexobs.model.metrics import fit_percent
+from flexobs.model.params import PlantParams
+from flexobs.model.variants import Variant
+
+__all__ = ["SIGNALS", "SimulationResult", "simulate_ssp", "default_ssp"]
+
+#: recorded signals: column name -> SSP connector
+SIGNALS = {
+    "Iref2": "Excitation.Iref2",
+    "q2m": "Plant.q2m",
+    "dq2": "Plant.dq2",
+    "dq2m": "Plant.dq2m",
+    "tau_f": "Plant.tau_f",
+    "dq2_hat": "Observer.dq2_hat",
+    "q2m_hat": "Observer.q2m_hat",
+    "e": "Observer.e",
+    "d_hat": "DisturbanceObserver.d_hat",
+}
+
+
+@dataclass
+class SimulationResult:
+    """The recorded signals (``time`` plus SIGNALS' columns), the fit and the run's cost."""
+
+    signals: dict[str, np.ndarray]
+    fit: float | None
+    variant: str
+    us_per_tick: float
+    wall_seconds: float
+
+    @property
+    def realtime_factor(self) -> float:
+        """Co-simulated seconds per wall-clock second."""
+        t = self.signals["time"]
+        return float(len(t) * TS / self.wall_seconds) if self.wall_seconds > 0 else float("inf")
+
+
+def default_ssp(build_dir: str | os.PathLike[str] = "build", flavour: str = "fmi3") -> Path:
+    return Path(build_dir) / f"flexobs-{flavour}.ssp"
+
+
+def _ssp_members(ssp: Path) -> set[str]:
+    if not ssp.is_file():
+        raise SSPError(f"{ssp}: no such .ssp file (run `flexobs build` first)")
+    try:
+        with zipfile.ZipFile(ssp) as z:
+            return set(z.namelist())
+    except zipfile.BadZipFile:
+        raise SSPError(f"{ssp}: not a zip archive, so not an .ssp") from None
+
+
+def variant_parameters(
+    variant: str,
+    members: set[str],
+    params_name: str | PlantParams,
+    *,
+    design_options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Observer and DisturbanceObserver parameter sources for ``variant``.
+
+    ``params_name``: the set the observer is designed on (``nominal``, ``identified``, an
+    .ssv/.json file or a ``PlantParams``). The .ssp's stored design is used for ``nominal``
+    without ``design_options``; otherwise the design is made here with ``design_observer``
+    keywords ``design_options`` (``poles_hz``, ``preset``, ``kalman_G``, ``encoder_bits``,
+    ``noise_std``, ``do_order``, ``do_pole_hz``). The preset defaults to "identified" for the
+    identified set, else "simulation".
+    """
+    v = str(Variant.parse(variant))
+    obs, do = f"resources/{v}.Observer.ssv", f"resources/{v}.DisturbanceObserver.ssv"
+    if (
+        not design_options
+        and isinstance(params_name, str)
+        and params_name == "nominal"
+        and obs in members
+        and do in members
+    ):
+        return {"Observer": obs, "DisturbanceObserver": do}
+    from flexobs.design import design_observer
+    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+    from flexobs.model.params import get_params
+
+    opts = dict(design_options or {})
+    on_identified = isinstance(params_name, str) and params_name == "identified"
+    opts.setdefault("preset", "identified" if on_identified else "simulation")
+    d = design_observer(v, get_params(params_name), **opts)
+    return {"Observer": observer_parameters(d), "DisturbanceObserver": disturbance_parameters(d)}
+
+
+def simulate_ssp(
+    ssp: str | os.PathLike[str],
+    *,
+    variant: str = "6L+coulomb+do",
+    params: str = "nominal",
+    stop_time: float = 4.0,
+    excitation: str | None = None,
+    seed: int | None = None,
+    input_csv: str | os.PathLike[str] | None = None,
+    progress: bool | None = None,
+    design_params: str | PlantParams | None = None,
+    design_options: Mapping[str, Any] | None = None,
+    plant_overrides: Mapping[str, float | int] | None = None,
+    observer_overrides: Mapping[str, float | int | bool] | None = None,
+    input_iref2: Sequence[float] | np.ndarray | None = None,
+    engine: str = "python",
+) -> SimulationResult:
+    """Co-simulate the .ssp with our master for one observer variant and plant parameter set.
+
+    ``params``: ``nominal``/``identified`` (the .ssp's plant sets; observers designed on the
+    same set) or an .ssv file for the plant (observers designed on nominal). ``excitation``:
+    the .ssp's ``multisine``/``slow`` set; ``input_csv``: replace Excitation.Iref2 by the
+    ``Iref2`` column of a CSV log (``time`` on the 400 us grid).
+
+    Options of batch runs (``flexobs.batch.runner``), all off by default:
+    ``design_params`` designs the observers on another set than the default one (e.g. a plant
+    ``identified`` observed by observers designed on ``nominal``); ``design_options`` are
+    ``design_observer`` keywords (see ``variant_parameters``); ``plant_overrides`` are Plant FMU
+    parameter values applied after the plant set (``beta_s22``, ``beta_lc22``, ``g_sin22``,
+    ``encoder_bits``, ``noise_std``, ``seed``, scaled ``beta_c22``, ...); ``observer_overrides``
+    Observer FMU values applied after the design (e.g. the gravity predictor's ``g_sin22``,
+    ``g_cos22``); ``input_iref2`` replaces Excitation.Iref2 by these samples (like
+    ``input_csv``, without a file).
+
+    ``engine``: ``"python"`` (the master's loop) or ``"native"`` (the same loop compiled to C,
+    same results bit for bit; see ``flexobs.cosim.native``).
+    """
+    from flexobs.cosim import Master, read_csv_columns
+
+    path = Path(ssp)
+    members = _ssp_members(path)
+    extra: dict[str, Any] = {}
+    if params in ("nominal", "identified"):
+        extra["Plant"] = f"resources/{params}.ssv"
+        design_on = params
+    else:
+        if not Path(params).is_file():
+            raise InputError(f"--params {params}: no such .ssv file")
+        extra["Plant"] = str(Path(params).resolve())
+        design_on = "nominal"
+    if design_params is not None:
+        design_on = design_params
+    if plant_overrides:
+        extra["Plant"] = [extra["Plant"], dict(plant_overrides)]
+    extra.update(variant_parameters(variant, members, design_on, design_options=design_options))
+    if observer_overrides:
+        extra["Observer"] = [extra["Observer"], dict(observer_overrides)]
+    exc: list[Any] = []
+    if excitation is not None:
+        exc.append(f"resources/{excitation}.Excitation.ssv")
+    if seed is not None:
+        exc.append({"seed": int(seed)})
+    if exc:
+        extra["Excitation"] = exc
+    override: dict[str, Any] = {}
+    if input_csv is not None and input_iref2 is not None:
+        raise InputError("give input_csv or input_iref2, not both")
+    if input_iref2 is not None:
+        samples = np.asarray(input_iref2, dtype=float)
+        n = int(round(stop_time / TS))
+        if samples.ndim != 1 or samples.size < n:
+            raise InputError(
+                f"input_iref2: {samples.size} samples cover less than the stop time "
+                f"{stop_time} s ({n} ticks)"
+            )
+        override["Excitation.Iref2"] = samples[:n]
+    if input_csv is not None:
+        cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS)
+        n = int(round(stop_time / TS))
+        if cols["Iref2"].size < n:
+            raise InputError(
+                f"{input_csv}: {cols['Iref2'].size} samples cover less than the stop time "
+                f"{stop_time} s ({n} ticks)"
+            )
+        override["Excitation.Iref2"] = cols["Iref2"][:n]
+    with Master(
+        path,
+        extra_parameters=extra,
+        record=list(SIGNALS.values()),
+        input_override=override or None,
+        progress=progress,
+    ) as m:
+        raw = m.run(stop_time, engine=engine)
+        stats = m.last_run
+    signals = {"time": raw["time"]}
+    for col, ep in SIGNALS.items():
+        signals[col] = raw[ep]
+    k0 = int(round(FIT_START / TS))
+    fit = (
+        fit_percent(signals["dq2"][k0:], signals["dq2_hat"][k0:])
+        if len(signals["dq2"]) > k0 + 1
+        else None  # the fit starts after 0.2 s, as in the paper's tables
+    )
+    return SimulationResult(
+        signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
+    )
+
+
+def write_signals_csv(path: str | os.PathLike[str], signals: dict[str, np.ndarray]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = list(signals)
+    data = np.column_stack([signals[c] for c in cols])
+    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+    return path

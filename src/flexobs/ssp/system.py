@@ -1,0 +1,279 @@
+"""The flexobs SSP system: SystemStructure.ssd and its parameter sets (DESIGN Sec. 5).
+
+A flat SSP 1.0 system of four components — Excitation, Plant, Observer, DisturbanceObserver —
+so that libcosim/ecos and OMSimulator read it too. Parameter bindings sit at component level
+with unprefixed names; each observer variant is a pair of .ssv files, never a rebuild.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import fields
+from pathlib import Path
+
+from lxml import etree
+
+from flexobs.constants import TS
+from flexobs.design import design_observer
+from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+from flexobs.errors import DesignError
+from flexobs.model.params import IDENTIFIED, NOMINAL, PlantParams
+from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
+from flexobs.reference import ExcitationConfig
+from flexobs.ssp.ssv import NS_SSC, NS_SSV, write_ssv
+
+__all__ = [
+    "COMPONENTS",
+    "CONNECTIONS",
+    "DEFAULT_VARIANT",
+    "write_ssd",
+    "write_parameter_sets",
+    "variant_names",
+    "plant_parameters",
+    "excitation_parameters",
+    "MAX_SPEEDS",
+    "write_ssp_folder",
+    "package_ssp",
+]
+
+NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+NS_OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+#: The variant bound by default (every component active).
+DEFAULT_VARIANT = "6L+coulomb+do"
+MAX_SPEEDS = 5
+
+#: (component, FMU file stem, connectors as (name, kind, unit)).
+COMPONENTS: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
+    ("Excitation", (("Iref2", "output", "A"),)),
+    (
+        "Plant",
+        (
+            ("Iref2", "input", "A"),
+            ("q2m", "output", "rad"),
+            ("dq2", "output", "rad/s"),
+            ("dq3", "output", "rad/s"),
+            ("dq2m", "output", "rad/s"),
+            ("q2", "output", "rad"),
+            ("q3", "output", "rad"),
+            ("tau_f", "output", "N.m"),
+        ),
+    ),
+    (
+        "Observer",
+        (
+            ("Iref2", "input", "A"),
+            ("q2m", "input", "rad"),
+            ("tau_pred", "input", "N.m"),
+            ("d_hat", "input", "A"),
+            ("dq2_hat", "output", "rad/s"),
+            ("q2m_hat", "output", "rad"),
+            ("e", "output", "rad"),
+        ),
+    ),
+    ("DisturbanceObserver", (("e", "input", "rad"), ("d_hat", "output", "A"))),
+)
+
+CONNECTIONS = (
+    ("Excitation", "Iref2", "Plant", "Iref2"),
+    ("Excitation", "Iref2", "Observer", "Iref2"),
+    ("Plant", "q2m", "Observer", "q2m"),
+    ("Observer", "e", "DisturbanceObserver", "e"),
+    ("DisturbanceObserver", "d_hat", "Observer", "d_hat"),
+)
+
+
+def _q(ns: str, tag: str) -> str:
+    return f"{{{ns}}}{tag}"
+
+
+def write_ssd(
+    path: str | Path,
+    *,
+    plant: str = "nominal",
+    excitation: str = "multisine",
+    variant: str = DEFAULT_VARIANT,
+    stop_time: float = 4.0,
+) -> Path:
+    """Write SystemStructure.ssd binding ``resources/<plant>.ssv`` etc. to the components."""
+    bindings = {
+        "Excitation": f"resources/{excitation}.Excitation.ssv",
+        "Plant": f"resources/{plant}.ssv",
+        "Observer": f"resources/{variant}.Observer.ssv",
+        "DisturbanceObserver": f"resources/{variant}.DisturbanceObserver.ssv",
+    }
+    nsmap = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "oms": NS_OMS}
+    root = etree.Element(_q(NS_SSD, "SystemStructureDescription"), nsmap=nsmap)
+    root.set("version", "1.0")
+    root.set("name", "flexobs")
+    system = etree.SubElement(root, _q(NS_SSD, "System"), name="flexobs")
+    system.set("description", "Excitation -> Plant -> Observer <-> DisturbanceObserver")
+    elements = etree.SubElement(system, _q(NS_SSD, "Elements"))
+    for name, connectors in COMPONENTS:
+        comp = etree.SubElement(
+            elements,
+            _q(NS_SSD, "Component"),
+            name=name,
+            type="application/x-fmu-sharedlibrary",
+            source=f"resources/{name}.fmu",
+        )
+        conns = etree.SubElement(comp, _q(NS_SSD, "Connectors"))
+        for cname, kind, unit in connectors:
+            c = etree.SubElement(conns, _q(NS_SSD, "Connector"), name=cname, kind=kind)
+            etree.SubElement(c, _q(NS_SSC, "Real"), unit=unit)
+        pbs = etree.SubElement(comp, _q(NS_SSD, "ParameterBindings"))
+        etree.SubElement(
+            pbs,
+            _q(NS_SSD, "ParameterBinding"),
+            type="application/x-ssp-parameter-set",
+            source=bindings[name],
+        )
+    cons = etree.SubElement(system, _q(NS_SSD, "Connections"))
+    for a, ac, b, bc in CONNECTIONS:
+        etree.SubElement(
+            cons,
+            _q(NS_SSD, "Connection"),
+            startElement=a,
+            startConnector=ac,
+            endElement=b,
+            endConnector=bc,
+        )
+    ann = etree.SubElement(system, _q(NS_SSD, "Annotations"))
+    a = etree.SubElement(ann, _q(NS_SSC, "Annotation"), type="org.openmodelica")
+    oa = etree.SubElement(a, _q(NS_OMS, "Annotations"))
+    si = etree.SubElement(oa, _q(NS_OMS, "SimulationInformation"))
+    etree.SubElement(
+        si,
+        _q(NS_OMS, "FixedStepMaster"),
+        description="oms-ma",
+        stepSize=f"{TS:.6f}",
+        absoluteTolerance="0.000100",
+        relativeTolerance="0.000100",
+    )
+    units = etree.SubElement(root, _q(NS_SSD, "Units"))
+    for uname, base in (
+        ("A", {"A": "1"}),
+        ("rad", {"rad": "1"}),
+        ("rad/s", {"rad": "1", "s": "-1"}),
+        ("N.m", {"kg": "1", "m": "2", "s": "-2"}),
+    ):
+        u = etree.SubElement(units, _q(NS_SSC, "Unit"), name=uname)
+        etree.SubElement(u, _q(NS_SSC, "BaseUnit"), **base)
+    de = etree.SubElement(
+        root, _q(NS_SSD, "DefaultExperiment"), startTime="0", stopTime=f"{stop_time}"
+    )
+    # libcosim takes its fixed step only from this OSP annotation (and crashes without one);
+    # its namespace-blind parser needs the osp prefix declared on the Annotation itself
+    osp = etree.SubElement(
+        etree.SubElement(de, _q(NS_SSD, "Annotations")),
+        _q(NS_SSC, "Annotation"),
+        nsmap={"osp": NS_OSP},
+        type="com.opensimulationplatform",
+    )
+    etree.SubElement(
+        etree.SubElement(osp, _q(NS_OSP, "Algorithm")),
+        _q(NS_OSP, "FixedStepAlgorithm"),
+        baseStepSize=repr(TS),
+    )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    etree.ElementTree(root).write(
+        str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True
+    )
+    return path
+
+
+def plant_parameters(p: PlantParams) -> dict[str, float]:
+    """The physical parameters of the Plant FMU (its other parameters keep their defaults)."""
+    return p.to_dict()
+
+
+def excitation_parameters(c: ExcitationConfig) -> dict[str, float | int]:
+    """ExcitationConfig as the Excitation FMU's scalar parameters (speeds as speed[i])."""
+    if len(c.speeds) > MAX_SPEEDS:
+        raise DesignError(f"the Excitation FMU holds at most {MAX_SPEEDS} profile speeds")
+    out: dict[str, float | int] = {}
+    for f in fields(c):
+        v = getattr(c, f.name)
+        if f.name == "kind":
+            out["kind"] = 0 if v == "multisine" else 1
+        elif f.name == "speeds":
+            out["n_speeds"] = len(v)
+            for i in range(MAX_SPEEDS):
+                out[f"speed[{i + 1}]"] = float(v[i]) if i < len(v) else 0.0
+        elif f.name in ("n_components", "seed"):
+            out[f.name] = int(v)
+        else:
+            out[f.name] = float(v)
+    return out
+
+
+def variant_names() -> list[str]:
+    """Every feasible variant of the Table 7 observers (5- and 7-state DOs are infeasible)."""
+    names = []
+    for base in TABLE_VARIANTS:
+        for comp in COMPENSATIONS:
+            v = Variant.parse(base).with_compensation(comp)
+            if v.do and v.n in (5, 7):
+                continue
+            names.append(str(v))
+    return names
+
+
+def write_parameter_sets(folder: str | Path, variants: Iterable[str] | None = None) -> list[Path]:
+    """Write nominal/identified plant sets, the two excitations and each variant's pair."""
+    folder = Path(folder)
+    out = [
+        write_ssv(folder / "nominal.ssv", plant_parameters(NOMINAL), "nominal"),
+        write_ssv(folder / "identified.ssv", plant_parameters(IDENTIFIED), "identified"),
+    ]
+    for kind in ("multisine", "slow"):
+        out.append(
+            write_ssv(
+                folder / f"{kind}.Excitation.ssv",
+                excitation_parameters(ExcitationConfig(kind=kind)),
+                f"{kind}.Excitation",
+            )
+        )
+    for name in variants if variants is not None else variant_names():
+        d = design_observer(name, NOMINAL)
+        out.append(write_ssv(folder / f"{name}.Observer.ssv", observer_parameters(d), name))
+        out.append(
+            write_ssv(folder / f"{name}.DisturbanceObserver.ssv", disturbance_parameters(d), name)
+        )
+    return out
+
+
+def write_ssp_folder(folder: str | Path) -> list[Path]:
+    """(Re)generate the repository's ``ssp/`` folder: the .ssd and every parameter set."""
+    folder = Path(folder)
+    return [write_ssd(folder / "SystemStructure.ssd"), *write_parameter_sets(folder)]
+
+
+def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Path) -> Path:
+    """Zip SystemStructure.ssd, every .ssv of ``ssp_folder`` and the four FMUs of ``fmu_dir``
+    (``<Component>.fmu``) into ``ssp_path`` with the FMUs and parameter sets under resources/."""
+    import zipfile
+
+    ssp_path, fmu_dir, ssp_folder = Path(ssp_path), Path(fmu_dir), Path(ssp_folder)
+    missing = [n for n, _ in COMPONENTS if not (fmu_dir / f"{n}.fmu").is_file()]
+    if missing:
+        raise DesignError(f"cannot package {ssp_path.name}: missing FMU(s) {missing} in {fmu_dir}")
+    ssp_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = ssp_path.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.write(ssp_folder / "SystemStructure.ssd", "SystemStructure.ssd")
+        for f in sorted(ssp_folder.glob("*.ssv")):
+            z.write(f, f"resources/{f.name}")
+        for n, _ in COMPONENTS:
+            z.write(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu")
+    tmp.replace(ssp_path)
+    return ssp_path
+
+
+if __name__ == "__main__":  # python -m flexobs.ssp.system ssp
+    import sys
+
+    for p in write_ssp_folder(sys.argv[1] if len(sys.argv) > 1 else "ssp"):
+        print(p)

@@ -1,0 +1,1 @@
+"""Test and benchmark support that is not product: drivers of third-party importers."""
