@@ -1,5 +1,10 @@
 """Typed errors of the library; the CLI turns each into one line and exit status 2."""
 
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
 
 class FlexobsError(Exception):
     """Base class of every error the library raises on bad input."""
@@ -23,3 +28,21 @@ class FMUError(FlexobsError, RuntimeError):
 
 class InputError(FlexobsError, ValueError):
     """A malformed user input file (CSV log, JSON matrix, ...)."""
+
+
+def close_matches(name: str, names: Iterable[str], n: int = 3) -> list[str]:
+    """Names that look like ``name`` (case-insensitive), for "did you mean" hints."""
+    by_lower: dict[str, str] = {}
+    for x in names:
+        by_lower.setdefault(x.lower(), x)
+    return [by_lower[m] for m in difflib.get_close_matches(name.lower(), by_lower, n=n)]
+
+
+def unknown_name(what: str, name: str, known: Iterable[str]) -> str:
+    """The one message for a name that is not one of ``known``: ``unknown key 'x' (did you
+    mean 'y'?); known: a, b`` (the known list is left out when it is long)."""
+    known = list(known)
+    near = close_matches(name, known, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    listing = f"; known: {', '.join(known)}" if len(known) <= 20 else ""
+    return f"unknown {what} {name!r}{hint}{listing}"

@@ -90,7 +90,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.constants import FIT_START, TS
-from flexobs.errors import FlexobsError, InputError, SSPError
+from flexobs.errors import FlexobsError, InputError, SSPError, unknown_name
 
 __all__ = [
     "RUN_KEYS",
@@ -401,14 +401,10 @@ def _merge_quick(data: dict[str, Any], origin: str) -> dict[str, Any]:
 
 
 def _check_keys(table: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
-    import difflib
-
     allowed = list(allowed)
     for k in table:
         if k not in allowed:
-            near = difflib.get_close_matches(k, allowed, n=1)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
-            raise InputError(f"{where}: unknown key {k!r}{hint}; known: {', '.join(allowed)}")
+            raise InputError(f"{where}: {unknown_name('key', k, allowed)}")
 
 
 def _matrix(value: Any, where: str) -> list[list[float]]:

@@ -32,7 +32,6 @@ may not be set before initialisation (outputs, calculated parameters, constants,
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from lxml import etree
 
 from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.xsd import NS, parse_xml, qname, validate
-from flexobs.errors import SSPError
+from flexobs.errors import SSPError, close_matches
 
 __all__ = [
     "ParameterValue",
@@ -409,14 +408,6 @@ def _assign(
             f"{pv.unit!r}; unit conversion is not supported"
         )
     out[comp][name] = AppliedParameter(variable=var, value=value, origin=ctx)
-
-
-def close_matches(name: str, names: Iterable[str], n: int = 3) -> list[str]:
-    """Names that look like ``name`` (case-insensitive), for "did you mean" hints."""
-    by_lower: dict[str, str] = {}
-    for x in names:
-        by_lower.setdefault(x.lower(), x)
-    return [by_lower[m] for m in difflib.get_close_matches(name.lower(), by_lower, n=n)]
 
 
 def _convert(pv: ParameterValue, var: Variable, ctx: str, full: str) -> Scalar:

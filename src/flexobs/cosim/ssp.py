@@ -45,7 +45,6 @@ from flexobs.cosim.parameters import (
     ParameterBinding,
     ParameterMapping,
     ParameterSet,
-    close_matches,
     parse_parameter_mapping,
     parse_parameter_set,
     parse_ssm_bytes,
@@ -54,7 +53,7 @@ from flexobs.cosim.parameters import (
     resolve_parameters,
 )
 from flexobs.cosim.xsd import NS, parse_xml, validate
-from flexobs.errors import SSPError
+from flexobs.errors import SSPError, close_matches
 
 __all__ = [
     "SSP",
