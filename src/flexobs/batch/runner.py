@@ -576,34 +576,10 @@ def parse_spec(data: Mapping[str, Any], *, origin: str = "spec", quick: bool = F
 def _profile(tdef: Mapping[str, Any], t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Link-side reference position, speed, acceleration: ``settle`` at rest, then the
     back-and-forth strokes (one pair per speed: ramp, hold, ramp, dwell) repeated."""
-    pieces: list[tuple[float, float, float]] = []  # (duration, v0, accel)
-    acc = tdef["accel"]
-    for v in tdef["speeds"]:
-        ramp = v / acc
-        for sign in (1.0, -1.0):
-            pieces += [
-                (ramp, 0.0, sign * acc),
-                (tdef["hold"], sign * v, 0.0),
-                (ramp, sign * v, -sign * acc),
-                (tdef["dwell"], 0.0, 0.0),
-            ]
-    period = sum(d for d, _, _ in pieces)
-    tt = np.asarray(t, dtype=float) - tdef["settle"]
-    moving = tt >= 0
-    tau_all = np.mod(np.where(moving, tt, 0.0), period)
-    q = np.zeros_like(tt)
-    v = np.zeros_like(tt)
-    a = np.zeros_like(tt)
-    t0 = q0 = 0.0
-    for dur, v0, ac in pieces:  # each period ends where it starts (strokes cancel)
-        m = moving & (tau_all >= t0) & (tau_all < t0 + dur)
-        tau = tau_all[m] - t0
-        q[m] = q0 + v0 * tau + 0.5 * ac * tau**2
-        v[m] = v0 + ac * tau
-        a[m] = ac
-        q0 += v0 * dur + 0.5 * ac * dur**2
-        t0 += dur
-    return q, v, a
+    from flexobs.reference.profile import sample_profile, stroke_pieces
+
+    pieces = stroke_pieces(tdef["speeds"], tdef["accel"], tdef["hold"], tdef["dwell"])
+    return sample_profile(pieces, np.asarray(t, dtype=float) - tdef["settle"], periodic=True)
 
 
 def make_trajectory(

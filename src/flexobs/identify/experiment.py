@@ -33,6 +33,7 @@ from flexobs.constants import TS
 from flexobs.errors import InputError, ParameterError
 from flexobs.model.params import NOMINAL, PlantParams
 from flexobs.reference import Plant, run_position_loop
+from flexobs.reference.profile import Piece, sample_profile, stroke_pieces
 
 __all__ = [
     "FrictionExperimentConfig",
@@ -110,42 +111,17 @@ class FrictionExperimentConfig:
             )
 
 
-def profile_pieces(config: FrictionExperimentConfig) -> list[tuple[float, float, float]]:
+def profile_pieces(config: FrictionExperimentConfig) -> list[Piece]:
     """(duration [s], start speed [rad/s], acceleration [rad/s^2]) pieces, link side."""
     c = config
-    pieces: list[tuple[float, float, float]] = [(c.settle, 0.0, 0.0)]
-    for v in c.speeds:
-        ramp = v / c.accel
-        hold = min(c.hold, c.stroke / v)
-        for sign in (1.0, -1.0):
-            pieces += [
-                (ramp, 0.0, sign * c.accel),
-                (hold, sign * v, 0.0),
-                (ramp, sign * v, -sign * c.accel),
-                (c.dwell, 0.0, 0.0),
-            ]
-    return pieces
+    return [(c.settle, 0.0, 0.0)] + stroke_pieces(c.speeds, c.accel, c.hold, c.dwell, c.stroke)
 
 
 def reference_profile(
     config: FrictionExperimentConfig, t: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Link-side reference position, speed and acceleration of the program at times ``t``."""
-    t = np.asarray(t, dtype=float)
-    q = np.zeros_like(t)
-    v = np.zeros_like(t)
-    a = np.zeros_like(t)
-    t0 = q0 = 0.0
-    for dt, v0, acc in profile_pieces(config):
-        m = (t >= t0) & (t < t0 + dt)
-        tau = t[m] - t0
-        q[m] = q0 + v0 * tau + 0.5 * acc * tau**2
-        v[m] = v0 + acc * tau
-        a[m] = acc
-        q0 += v0 * dt + 0.5 * acc * dt**2
-        t0 += dt
-    q[t >= t0] = q0  # at rest after the program
-    return q, v, a
+    return sample_profile(profile_pieces(config), t, periodic=False)
 
 
 @dataclass

@@ -12,6 +12,7 @@ from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.model.params import NOMINAL
 from flexobs.reference import fxmath, rng
+from flexobs.reference.profile import sample_profile, stroke_pieces
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class Excitation:
         self._block = -1  # current_at's cache: the block's first tick and its sin/cos
         self._sin_a: list[float] = []
         self._cos_a: list[float] = []
-        self._segments = _profile_segments(c) if c.kind == "slow" else []
+        self._pieces = stroke_pieces(c.speeds, c.accel, c.hold, c.dwell) if c.kind == "slow" else []
 
     def current(self, k: np.ndarray | int) -> np.ndarray:
         """Iref2 at ticks ``k`` [A]."""
@@ -142,31 +143,5 @@ class Excitation:
 
     def profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Link speed [rad/s] and acceleration [rad/s^2] of the slow profile at times t."""
-        segs = self._segments
-        period = segs[-1][1]
-        tt = np.mod(t, period)
-        v = np.zeros_like(tt)
-        a = np.zeros_like(tt)
-        for t0, t1, v0, acc in segs:
-            m = (tt >= t0) & (tt < t1)
-            v[m] = v0 + acc * (tt[m] - t0)
-            a[m] = acc
+        _, v, a = sample_profile(self._pieces, t, periodic=True)
         return v, a
-
-
-def _profile_segments(c: ExcitationConfig) -> list[tuple[float, float, float, float]]:
-    """(t_start, t_end, v_start, accel) pieces of one period of the slow profile."""
-    segs: list[tuple[float, float, float, float]] = []
-    t = 0.0
-    for speed in c.speeds:
-        for sign in (1.0, -1.0):
-            ramp = speed / c.accel
-            for dt, v0, acc in (
-                (ramp, 0.0, sign * c.accel),
-                (c.hold, sign * speed, 0.0),
-                (ramp, sign * speed, -sign * c.accel),
-                (c.dwell, 0.0, 0.0),
-            ):
-                segs.append((t, t + dt, v0, acc))
-                t += dt
-    return segs
