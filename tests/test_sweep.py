@@ -1,4 +1,4 @@
-"""flexobs.batch.runner: specs, run keys, dask fan-out, exactness, resume, failures."""
+"""flexobs.batch: specs, run keys, dask fan-out, exactness, resume, failures."""
 
 from __future__ import annotations
 
@@ -7,14 +7,9 @@ import argparse
 import numpy as np
 import pytest
 
-from flexobs.batch.runner import (
-    ResultsTable,
-    load_spec,
-    make_trajectory,
-    parse_spec,
-    resolve_ssp,
-    run_sweep,
-)
+from flexobs.batch.runner import ResultsTable, resolve_ssp, run_sweep
+from flexobs.batch.spec import load_spec, parse_spec
+from flexobs.batch.trajectory import make_trajectory
 from flexobs.errors import InputError, SSPError
 from flexobs.model.params import NOMINAL
 from flexobs.ssp.simulation import simulate_ssp

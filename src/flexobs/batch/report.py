@@ -566,7 +566,7 @@ def virtual_sensor(params, q2m: np.ndarray, Ts: float = TS) -> np.ndarray:
 
 def fig_robot(out: Path, ssp: Path, spec) -> tuple[list[Path], str]:
     """Figs. 16-19 on the robot's normal trajectory (seed 0)."""
-    from flexobs.batch.runner import trajectory_iref2
+    from flexobs.batch.trajectory import trajectory_iref2
     from flexobs.model.params import get_params
     from flexobs.ssp.simulation import simulate_ssp
 
@@ -706,7 +706,8 @@ def make_report(
 ) -> ReportResult:
     """Run the experiments (resumable), make the figures, write ``out/report.md``.
     ``engine``: the master's tick loop of the sweeps (:func:`flexobs.batch.runner.run_sweep`)."""
-    from flexobs.batch.runner import cluster_client, load_spec, resolve_ssp, run_sweep
+    from flexobs.batch.runner import cluster_client, resolve_ssp, run_sweep
+    from flexobs.batch.spec import load_spec
 
     t0 = time.perf_counter()
     out = Path(out)

@@ -48,7 +48,8 @@ def _check_workers(args: argparse.Namespace) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from flexobs.batch.runner import load_spec, run_sweep
+    from flexobs.batch.runner import run_sweep
+    from flexobs.batch.spec import load_spec
 
     _check_workers(args)
     spec = load_spec(args.spec, quick=args.quick)
