@@ -4,14 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from flexobs.batch.report import (
-    Cell,
-    fig_frequency_response,
-    make_report,
-    simulation_findings,
-    summarise,
-    table7_markdown,
-)
+from flexobs.batch.report import make_report, simulation_findings, summarise, table7_markdown
+from flexobs.batch.report.figures import fig_frequency_response
+from flexobs.batch.report.tables import Cell
 
 
 @pytest.fixture(scope="module")

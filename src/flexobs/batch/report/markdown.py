@@ -1,0 +1,232 @@
+"""``flexobs report``: the shipped experiments, the paper's figures and tables, one Markdown file.
+
+It builds the native C FMUs if needed, runs ``experiments/simulation.toml`` (Sec. 6, Table 7)
+and ``experiments/robot.toml`` (Sec. 7, Tables 10-13) as sweeps (their results tables live in
+the output folder, so a second report reuses them), makes the figures:
+
+* Figs. 2, 3: current -> motor-speed frequency response of the 6- and 5-state models;
+* Figs. 7, 8: friction -> estimation-error response |Pv| of the 5-state model, and of the 4-
+  and 6-state models before and after the disturbance observer;
+* Figs. 13, 14: the 5-state Luenberger reconstruction of dq2 without and with the Coulomb
+  compensation;
+* Fig. 15: the DO's friction estimate (6-state Luenberger inside) against the true friction;
+* Figs. 16-19: link-velocity reconstructions on the robot's normal trajectory, at a motion
+  reversal, against the truth ("gyroscope") and a virtual sensor (the identified linear link
+  model driven by the measured motor motion, Sec. 7);
+
+and writes ``report.md`` with every table next to the paper's numbers and the paper's
+qualitative findings checked on ours.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flexobs.batch.report.figures import (
+    fig_coulomb,
+    fig_do_friction,
+    fig_frequency_response,
+    fig_friction_error,
+    fig_robot,
+)
+from flexobs.batch.report.findings import Finding, robot_findings, simulation_findings
+from flexobs.batch.report.tables import (
+    experiments_folder,
+    robot_markdown,
+    table7_markdown,
+)
+from flexobs.errors import InputError
+
+__all__ = ["ReportResult", "make_report"]
+
+
+# --------------------------------------------------------------------------------- report
+
+
+@dataclass
+class ReportResult:
+    markdown: Path
+    figures: list[Path]
+    outcomes: dict[str, Any]
+    findings: dict[str, list[Finding]] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def _findings_md(findings: Sequence[Finding]) -> str:
+    return "\n".join(
+        f"- {'PASS' if f.passed else 'DIFFERS'}: {f.name} — {f.detail}" for f in findings
+    )
+
+
+def make_report(
+    out: str | os.PathLike[str] = "report",
+    *,
+    quick: bool = False,
+    workers: int = 2,
+    scheduler: str | None = None,
+    build_dir: str | os.PathLike[str] = "build",
+    build: bool = True,
+    fresh: bool = False,
+    progress: bool | None = None,
+    experiments_dir: str | os.PathLike[str] | None = None,
+    engine: str = "python",
+) -> ReportResult:
+    """Run the experiments (resumable), make the figures, write ``out/report.md``.
+    ``engine``: the master's tick loop of the sweeps (:func:`flexobs.batch.runner.run_sweep`)."""
+    from flexobs.batch.runner import cluster_client, resolve_ssp, run_sweep
+    from flexobs.batch.spec import load_spec
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if build:
+        from flexobs.ssp.product import build_all
+
+        build_all(build_dir, pythonfmu=False)
+    folder = Path(experiments_dir) if experiments_dir is not None else experiments_folder()
+    specs = {}
+    for name in ("simulation", "robot"):
+        path = folder / f"{name}.toml"
+        if not path.is_file():
+            raise InputError(f"{path}: no such experiment spec")
+        specs[name] = load_spec(path, quick=quick)
+    suffix = "-quick" if quick else ""
+    tables = {name: out / f"{name}{suffix}.parquet" for name in specs}
+    for table in tables.values():
+        if fresh and table.exists():
+            table.unlink()
+    outcomes = {}
+    with contextlib.ExitStack() as stack:
+        client = None
+        if workers > 0 or scheduler is not None:  # one cluster for both sweeps
+            client = stack.enter_context(cluster_client(workers, scheduler))
+        for name, spec in specs.items():
+            outcomes[name] = run_sweep(
+                spec,
+                tables[name],
+                workers=workers,
+                scheduler=scheduler,
+                build_dir=build_dir,
+                progress=progress,
+                client=client,
+                engine=engine,
+            )
+    ssp = resolve_ssp(specs["simulation"].ssp, build_dir)
+    fig_dir = out / "figures"
+    if fig_dir.exists():
+        shutil.rmtree(fig_dir)
+    fig_dir.mkdir()
+    stop = float(specs["simulation"].runs[0].inputs["stop_time"])
+    figures: list[tuple[Path, str, str]] = []
+    png, note = fig_frequency_response(fig_dir)
+    figures.append((png, "Figs. 2 and 3: current -> motor speed", note))
+    png, note = fig_friction_error(fig_dir)
+    figures.append((png, "Figs. 7 and 8: friction -> estimation error, before/after the DO", note))
+    png, note = fig_coulomb(fig_dir, ssp, stop)
+    figures.append((png, "Figs. 13 and 14: 5-state Luenberger without/with Coulomb", note))
+    png, note = fig_do_friction(fig_dir, ssp, stop)
+    figures.append((png, "Fig. 15: the DO's friction estimate", note))
+    pngs, note = fig_robot(fig_dir, resolve_ssp(specs["robot"].ssp, build_dir), specs["robot"])
+    for i, p in enumerate(pngs):
+        title = "Figs. 16-19: robot, link velocity at a motion reversal" if i == 0 else ""
+        figures.append((p, title, note if i == len(pngs) - 1 else ""))
+
+    sim_rows = outcomes["simulation"].rows
+    rob_rows = outcomes["robot"].rows
+    findings = {
+        "simulation": simulation_findings(sim_rows),
+        "robot": robot_findings(rob_rows),
+    }
+    md = _markdown(specs, outcomes, figures, findings, out, quick, time.perf_counter() - t0)
+    path = out / "report.md"
+    path.write_text(md)
+    return ReportResult(
+        path, [p for p, _, _ in figures], outcomes, findings, time.perf_counter() - t0
+    )
+
+
+def _markdown(specs, outcomes, figures, findings, out: Path, quick: bool, seconds: float) -> str:
+    sim, rob = specs["simulation"], specs["robot"]
+    so, ro = outcomes["simulation"], outcomes["robot"]
+    s0 = sim.runs[0].inputs
+    r0 = rob.runs[0].inputs
+    lines = [
+        "# flexobs report" + (" (quick)" if quick else ""),
+        "",
+        "Generated by `flexobs report"
+        + (" --quick" if quick else "")
+        + "`. Every run is one SSP co-simulation of the native C FMUs through our master; "
+        "the numbers are ours (an illustrative plant, not Comau's robot) next to the paper's.",
+        "",
+        f"- simulation: {len(so.rows)} runs ({s0['stop_time']:g} s each, seeds "
+        f"{sorted({r.inputs['seed'] for r in sim.runs})}), {so.executed} run now, {so.skipped} "
+        f"reused from `{so.results.name}`, {so.wall_seconds:.1f} s",
+        f"- robot: {len(ro.rows)} runs ({r0['stop_time']:g} s each, seeds "
+        f"{sorted({r.inputs['seed'] for r in rob.runs})}), {ro.executed} run now, {ro.skipped} "
+        f"reused from `{ro.results.name}`, {ro.wall_seconds:.1f} s",
+        f"- workers: {so.scheduler or so.workers}; report total {seconds:.1f} s",
+        "",
+        "## Simulation (paper Sec. 6): Table 7",
+        "",
+        sim.title,
+        "",
+        table7_markdown(so.rows),
+        "",
+        "Paper's findings, checked:",
+        "",
+        _findings_md(findings["simulation"]),
+        "",
+        "## Robot (paper Sec. 7): Tables 10-13",
+        "",
+        rob.title + ". Plant: the identified set with Stribeck + viscous + Coulomb motor "
+        "friction, link Coulomb friction, gravity, 18-bit encoder with noise; the observers "
+        "predict gravity with the model identified by Sec. 5.3 on this robot. Trajectories: a "
+        "PD position loop with gravity feed-forward (see experiments/robot.toml for why).",
+        "",
+    ]
+    for traj, (tk, tl) in (("normal", ("10", "11")), ("exciting", ("12", "13"))):
+        lines += [
+            f"### Table {tk} analogue (Kalman), {traj} trajectory",
+            "",
+            robot_markdown(ro.rows, traj, "K"),
+            "",
+            f"### Table {tl} analogue (Luenberger), {traj} trajectory",
+            "",
+            robot_markdown(ro.rows, traj, "L"),
+            "",
+        ]
+    lines += [
+        "Paper's statements, checked:",
+        "",
+        _findings_md(findings["robot"]),
+        "",
+        "## Figures",
+        "",
+    ]
+    for png, title, note in figures:
+        rel = png.relative_to(out)
+        if title:
+            lines += [f"### {title}", ""]
+        lines += [f"![{png.stem}]({rel.as_posix()})", ""]
+        if note:
+            lines += [note, ""]
+    failed = [r for r in (*so.rows, *ro.rows) if r["status"] != "ok"]
+    lines += [
+        "## Failed runs",
+        "",
+        f"{len(failed)} runs did not complete" + (":" if failed else "."),
+        "",
+    ]
+    reasons: dict[str, list[str]] = {}
+    for r in failed:
+        reasons.setdefault((r["error"] or "").split(" (")[0], []).append(r["variant"])
+    for msg, vs in reasons.items():
+        lines.append(f"- {len(vs)} x `{msg}` ({', '.join(sorted(set(vs)))})")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,180 @@
+"""The report's tables: the paper's numbers, runs summarised per cell, Markdown tables."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PAPER_TABLE7",
+    "PAPER_ROBOT",
+    "COMPENSATIONS",
+    "KALMAN_ROWS",
+    "LUENBERGER_ROWS",
+    "ROBOT_COLUMNS",
+    "Cell",
+    "experiments_folder",
+    "summarise",
+    "table7_markdown",
+    "robot_markdown",
+]
+
+
+#: Paper Table 7: fit % without / with Coulomb compensation (simulation).
+PAPER_TABLE7: dict[str, tuple[float, float]] = {
+    "4L": (85.6434, 91.8784),
+    "6L": (92.5305, 99.9934),
+    "6K": (99.4536, 99.9998),
+    "5L": (81.2818, 96.0253),
+    "5K": (83.6964, 93.9618),
+    "7K": (84.1938, 93.9047),
+}
+
+#: Paper Tables 10-13: fit % (nominal data, identified data), by trajectory and variant.
+PAPER_ROBOT: dict[str, dict[str, tuple[float, float]]] = {
+    "normal": {  # Tables 10 (Kalman) and 11 (Luenberger), 400 Hz gyroscope
+        "6K+do": (97.9797, 97.9565),
+        "5K": (97.5994, 98.2280),
+        "7K": (97.9799, 98.0004),
+        "6L+do": (97.9236, 98.0433),
+        "5L": (97.6289, 98.0528),
+        "4L+do": (97.8717, 98.0949),
+    },
+    "exciting": {  # Tables 12 and 13
+        "6K+do": (90.8822, 93.5114),
+        "5K": (89.3559, 92.7743),
+        "7K": (90.8286, 93.9836),
+        "6L+do": (91.3721, 93.4999),
+        "5L": (89.6073, 93.2436),
+        "4L+do": (90.1289, 93.8911),
+    },
+}
+
+TABLE7_ORDER = ("4L", "6L", "6K", "5L", "5K", "7K")  # the paper's row order
+COMPENSATIONS = ("none", "coulomb", "do", "coulomb+do")
+KALMAN_ROWS = ("6K+do", "5K", "7K")
+LUENBERGER_ROWS = ("6L+do", "5L", "4L+do")
+#: robot design columns: (design set, gain preset, heading)
+ROBOT_COLUMNS = (
+    ("nominal", "simulation", "nominal data (Tab. 5/6 gains)"),
+    ("identified", "identified", "identified data (Tab. 8/9 gains)"),
+    ("identified", "simulation", "identified set, Tab. 5/6 gains"),
+)
+
+
+def experiments_folder() -> Path:
+    """The installed ``experiments/`` folder (simulation.toml and robot.toml)."""
+    from flexobs.data import shipped_folder
+
+    return shipped_folder("experiments")
+
+
+# --------------------------------------------------------------------------------- tables
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Fits of one table cell over seeds (``failed``: runs that did not complete)."""
+
+    fits: tuple[float, ...]
+    failed: int = 0
+    reason: str = ""
+
+    @property
+    def n(self) -> int:
+        return len(self.fits)
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.fits)) if self.fits else math.nan
+
+    @property
+    def std(self) -> float:
+        return float(np.std(self.fits, ddof=1)) if len(self.fits) > 1 else 0.0
+
+    @property
+    def spread(self) -> float:
+        """max - min over the seeds."""
+        return float(np.ptp(self.fits)) if self.fits else 0.0
+
+    def text(self) -> str:
+        if not self.fits:
+            return "refused" if "infeasible" in self.reason else ("failed" if self.failed else "")
+        s = f"{self.mean:.3f}"
+        if self.n > 1:
+            s += f" ± {self.std:.3f}"
+        if self.failed:
+            s += f" ({self.failed} failed)"
+        return s
+
+
+def summarise(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> dict[tuple[Any, ...], Cell]:
+    """Group rows by the columns ``by``; each group's fits (ok runs) and failures."""
+    groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[c] for c in by), []).append(r)
+    out = {}
+    for k, rs in groups.items():
+        fits = tuple(float(r["fit"]) for r in rs if r["status"] == "ok" and r["fit"] is not None)
+        bad = [r for r in rs if r["status"] != "ok"]
+        out[k] = Cell(fits, len(bad), (bad[0]["error"] or "") if bad else "")
+    return out
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def table7_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    cells = summarise(rows, ("observer", "compensation"))
+    n_seeds = len({r["seed"] for r in rows})
+    body = []
+    for base in TABLE7_ORDER:
+        paper = PAPER_TABLE7[base]
+        line = [base]
+        line += [cells.get((base, c), Cell(())).text() for c in COMPENSATIONS]
+        line += [f"{paper[0]:.2f}", f"{paper[1]:.2f}"]
+        body.append(line)
+    header = ["observer", *COMPENSATIONS, "paper: none", "paper: Coulomb"]
+    return (
+        _md_table(header, body)
+        + f"\n\nFit % of dq2 after 0.2 s, mean ± sample std over {n_seeds} seeds; "
+        "'refused': the design is infeasible (the DO of the 5- and 7-state models)."
+    )
+
+
+def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str) -> str:
+    """One of Tables 10-13: ``kind`` "K" (Kalman) or "L" (Luenberger); each of the paper's
+    rows as labelled (DO yes/no) and, where the sweep has it, with the Coulomb model too."""
+    from flexobs.model.variants import Variant
+
+    rs = [r for r in rows if r["trajectory"] == trajectory]
+    cells = summarise(rs, ("variant", "design", "preset"))
+    have = {r["variant"] for r in rs}
+    body = []
+    for v in KALMAN_ROWS if kind == "K" else LUENBERGER_ROWS:
+        pv = Variant.parse(v)
+        for variant in (v, str(Variant(pv.n, pv.kind, True, pv.do))):
+            if variant not in have:
+                continue
+            line = [f"{pv.n}-state", "YES" if pv.do else "NO", variant]
+            line += [cells.get((variant, d, p), Cell(())).text() for d, p, _ in ROBOT_COLUMNS]
+            paper = PAPER_ROBOT[trajectory][v]
+            line += [f"{paper[0]:.2f}", f"{paper[1]:.2f}"]
+            body.append(line)
+    header = [
+        "states",
+        "DO",
+        "our variant",
+        *(h for _, _, h in ROBOT_COLUMNS),
+        "paper: nominal",
+        "paper: ident.",
+    ]
+    return _md_table(header, body)
