@@ -146,3 +146,24 @@ def test_help_texts_render(sub):
         [sys.executable, "-m", "flexobs.cli", *sub, "--help"], capture_output=True, text=True
     )
     assert r.returncode == 0 and "usage:" in r.stdout and "Traceback" not in r.stderr
+
+
+HEAVY = ("numpy", "scipy", "fmpy", "dask", "matplotlib", "lxml", "pyarrow")
+
+
+@pytest.mark.parametrize("sub", [[], ["simulate"], ["sweep"], ["identify"], ["build"]])
+def test_help_imports_no_heavy_library(sub):
+    """`flexobs [cmd] --help` parses arguments only: numpy, scipy, fmpy, dask and matplotlib
+    are imported where they are used (their import is most of a second of start-up)."""
+    code = (
+        "import sys\n"
+        "from flexobs.cli import main\n"
+        "try:\n"
+        f"    main({[*sub, '--help']!r})\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"print('imported:', ','.join(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "imported: ", r.stdout

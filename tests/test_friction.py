@@ -17,16 +17,9 @@ from flexobs.identify.experiment import (
     run_friction_experiment,
     write_csv,
 )
-from flexobs.identify.friction import (
-    DEFAULT_TERMS,
-    IdentificationError,
-    detect_segments,
-    filtered_kinematics,
-    friction_torque,
-    identify,
-    least_squares,
-    parse_terms,
-)
+from flexobs.identify.friction import friction_torque, identify
+from flexobs.identify.signals import detect_segments, filtered_kinematics, least_squares
+from flexobs.identify.terms import DEFAULT_TERMS, IdentificationError, parse_terms
 from flexobs.model.discretize import TS
 from flexobs.model.params import IDENTIFIED, NOMINAL
 from flexobs.reference import Plant

@@ -65,9 +65,6 @@ which the FMUs match to 1e-12) with the run's full plant; the recorded current t
 the Excitation FMU's Iref2 in the SSP run. The observers do not act on the plant, so the
 replayed co-simulation reproduces the closed-loop motion. (A Controller FMU in the SSP would
 close this loop inside the co-simulation; the product has none yet.)
-
-Only the native C flavours can be swept: the pythonfmu FMUs cannot be instantiated twice in
-one process.
 """
 
 from __future__ import annotations

@@ -8,19 +8,26 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
+from flexobs.constants import FIT_START
 from flexobs.errors import FlexobsError, InputError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["main"]
 
 
 def _complex_list(z: np.ndarray) -> list[list[float]]:
+    import numpy as np
+
     return [[float(np.real(v)), float(np.imag(v))] for v in np.sort_complex(np.asarray(z))]
 
 
 def _load_g(path: str) -> np.ndarray:
+    import numpy as np
+
     try:
         G = np.array(json.loads(Path(path).read_text()), dtype=float)
     except (OSError, ValueError, TypeError) as exc:
@@ -111,28 +118,21 @@ def _excitation(args: argparse.Namespace):
 
 
 def fit_table(args: argparse.Namespace) -> tuple[dict[str, dict[str, float | None]], float]:
-    """The Table 7 analogue: one plant run shared by every observer (they do not act on it)."""
-    from flexobs.errors import DesignError
+    """The Table 7 analogue of the command's scenario and its wall time [s]."""
     from flexobs.model.params import get_params
-    from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
-    from flexobs.reference import Excitation, Plant, run_observer, run_plant
+    from flexobs.reference import Excitation, Plant
+    from flexobs.reference.table import fit_table as reference_fit_table
 
     t0 = time.perf_counter()
-    params = get_params(args.params)
-    plant = Plant(params, encoder_bits=args.plant_encoder_bits, noise_std=0.0, seed=args.seed)
-    pr = run_plant(plant, stop_time=args.stop_time, excitation=Excitation(_excitation(args)))
-    table: dict[str, dict[str, float | None]] = {}
-    for base in TABLE_VARIANTS:
-        row: dict[str, float | None] = {}
-        for comp in COMPENSATIONS:
-            v = Variant.parse(base).with_compensation(comp)
-            try:
-                d = _design_from_args(args, str(v))
-            except DesignError:
-                row[comp] = None
-                continue
-            row[comp] = run_observer(d, pr.Iref2, pr.q2m).fit(pr)
-        table[base] = row
+    plant = Plant(
+        get_params(args.params), encoder_bits=args.plant_encoder_bits, noise_std=0.0, seed=args.seed
+    )
+    table = reference_fit_table(
+        plant,
+        Excitation(_excitation(args)),
+        args.stop_time,
+        lambda variant: _design_from_args(args, variant),
+    )
     return table, time.perf_counter() - t0
 
 
@@ -150,7 +150,7 @@ def format_table(table: dict[str, dict[str, float | None]], title: str) -> str:
 
 def _scenario_title(args: argparse.Namespace) -> str:
     return (
-        f"fit % of dq2 (after {0.2} s) -- excitation {args.excitation}, seed {args.seed}, "
+        f"fit % of dq2 (after {FIT_START:g} s) -- excitation {args.excitation}, seed {args.seed}, "
         f"{args.stop_time:g} s, plant {args.params}, encoder {args.plant_encoder_bits} bits"
     )
 
@@ -190,7 +190,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     )
     print(title)
     fit = "n/a" if r.fit is None else f"{r.fit:.3f} %"
-    print(f"  fit of dq2 (after 0.2 s): {fit}  ({r.realtime_factor:.0f}x real time)")
+    print(f"  fit of dq2 (after {FIT_START:g} s): {fit}  ({r.realtime_factor:.0f}x real time)")
     out = Path(args.out_dir)
     print(f"  wrote {write_signals_csv(out / 'demo.csv', r.signals)}")
     print(f"  wrote {plot_signals(out / 'demo_dq2.png', r, title)}")

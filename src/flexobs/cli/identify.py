@@ -225,7 +225,7 @@ def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
 
 def register(subparsers) -> None:
     """Add the ``identify`` and ``experiment`` sub-parsers (each with ``func=handler``)."""
-    from flexobs.identify.friction import DEFAULT_CUTOFF_HZ, MAX_CONDITION, METHODS, TERMS
+    from flexobs.identify.terms import DEFAULT_CUTOFF_HZ, MAX_CONDITION, METHODS, TERMS
 
     p = subparsers.add_parser(
         "identify",
