@@ -48,6 +48,7 @@ import numpy as np
 from lxml import etree
 
 from flexobs.constants import TS
+from flexobs.cosim.xsd import NS
 from flexobs.errors import SSPError
 from flexobs.reference import DisturbanceObserver, Observer
 from flexobs.ssp.system import NS_OSP  # the annotation libcosim takes its step from
@@ -65,8 +66,7 @@ __all__ = [
 
 _TS_NS = 400_000  # libcosim counts time in integer nanoseconds
 
-NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
-NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+NS_SSD, NS_SSC = NS["ssd"], NS["ssc"]
 
 
 class ImporterUnavailable(RuntimeError):

@@ -14,13 +14,14 @@ from pathlib import Path
 from lxml import etree
 
 from flexobs.constants import TS
+from flexobs.cosim.xsd import NS
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.errors import DesignError
 from flexobs.model.params import IDENTIFIED, NOMINAL, PlantParams
 from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
 from flexobs.reference import ExcitationConfig
-from flexobs.ssp.ssv import NS_SSC, NS_SSV, write_ssv
+from flexobs.ssp.ssv import write_ssv
 
 __all__ = [
     "COMPONENTS",
@@ -36,7 +37,7 @@ __all__ = [
     "package_ssp",
 ]
 
-NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+NS_SSD, NS_SSC, NS_SSV = NS["ssd"], NS["ssc"], NS["ssv"]
 NS_OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 
