@@ -7,6 +7,7 @@ with unprefixed names; each observer variant is a pair of .ssv files, never a re
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 from dataclasses import fields
 from pathlib import Path
@@ -24,7 +25,8 @@ from flexobs.reference import ExcitationConfig
 from flexobs.ssp.ssv import write_ssv
 
 __all__ = [
-    "COMPONENTS",
+    "COMPONENT_NAMES",
+    "components",
     "CONNECTIONS",
     "DEFAULT_VARIANT",
     "write_ssd",
@@ -45,36 +47,35 @@ NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 DEFAULT_VARIANT = "6L+coulomb+do"
 MAX_SPEEDS = 5
 
-#: (component, FMU file stem, connectors as (name, kind, unit)).
-COMPONENTS: tuple[tuple[str, tuple[tuple[str, str, str], ...]], ...] = (
-    ("Excitation", (("Iref2", "output", "A"),)),
-    (
-        "Plant",
-        (
-            ("Iref2", "input", "A"),
-            ("q2m", "output", "rad"),
-            ("dq2", "output", "rad/s"),
-            ("dq3", "output", "rad/s"),
-            ("dq2m", "output", "rad/s"),
-            ("q2", "output", "rad"),
-            ("q3", "output", "rad"),
-            ("tau_f", "output", "N.m"),
-        ),
-    ),
-    (
-        "Observer",
-        (
-            ("Iref2", "input", "A"),
-            ("q2m", "input", "rad"),
-            ("tau_pred", "input", "N.m"),
-            ("d_hat", "input", "A"),
-            ("dq2_hat", "output", "rad/s"),
-            ("q2m_hat", "output", "rad"),
-            ("e", "output", "rad"),
-        ),
-    ),
-    ("DisturbanceObserver", (("e", "input", "rad"), ("d_hat", "output", "A"))),
-)
+#: The system's components, in the order of the SSD (each an FMU of the same name).
+COMPONENT_NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
+
+Connector = tuple[str, str, str]  # (name, kind, unit)
+
+
+@functools.cache
+def components() -> tuple[tuple[str, tuple[Connector, ...]], ...]:
+    """(component, its SSD connectors) from the FMUs' own descriptions: every scalar input and
+    output, in description order (vector outputs such as x_hat[i] stay FMU-level)."""
+    from flexobs.fmu.build import discover_models
+    from flexobs.fmu.spec import load_model
+
+    specs = {s.name: s for s in map(load_model, discover_models())}
+    out = []
+    for name in COMPONENT_NAMES:
+        variables = specs[name].variables
+        out.append(
+            (
+                name,
+                tuple(
+                    (v.name, v.causality, v.unit or "")
+                    for v in variables
+                    if v.causality in ("input", "output") and not v.index
+                ),
+            )
+        )
+    return tuple(out)
+
 
 CONNECTIONS = (
     ("Excitation", "Iref2", "Plant", "Iref2"),
@@ -111,7 +112,7 @@ def write_ssd(
     system = etree.SubElement(root, _q(NS_SSD, "System"), name="flexobs")
     system.set("description", "Excitation -> Plant -> Observer <-> DisturbanceObserver")
     elements = etree.SubElement(system, _q(NS_SSD, "Elements"))
-    for name, connectors in COMPONENTS:
+    for name, connectors in components():
         comp = etree.SubElement(
             elements,
             _q(NS_SSD, "Component"),
@@ -258,7 +259,7 @@ def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Pat
     import zipfile
 
     ssp_path, fmu_dir, ssp_folder = Path(ssp_path), Path(fmu_dir), Path(ssp_folder)
-    missing = [n for n, _ in COMPONENTS if not (fmu_dir / f"{n}.fmu").is_file()]
+    missing = [n for n in COMPONENT_NAMES if not (fmu_dir / f"{n}.fmu").is_file()]
     if missing:
         raise DesignError(f"cannot package {ssp_path.name}: missing FMU(s) {missing} in {fmu_dir}")
     ssp_path.parent.mkdir(parents=True, exist_ok=True)
@@ -267,7 +268,7 @@ def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Pat
         z.write(ssp_folder / "SystemStructure.ssd", "SystemStructure.ssd")
         for f in sorted(ssp_folder.glob("*.ssv")):
             z.write(f, f"resources/{f.name}")
-        for n, _ in COMPONENTS:
+        for n in COMPONENT_NAMES:
             z.write(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu")
     tmp.replace(ssp_path)
     return ssp_path
