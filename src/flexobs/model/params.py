@@ -134,24 +134,23 @@ NOMINAL = PlantParams(
     beta_c22=0.34342,
 )
 
-#: "Identified" set: plays the real robot. Inertias within a few percent, stiffnesses -7 % / +9 %,
-#: joint damping -15 % / +25 %, friction from the paper's method-1 viscous value and a Coulomb
-#: coefficient between its methods 1 and 2 (Table 2).
-IDENTIFIED = PlantParams(
-    M22=4.12,
-    M23=0.83,
-    M33=0.91,
-    Jm2=1.56e-4,
-    Ntr2=120.0,
-    Kt2=0.615,
-    K22=7.45e4,
-    K33=1.63e4,
-    beta_l22=0.6,
-    beta_l33=0.45,
-    beta_ml22=8.5,
-    beta_ml33=2.5,
-    beta_m22=0.0081085,
-    beta_c22=0.37,
+#: "Identified" set: plays the real robot, i.e. what an identification of the same arm would
+#: give. Each value differs from NOMINAL by an error typical of its identification method;
+#: the gear ratio is exact by construction and stays.
+IDENTIFIED = NOMINAL.replace(
+    M22=4.12,  # +3.8 %: link inertias from CAD/mass estimates are good to a few percent
+    M23=0.83,  # -5.1 %: the coupling term is the least accurate of the three
+    M33=0.91,  # +4.0 %
+    Jm2=1.56e-4,  # +4.0 %: motor + gearbox input inertia, datasheet spread
+    Kt2=0.615,  # +2.5 %: torque-constant tolerance of a servo motor
+    K22=7.45e4,  # -6.9 %: joint stiffness from the identified resonance (5-10 % typical)
+    K33=1.63e4,  # +8.7 %
+    beta_l22=0.6,  # +20 %: damping terms are identified worst (10-25 %)
+    beta_l33=0.45,  # -10 %
+    beta_ml22=8.5,  # -15 %
+    beta_ml33=2.5,  # +25 %
+    beta_m22=0.0081085,  # the paper's Table 2, method 1 (NOMINAL has the average)
+    beta_c22=0.37,  # between Table 2's method 1 (0.27149) and method 2 (0.41535)
 )
 
 _NAMED = {"nominal": NOMINAL, "identified": IDENTIFIED}
