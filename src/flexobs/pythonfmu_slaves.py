@@ -23,7 +23,6 @@ import math
 import pickle
 from typing import Any
 
-import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 from . import reference as ref
@@ -117,9 +116,6 @@ class _ReferenceSlave(Fmi2Slave):
     def vec(self, base: str, n: int) -> list[float]:
         return [float(self.v[f"{base}[{i + 1}]"]) for i in range(n)]
 
-    def mat(self, base: str, n: int) -> list[list[float]]:
-        return [[float(self.v[f"{base}[{i + 1},{j + 1}]"]) for j in range(n)] for i in range(n)]
-
     # -- FMI --------------------------------------------------------------------------------
     def exit_initialization_mode(self) -> None:
         self.setup()  # raises on invalid parameters: pythonfmu returns fmi2Error
@@ -203,31 +199,8 @@ class ObserverSlave(_ReferenceSlave):
     component = "observer"
 
     def setup(self) -> None:
-        v = self.v
-        n = int(v["n"])
-        if n not in (4, 5, 6, 7):
-            raise ValueError(f"n = {n} must be 4, 5, 6 or 7")
-        if not 1 <= int(v["comp_index"]) <= n:
-            raise ValueError(f"comp_index = {v['comp_index']} must lie in 1..n = {n}")
-        full = self.mat("Phi", 7)
-        for i in range(7):
-            for j in range(7):
-                if (i >= n or j >= n) and full[i][j] != 0.0:
-                    raise ValueError(f"Phi[{i + 1},{j + 1}] lies beyond n = {n} and must be 0")
-        obs = ref.Observer.__new__(ref.Observer)  # the reference's step code on FMU parameters
-        obs.n = n
-        obs.Phi = [row[:n] for row in full[:n]]
-        obs.G1, obs.G2, obs.Gd, obs.Gp, obs.C, obs.L = (
-            self.vec(b, 7)[:n] for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "C", "L")
-        )
-        obs.coulomb = bool(v["coulomb"])
-        obs.Cw = float(v["Cw"])
-        obs.i = int(v["comp_index"]) - 1
-        obs.g_sin, obs.g_cos, obs.Ntr = float(v["g_sin22"]), float(v["g_cos22"]), float(v["Ntr2"])
-        obs.dq2_index = 0
-        obs._rows = range(n)
-        self.obs = obs
-        self.state = ref.ObserverState([0.0] * n)
+        self.obs = ref.Observer.from_parameters(self.v)  # the reference's step code
+        self.state = ref.ObserverState([0.0] * self.obs.n)
 
     def output(self, name: str) -> float:
         if self.state is None:
@@ -252,13 +225,7 @@ class DisturbanceObserverSlave(_ReferenceSlave):
     component = "disturbance_observer"
 
     def setup(self) -> None:
-        n = int(self.v["n_do"])
-        if not 0 <= n <= 9:
-            raise ValueError(f"n_do = {n} must lie in 0..9")
-        A = np.array(self.mat("A_do", 9))
-        self.do = ref.DisturbanceObserver(
-            A[:n, :n], np.array(self.vec("B_do", 9)[:n]), np.array(self.vec("C_do", 9)[:n])
-        )
+        self.do = ref.DisturbanceObserver.from_parameters(self.v)
         self.state = self.do.initial_state()
 
     def output(self, name: str) -> float:

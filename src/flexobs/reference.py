@@ -19,9 +19,9 @@ serves every observer (``run_plant`` then ``run_observer``).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -378,7 +378,7 @@ class Observer:
 
     def __init__(self, design: ObserverDesign, coulomb: bool | None = None) -> None:
         dm = design.dm
-        self.design = design
+        self.design: ObserverDesign | None = design  # None: from_parameters
         self.n = n = design.n
         self.Phi = [[float(v) for v in row] for row in dm.Phi]
         self.G1, self.G2, self.Gd, self.Gp, self.C, self.L = (
@@ -392,6 +392,38 @@ class Observer:
         self.g_sin, self.g_cos, self.Ntr = p.g_sin22, p.g_cos22, p.Ntr2
         self.dq2_index = dm.model.dq2_index
         self._rows = range(n)
+
+    @classmethod
+    def from_parameters(cls, v: Mapping[str, Any]) -> Observer:
+        """The observer an Observer FMU runs with parameter values ``v`` (its variable names,
+        e.g. an .ssv's): a test of an FMU fed stored numbers must run those very numbers, since
+        a fresh design may differ in its last digits on another CPU or BLAS."""
+        n = int(v["n"])
+        if n not in (4, 5, 6, 7):
+            raise ParameterError(f"n = {n} must be 4, 5, 6 or 7")
+        if not 1 <= int(v["comp_index"]) <= n:
+            raise ParameterError(f"comp_index = {v['comp_index']} must lie in 1..n = {n}")
+        size = 7  # flexobs.design.fmu_parameters.N_MAX (not imported: it needs scipy)
+        full = [[float(v[f"Phi[{i + 1},{j + 1}]"]) for j in range(size)] for i in range(size)]
+        for i in range(size):
+            for j in range(size):
+                if (i >= n or j >= n) and full[i][j] != 0.0:
+                    raise ParameterError(f"Phi[{i + 1},{j + 1}] lies beyond n = {n} and must be 0")
+        obs = cls.__new__(cls)
+        obs.design = None
+        obs.n = n
+        obs.Phi = [row[:n] for row in full[:n]]
+        obs.G1, obs.G2, obs.Gd, obs.Gp, obs.C, obs.L = (
+            [float(v[f"{b}[{i + 1}]"]) for i in range(n)]
+            for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "C", "L")
+        )
+        obs.coulomb = bool(v["coulomb"])
+        obs.Cw = float(v["Cw"])
+        obs.i = int(v["comp_index"]) - 1
+        obs.g_sin, obs.g_cos, obs.Ntr = float(v["g_sin22"]), float(v["g_cos22"]), float(v["Ntr2"])
+        obs.dq2_index = 0  # dq2 is state 1 in every model (observer_parameters)
+        obs._rows = range(n)
+        return obs
 
     def initial_state(self) -> ObserverState:
         return ObserverState([0.0] * self.n)
@@ -455,6 +487,18 @@ class DisturbanceObserver:
         self.B = [float(v) for v in np.ravel(B)]
         self.C = [float(v) for v in np.ravel(C)]
         self.n = len(self.B)
+
+    @classmethod
+    def from_parameters(cls, v: Mapping[str, Any]) -> DisturbanceObserver:
+        """The DO a DisturbanceObserver FMU runs with parameter values ``v`` (``n_do``,
+        ``A_do[i,j]``, ``B_do[i]``, ``C_do[i]``; see Observer.from_parameters for why)."""
+        n = int(v["n_do"])
+        if not 0 <= n <= 9:  # 9: flexobs.design.fmu_parameters.N_DO_MAX
+            raise ParameterError(f"n_do = {n} must lie in 0..9")
+        A = [[float(v[f"A_do[{i + 1},{j + 1}]"]) for j in range(n)] for i in range(n)]
+        B = [float(v[f"B_do[{i + 1}]"]) for i in range(n)]
+        C = [float(v[f"C_do[{i + 1}]"]) for i in range(n)]
+        return cls(np.array(A).reshape(n, n), np.array(B), np.array(C))
 
     def initial_state(self) -> list[float]:
         return [0.0] * self.n
