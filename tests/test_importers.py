@@ -13,7 +13,9 @@ cause here (see :mod:`flexobs.importers`), and what is asserted:
   q2m, so the DisturbanceObserver is fed ``e_in(k) = q2m(k-1) - C x_hat(k)``: a spurious error
   of q2m(k-1) - q2m(k), about -Ts*dq2m (up to 0.144 rad, against |e| <= 9e-4 rad in ours). The
   observer and its DO then equal, to the bit, :func:`flexobs.importers.jacobi_observer` (the
-  numpy reference with exactly that input) and are useless for the +do variants: with
+  numpy reference with exactly that input, on the parameter values stored in the .ssp that
+  ran, never a fresh design: that may differ in its last digits on another CPU or BLAS) and
+  are useless for the +do variants: with
   6L+coulomb+do, d_hat is off by 241 A (ours spans 0.26 A), dq2_hat by 27.5 rad/s (5.8 times
   the range of ours), and the fit after 0.2 s is -761 % instead of 98.7 % (4L+do with the
   identified plant: dq2_hat off by 12 ranges);
@@ -41,8 +43,7 @@ import numpy as np
 import pytest
 
 from flexobs.cosim import Master
-from flexobs.design import design_observer
-from flexobs.importers import jacobi_observer, rebind_ssp
+from flexobs.importers import jacobi_observer, rebind_ssp, stored_parameters
 from flexobs.metrics import fit_percent
 from flexobs.params import IDENTIFIED, NOMINAL
 from flexobs.reference import Plant, run_plant
@@ -70,6 +71,11 @@ ALT = {  # every component bound to a set other than its FMU's start values
     "Observer": "resources/4L+do.Observer.ssv",
     "DisturbanceObserver": "resources/4L+do.DisturbanceObserver.ssv",
 }
+DEFAULT_SETS = (  # what the SSP as built binds to its observer and DO
+    "resources/6L+coulomb+do.Observer.ssv",
+    "resources/6L+coulomb+do.DisturbanceObserver.ssv",
+)
+FMU_STARTS = ("resources/Observer.fmu", "resources/DisturbanceObserver.fmu")  # no set applied
 NO_DO = {
     "Observer": "resources/6L+coulomb.Observer.ssv",
     "DisturbanceObserver": "resources/6L+coulomb.DisturbanceObserver.ssv",
@@ -153,14 +159,22 @@ def assert_bits(got, ref, names):
         assert np.array_equal(got[n], ref[n]), (n, float(np.abs(got[n] - ref[n]).max()))
 
 
+def predict(got, ssp, sources):
+    """The Jacobi prediction on the numbers that ran: ``sources`` = the observer's and the DO's
+    parameter values in ``ssp`` (two .ssv members, or FMU_STARTS)."""
+    obs, do = (stored_parameters(ssp, m) for m in sources)
+    return jacobi_observer(obs, do, got["Excitation.Iref2"], got["Plant.q2m"])
+
+
 def assert_predicted(got, pred):
     assert np.array_equal(got["Observer.dq2_hat"], pred["dq2_hat"])
     assert np.array_equal(got["Observer.q2m_hat"], pred["q2m_hat"])
     assert np.array_equal(got["DisturbanceObserver.d_hat"], pred["d_hat"])
 
 
-def check_jacobi_with_do(name, got, mine):
-    """The shared Jacobi consequences on the default system (6L+coulomb+do, nominal plant)."""
+def check_jacobi_with_do(name, got, mine, ssp, sources):
+    """The shared Jacobi consequences on the default system (6L+coulomb+do, nominal plant);
+    ``ssp``, ``sources``: where the observer's and the DO's numbers come from (see predict)."""
     assert_bits(got, mine, ["Excitation.Iref2", *PLANT])
     # Iref2 is NOT one tick late: a plant fed Iref2(k-1) differs from theirs
     iref2 = got["Excitation.Iref2"]
@@ -168,7 +182,7 @@ def check_jacobi_with_do(name, got, mine):
     r_late = rel(late.q2m, got["Plant.q2m"])
     assert r_late > 1e-3
 
-    pred = jacobi_observer(design_observer("6L+coulomb+do", NOMINAL), iref2, got["Plant.q2m"])
+    pred = predict(got, ssp, sources)
     assert_predicted(got, pred)  # to the bit
     # what e_in costs, against our master
     spurious = np.abs(pred["e_in"] - pred["e"]).max()
@@ -200,7 +214,7 @@ def test_libcosim_default_ssp(systems, ours, importer):
     d_hat off by 241 A, dq2_hat by 5.8 ranges, fit -761 % instead of 98.7 %."""
     got, mine = importer("libcosim", systems["default"]), ours("default")
     assert np.allclose(got["time"], np.arange(N) * TS, rtol=0, atol=1e-15)
-    pred = check_jacobi_with_do("libcosim", got, mine)
+    pred = check_jacobi_with_do("libcosim", got, mine, systems["default"], DEFAULT_SETS)
     # a sample of an input is the value stepped with, i.e. the previous tick's
     assert np.array_equal(got["Observer.e"], pred["e_in"])
     assert np.array_equal(got["Observer.q2m"][1:], mine["Plant.q2m"][:-1])
@@ -228,8 +242,8 @@ def test_libcosim_applies_the_ssd_bindings(systems, ours, importer):
     assert np.all(got["Plant.K22"] == IDENTIFIED.K22) and IDENTIFIED.K22 != NOMINAL.K22
     assert_bits(got, mine, ["Excitation.Iref2", *PLANT])
     assert not np.array_equal(got["Excitation.Iref2"], ours("default")["Excitation.Iref2"])
-    d = design_observer("4L+do", NOMINAL)
-    assert_predicted(got, jacobi_observer(d, got["Excitation.Iref2"], got["Plant.q2m"]))
+    sources = (ALT["Observer"], ALT["DisturbanceObserver"])
+    assert_predicted(got, predict(got, systems["alt"], sources))
     r_v = rel(got["Observer.dq2_hat"], mine["Observer.dq2_hat"])
     print(f"libcosim, alt bindings (4L+do): dq2_hat off by {r_v:.3g} of the range of ours")
 
@@ -258,13 +272,14 @@ def test_libcosim_takes_the_step_from_an_osp_annotation(systems, ours, importer)
 
 def test_ecos_default_ssp(systems, ours, importer):
     """ecos on the SSP as built, without a parameter set (it applies none, but the FMUs' start
-    values are the bound ones): the same Jacobi consequences as libcosim, bit for bit; its
-    Observer.e is the observer's own e(k) (re-read after the new inputs are set)."""
+    values are the default design too, so the observer is predicted from them): the same
+    Jacobi consequences as libcosim, bit for bit; its Observer.e is the observer's own e(k)
+    (re-read after the new inputs are set)."""
     got, mine = importer("ecos", systems["default"]), ours("default")
     drift = float(np.abs(got["time"] - np.arange(N) * TS).max())
     print(f"ecos: accumulated time is off k*Ts by up to {drift:.3g} s after 1 s")
     assert drift < 1e-12
-    pred = check_jacobi_with_do("ecos", got, mine)
+    pred = check_jacobi_with_do("ecos", got, mine, systems["default"], FMU_STARTS)
     assert np.array_equal(got["Observer.e"], pred["e"])
     assert np.array_equal(got["Observer.q2m"], mine["Plant.q2m"])
     assert np.array_equal(got["DisturbanceObserver.e"], pred["e_in"])
@@ -284,19 +299,19 @@ def test_ecos_applies_one_named_parameter_set(systems, ours, importer):
     plant_only = importer("ecos", systems["alt"], parameter_set="identified")
     assert np.all(plant_only["Plant.K22"] == IDENTIFIED.K22)
     assert_bits(plant_only, ours("identified_plant"), ["Excitation.Iref2", *PLANT])
-    d6 = design_observer("6L+coulomb+do", NOMINAL)
-    q = plant_only["Plant.q2m"]
-    assert_predicted(plant_only, jacobi_observer(d6, plant_only["Excitation.Iref2"], q))
+    assert_predicted(plant_only, predict(plant_only, systems["alt"], FMU_STARTS))
 
     named, mine = importer("ecos", systems["alt_named"], parameter_set="flexobs"), ours("alt")
     assert np.all(named["Plant.K22"] == IDENTIFIED.K22)
     assert_bits(named, mine, ["Excitation.Iref2", *PLANT])
-    d4 = design_observer("4L+do", NOMINAL)
-    assert_predicted(named, jacobi_observer(d4, named["Excitation.Iref2"], named["Plant.q2m"]))
+    sources = (ALT["Observer"], ALT["DisturbanceObserver"])
+    assert_predicted(named, predict(named, systems["alt_named"], sources))
 
 
 def test_both_importers_agree(systems, importer):
-    """libcosim and ecos run the same Jacobi scheme: every output they record is identical."""
-    a = importer("libcosim", systems["default"])
-    b = importer("ecos", systems["default"])
+    """libcosim and ecos run the same Jacobi scheme: every output they record is identical.
+    Both on the alt sets, which both apply: on the default SSP ecos would run the FMUs' start
+    values and libcosim the bound .ssv, two stored copies of the design, not one."""
+    a = importer("libcosim", systems["alt"])
+    b = importer("ecos", systems["alt_named"], parameter_set="flexobs")
     assert_bits(a, b, ["Excitation.Iref2", *PLANT, *OBSERVER])

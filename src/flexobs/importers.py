@@ -11,7 +11,9 @@ inputs it stepped with, i.e. those of t_k. So:
 * the one feed-through output, Observer.e = q2m - C x_hat, is read with the *previous* tick's
   q2m, so the DisturbanceObserver is fed ``e_in(k) = q2m(k-1) - C x_hat(k)``, not
   ``e(k) = q2m(k) - C x_hat(k)`` (and not ``e(k-1)`` either): it sees a spurious error of about
-  ``-Ts * dq2m``. :func:`jacobi_observer` reproduces that exactly with the numpy reference.
+  ``-Ts * dq2m``. :func:`jacobi_observer` reproduces that exactly with the numpy reference,
+  on the very numbers the FMUs ran (:func:`stored_parameters`), not on a fresh design: that
+  could differ in its last digits on another CPU or BLAS, and the prediction is bit for bit.
 
 Quirks found here (libcosimpy 0.0.6, ecospy 0.7.2):
 
@@ -36,6 +38,7 @@ Quirks found here (libcosimpy 0.0.6, ecospy 0.7.2):
 from __future__ import annotations
 
 import ctypes
+import io
 import os
 import sys
 import zipfile
@@ -49,6 +52,7 @@ from lxml import etree
 
 from .errors import SSPError
 from .reference import DisturbanceObserver, Observer
+from .ssv import read_ssv
 from .system import NS_OSP  # the annotation libcosim takes its step from
 
 __all__ = [
@@ -59,6 +63,7 @@ __all__ = [
     "run_libcosim",
     "run_ecos",
     "rebind_ssp",
+    "stored_parameters",
     "jacobi_observer",
 ]
 
@@ -267,20 +272,48 @@ def _add_osp_algorithm(root: etree._Element, step_size: float) -> None:
 # ------------------------------------------------------------------------------ prediction
 
 
-def jacobi_observer(design: Any, Iref2: np.ndarray, q2m: np.ndarray) -> dict[str, np.ndarray]:
+def stored_parameters(ssp: str | os.PathLike[str], member: str) -> dict[str, Any]:
+    """Parameter values stored in the .ssp: an .ssv (``resources/6L.Observer.ssv``) or, for an
+    FMU (``resources/Observer.fmu``), its start values: what runs when no set is applied."""
+    with zipfile.ZipFile(ssp) as z:
+        data = z.read(member)
+    if not member.endswith(".fmu"):
+        return read_ssv(data)
+    from fmpy import read_model_description
+
+    md = read_model_description(io.BytesIO(data), validate=False)
+    out: dict[str, Any] = {}
+    for v in md.modelVariables:
+        if v.start is None or v.causality not in ("parameter", "structuralParameter"):
+            continue
+        if v.type in ("Real", "Float64", "Float32"):
+            out[v.name] = float(v.start)
+        elif v.type == "Boolean":
+            out[v.name] = str(v.start).lower() in ("true", "1")
+        else:
+            out[v.name] = int(v.start)
+    return out
+
+
+def jacobi_observer(
+    observer: Mapping[str, Any],
+    disturbance: Mapping[str, Any],
+    Iref2: np.ndarray,
+    q2m: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Observer and DO as libcosim's and ecos's Jacobi exchange runs them (see module doc).
 
+    ``observer``, ``disturbance``: the FMUs' parameter values (:func:`stored_parameters`).
     Same arithmetic as :func:`flexobs.reference.run_observer`, except that the DO is fed
     ``e_in(k) = q2m(k-1) - C x_hat(k)`` (``q2m(0)`` at k = 0: after initialisation the
     observer already holds it). Returns ``dq2_hat``, ``q2m_hat``, ``d_hat``, ``e`` (the
     observer's own e(k)) and ``e_in``.
     """
-    obs = Observer(design)
+    obs = Observer.from_parameters(observer)
     K = len(Iref2)
     do = None
-    if design.disturbance is not None:
-        dd = design.disturbance
-        do = DisturbanceObserver(dd.A, dd.B, dd.C)
+    if int(disturbance["n_do"]):
+        do = DisturbanceObserver.from_parameters(disturbance)
         z = do.initial_state()
     s = obs.initial_state()
     out = {k: np.zeros(K) for k in ("dq2_hat", "q2m_hat", "d_hat", "e", "e_in")}
