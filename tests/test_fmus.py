@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from artefacts import assert_current
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import Driver
@@ -173,23 +174,22 @@ def test_description_defaults_follow_the_design_code():
             assert exc[k.split("[")[0] + "[i]"][i] == v, k
         else:
             assert exc[k] == v, k
+    # the design's matrices to their norm (tests/artefacts.py: their last digits depend on
+    # the CPU and BLAS that made them); TOML holds a family "Phi[i,j]" as one nested array
     d = design_observer(DEFAULT_VARIANT, NOMINAL)
     for comp, params in (
         ("observer", observer_parameters(d)),
         ("disturbance_observer", disturbance_parameters(d)),
     ):
-        st = starts(comp)
-        for k, v in params.items():
-            if "[" not in k:
-                assert st[k] == v, k
+        flat = {}
+        for name, value in starts(comp).items():
+            if not isinstance(value, list):
+                flat[name] = value
                 continue
-            base, idx = k.split("[")
-            idx = [int(i) - 1 for i in idx[:-1].split(",")]
-            fam = [n for n in st if n.startswith(base + "[")][0]
-            val = st[fam]
-            for i in idx:
-                val = val[i]
-            assert np.isclose(val, v, rtol=1e-12, atol=0), k
+            base = name.split("[")[0]
+            for idx, x in np.ndenumerate(np.array(value)):
+                flat[f"{base}[{','.join(str(i + 1) for i in idx)}]"] = float(x)
+        assert_current(flat, params, comp, scalar_rtol=0.0)
 
 
 # ------------------------------------------------------------------------------ robustness

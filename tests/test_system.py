@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import fmpy
-import numpy as np
 import pytest
+from artefacts import assert_current
 from lxml import etree
 
 from flexobs.reference import ExcitationConfig
@@ -53,7 +53,9 @@ def test_ssd_structure(generated):
 
 
 def test_committed_ssp_folder_is_in_sync(generated):
-    """ssp/ is generated (python -m flexobs.system ssp); a stale copy would mislead users."""
+    """ssp/ is generated (python -m flexobs.system ssp); a stale copy would mislead users.
+    Its matrices are compared to their norm (tests/artefacts.py: the last digits of a design
+    depend on the CPU and BLAS that made it)."""
     names = sorted(p.name for p in generated.iterdir())
     assert names == sorted(p.name for p in REPO_SSP.iterdir())
     for name in names:
@@ -61,8 +63,7 @@ def test_committed_ssp_folder_is_in_sync(generated):
             continue
         a, b = read_ssv(generated / name), read_ssv(REPO_SSP / name)
         assert a.keys() == b.keys(), name
-        for k in a:
-            assert np.isclose(a[k], b[k], rtol=1e-12, atol=0), (name, k)
+        assert_current(b, a, name, scalar_rtol=1e-12)
 
 
 def test_variants_listed_are_the_feasible_ones():
