@@ -154,3 +154,26 @@ def test_simulate_matches_separate_runs():
     r2 = run_observer(d, pr.Iref2, pr.q2m)
     assert np.array_equal(r.dq2_hat, r2.dq2_hat)
     assert np.allclose(r.q2m_hat + r.e, pr.q2m, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["6L+coulomb+do", "4L", "7K+coulomb"])
+def test_observers_from_fmu_parameters_equal_those_from_the_design(variant):
+    """Observer/DisturbanceObserver.from_parameters (stored numbers, e.g. an .ssv) build the
+    very observer the design does, so a prediction from stored numbers runs the same code."""
+    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+    from flexobs.reference import DisturbanceObserver, Observer
+
+    d = design_observer(variant, NOMINAL)
+    a, b = Observer(d), Observer.from_parameters(observer_parameters(d))
+    for name in ("n", "Phi", "G1", "G2", "Gd", "Gp", "C", "L", "coulomb", "Cw", "i", "dq2_index"):
+        assert getattr(b, name) == getattr(a, name), name
+    assert (b.g_sin, b.g_cos, b.Ntr) == (a.g_sin, a.g_cos, a.Ntr)
+    do = DisturbanceObserver.from_parameters(disturbance_parameters(d))
+    if d.disturbance is None:
+        assert do.n == 0
+    else:
+        ref = DisturbanceObserver(d.disturbance.A, d.disturbance.B, d.disturbance.C)
+        assert (do.A, do.B, do.C) == (ref.A, ref.B, ref.C)
+    bad = dict(observer_parameters(d), comp_index=d.n + 1)
+    with pytest.raises(ParameterError, match="comp_index"):
+        Observer.from_parameters(bad)
