@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import fmpy
-import numpy as np
 import pytest
+from artefacts import assert_current
 from lxml import etree
 
+from flexobs.constants import TS
 from flexobs.reference import ExcitationConfig
 from flexobs.ssp.ssv import read_ssv
 from flexobs.ssp.system import (
@@ -49,20 +50,25 @@ def test_ssd_structure(generated):
     ]
     assert tuple(cons) == CONNECTIONS
     step = root.find(".//{*}FixedStepMaster")
-    assert float(step.get("stepSize")) == 4e-4
+    assert float(step.get("stepSize")) == TS
 
 
 def test_committed_ssp_folder_is_in_sync(generated):
-    """ssp/ is generated (python -m flexobs.ssp.system ssp); a stale copy would mislead users."""
-    names = sorted(p.name for p in generated.iterdir())
-    assert names == sorted(p.name for p in REPO_SSP.iterdir())
+    """ssp/ is generated (python -m flexobs.ssp.system ssp); a stale copy would mislead users.
+    Its matrices are compared to their norm (tests/artefacts.py: the last digits of a design
+    depend on the CPU and BLAS that made it)."""
+
+    def ssp_files(folder):  # the SSP files; ssp/ also holds its package-data marker
+        return sorted(p.name for p in folder.iterdir() if p.suffix in (".ssd", ".ssv"))
+
+    names = ssp_files(generated)
+    assert names == ssp_files(REPO_SSP) and len(names) == len(list(generated.iterdir()))
     for name in names:
         if not name.endswith(".ssv"):
             continue
         a, b = read_ssv(generated / name), read_ssv(REPO_SSP / name)
         assert a.keys() == b.keys(), name
-        for k in a:
-            assert np.isclose(a[k], b[k], rtol=1e-12, atol=0), (name, k)
+        assert_current(b, a, name, scalar_rtol=1e-12)
 
 
 def test_variants_listed_are_the_feasible_ones():
