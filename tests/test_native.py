@@ -58,7 +58,7 @@ def test_native_equals_python_on_the_product(ssps, flavour, variant):
     assert_identical(py, nat)
     # and both are the reference (test_ssp_system checks every variant for the Python loop)
     from flexobs.design import design_observer
-    from flexobs.model.params import get_params
+    from flexobs.ssp.parameters import get_params
 
     pr = run_plant(Plant(get_params("nominal"), encoder_bits=0), Excitation().current(range(K)))
     r = run_observer(design_observer(variant, get_params("nominal")), pr.Iref2, pr.q2m)

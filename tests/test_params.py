@@ -1,7 +1,8 @@
 import pytest
 
 from flexobs.errors import ParameterError
-from flexobs.model.params import IDENTIFIED, NOMINAL, PARAM_NAMES, PlantParams, get_params
+from flexobs.model.params import IDENTIFIED, NOMINAL, PARAM_NAMES, PlantParams
+from flexobs.ssp.parameters import get_params
 
 
 def test_sets_are_valid_and_differ_realistically():

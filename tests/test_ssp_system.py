@@ -19,8 +19,8 @@ import pytest
 
 from flexobs.cosim import Master
 from flexobs.design import design_observer
-from flexobs.model.params import get_params
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
+from flexobs.ssp.parameters import get_params
 from flexobs.ssp.simulation import SIGNALS, variant_parameters
 from flexobs.ssp.system import variant_names
 

@@ -190,7 +190,8 @@ class Run:
     # ---- what the run means ------------------------------------------------------------
     def plant_params(self):
         """The plant's PlantParams (set, friction scale and physical overrides applied)."""
-        from flexobs.model.params import PARAM_NAMES, get_params
+        from flexobs.model.params import PARAM_NAMES
+        from flexobs.ssp.parameters import get_params
 
         p = get_params(self.inputs["params"])
         scale = float(self.inputs["friction_scale"])
@@ -205,7 +206,7 @@ class Run:
 
     def plant_overrides(self) -> dict[str, float | int]:
         """Plant FMU parameters on top of the plant set."""
-        from flexobs.model.params import get_params
+        from flexobs.ssp.parameters import get_params
 
         out: dict[str, float | int] = {}
         scale = float(self.inputs["friction_scale"])

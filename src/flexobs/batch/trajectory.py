@@ -41,8 +41,8 @@ def make_trajectory(
     come from ``controller_params`` (default: the plant's own set). ``params``: the plant's
     PlantParams; ``plant_options``: reference.Plant options (Stribeck, link friction, encoder).
     """
-    from flexobs.model.params import get_params
     from flexobs.reference import Excitation, ExcitationConfig, Plant, n_ticks, run_position_loop
+    from flexobs.ssp.parameters import get_params
 
     plant = Plant(params, **{k: plant_options[k] for k in PLANT_OPTIONS if k in plant_options})
     ctrl = (

@@ -39,7 +39,7 @@ def _load_g(path: str) -> np.ndarray:
 
 def _design_from_args(args: argparse.Namespace, variant: str):
     from flexobs.design import design_observer
-    from flexobs.model.params import get_params
+    from flexobs.ssp.parameters import get_params
 
     params = get_params(args.params)
     preset = args.preset or ("identified" if args.params == "identified" else "simulation")
@@ -119,9 +119,9 @@ def _excitation(args: argparse.Namespace):
 
 def fit_table(args: argparse.Namespace) -> tuple[dict[str, dict[str, float | None]], float]:
     """The Table 7 analogue of the command's scenario and its wall time [s]."""
-    from flexobs.model.params import get_params
     from flexobs.reference import Excitation, Plant
     from flexobs.reference.table import fit_table as reference_fit_table
+    from flexobs.ssp.parameters import get_params
 
     t0 = time.perf_counter()
     plant = Plant(

@@ -155,7 +155,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         run_friction_experiment,
         write_csv,
     )
-    from flexobs.model.params import get_params
+    from flexobs.ssp.parameters import get_params
 
     if args.kind != "friction":  # argparse's choices guard this; kept for direct callers
         raise ParameterError(f"unknown experiment {args.kind!r}: only 'friction'")

@@ -19,13 +19,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
 
 import numpy as np
 
 from flexobs.errors import ParameterError
 
-__all__ = ["PlantParams", "NOMINAL", "IDENTIFIED", "PARAM_NAMES", "get_params"]
+__all__ = ["PlantParams", "NOMINAL", "IDENTIFIED", "NAMED", "PARAM_NAMES"]
 
 
 @dataclass(frozen=True)
@@ -153,36 +152,5 @@ IDENTIFIED = NOMINAL.replace(
     beta_c22=0.37,  # between Table 2's method 1 (0.27149) and method 2 (0.41535)
 )
 
-_NAMED = {"nominal": NOMINAL, "identified": IDENTIFIED}
-
-
-def get_params(spec: str | Path | PlantParams) -> PlantParams:
-    """Resolve ``nominal``, ``identified``, a JSON file or an ``.ssv`` file to a parameter set.
-
-    Files may hold a subset of the names; the rest come from ``NOMINAL``.
-    """
-    if isinstance(spec, PlantParams):
-        return spec
-    key = str(spec)
-    if key in _NAMED:
-        return _NAMED[key]
-    path = Path(key)
-    if not path.exists():
-        raise ParameterError(
-            f"unknown parameter set {key!r}: use 'nominal', 'identified' or a .json/.ssv file"
-        )
-    if path.suffix.lower() == ".ssv":
-        from flexobs.ssp.ssv import read_ssv
-
-        values = {k: float(v) for k, v in read_ssv(path).items()}
-        values = {k: v for k, v in values.items() if k in PARAM_NAMES}
-    else:
-        import json
-
-        try:
-            values = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc}") from None
-        if not isinstance(values, dict):
-            raise ParameterError(f"parameter file {path} must hold a JSON object of name: value")
-    return PlantParams.from_dict(values, base=NOMINAL)
+#: The parameter sets by name (``--params nominal``).
+NAMED = {"nominal": NOMINAL, "identified": IDENTIFIED}

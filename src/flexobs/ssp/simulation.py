@@ -97,7 +97,7 @@ def variant_parameters(
         return {"Observer": obs, "DisturbanceObserver": do}
     from flexobs.design import design_observer
     from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
-    from flexobs.model.params import get_params
+    from flexobs.ssp.parameters import get_params
 
     opts = dict(design_options or {})
     on_identified = isinstance(params_name, str) and params_name == "identified"

@@ -263,7 +263,7 @@ def virtual_sensor(params, q2m: np.ndarray, Ts: float = TS) -> np.ndarray:
 def fig_robot(out: Path, ssp: Path, spec) -> tuple[list[Path], str]:
     """Figs. 16-19 on the robot's normal trajectory (seed 0)."""
     from flexobs.batch.trajectory import trajectory_iref2
-    from flexobs.model.params import get_params
+    from flexobs.ssp.parameters import get_params
     from flexobs.ssp.simulation import simulate_ssp
 
     plt = _plt()

@@ -1,0 +1,100 @@
+"""The layout's rules (docs/ARCHITECTURE.md Sec. 2, 7): no import cycle, no module over 700
+lines, the numerics free of FMI and files, the library free of the command line."""
+
+from __future__ import annotations
+
+import ast
+import graphlib
+from pathlib import Path
+
+import flexobs
+
+SRC = Path(flexobs.__file__).parent
+MAX_LINES = 700
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in SRC.rglob("*.py"):
+        parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out[".".join(parts)] = path
+    return out
+
+
+def _module_level_imports(path: Path, name: str, modules: dict[str, Path]) -> set[str]:
+    """flexobs modules imported when ``name`` is imported (not those imported inside
+    functions or only for type checking)."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    tree = ast.parse(path.read_text())
+    found: set[str] = set()
+
+    def visit(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            if isinstance(node, ast.Import):
+                found.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([base] if base else []))
+                for a in node.names:  # `from pkg import module` imports that module
+                    found.add(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base)
+            elif isinstance(node, (ast.If, ast.Try)):
+                visit(node.body)
+                visit(getattr(node, "orelse", []))
+                for h in getattr(node, "handlers", []):
+                    visit(h.body)
+
+    visit(tree.body)
+    return {m for m in found if m in modules and m != name}
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = _modules()
+    return {n: _module_level_imports(p, n, modules) for n, p in modules.items()}
+
+
+def test_no_import_cycle():
+    graph = _graph()
+    try:
+        tuple(graphlib.TopologicalSorter(graph).static_order())
+    except graphlib.CycleError as exc:
+        raise AssertionError(f"import cycle: {' -> '.join(exc.args[1])}") from None
+
+
+def test_no_module_over_700_lines():
+    long = {n: len(p.read_text().splitlines()) for n, p in _modules().items()}
+    assert {n: k for n, k in long.items() if k > MAX_LINES} == {}
+
+
+def _imports_anywhere(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_numerics_know_no_fmi_files_or_cli():
+    """model, design and reference are pure numerics (identify too, but its experiment's CSV):
+    no fmpy, no FMU build, no SSP, no master, no batch runs, no command line."""
+    forbidden = ("fmpy", "flexobs.fmu", "flexobs.ssp", "flexobs.cosim", "flexobs.batch")
+    forbidden += ("flexobs.cli",)
+    for package in ("model", "design", "reference", "identify"):
+        for path in (SRC / package).rglob("*.py"):
+            bad = sorted(m for m in _imports_anywhere(path) if m.startswith(forbidden))
+            assert not bad, (str(path.relative_to(SRC)), bad)
+
+
+def test_only_the_cli_imports_the_cli():
+    for path in SRC.rglob("*.py"):
+        if "cli" in path.relative_to(SRC).parts:
+            continue
+        bad = sorted(m for m in _imports_anywhere(path) if m.startswith("flexobs.cli"))
+        assert not bad, (str(path.relative_to(SRC)), bad)
