@@ -47,6 +47,17 @@ def _check_workers(args: argparse.Namespace) -> None:
         raise InputError(f"--workers {args.workers} must be >= 0 (0 = in this process)")
 
 
+def _cluster_options(args: argparse.Namespace) -> dict:
+    """Where and how the runs execute: the options sweep and report share."""
+    return {
+        "workers": 2 if args.workers is None else args.workers,
+        "scheduler": args.scheduler,
+        "build_dir": args.build_dir,
+        "progress": args.progress,
+        "engine": args.engine,
+    }
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from flexobs.batch.runner import run_sweep
     from flexobs.batch.spec import load_spec
@@ -54,15 +65,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _check_workers(args)
     spec = load_spec(args.spec, quick=args.quick)
     outcome = run_sweep(
-        spec,
-        args.out,
-        workers=2 if args.workers is None else args.workers,
-        scheduler=args.scheduler,
-        build_dir=args.build_dir,
-        ssp=args.ssp,
-        retry_failed=args.retry_failed,
-        progress=args.progress,
-        engine=args.engine,
+        spec, args.out, ssp=args.ssp, retry_failed=args.retry_failed, **_cluster_options(args)
     )
     print(format_outcome(outcome))
     return 0
@@ -75,13 +78,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     result = make_report(
         args.out,
         quick=args.quick,
-        workers=2 if args.workers is None else args.workers,
-        scheduler=args.scheduler,
-        build_dir=args.build_dir,
         fresh=args.fresh,
-        progress=args.progress,
         experiments_dir=args.experiments,
-        engine=args.engine,
+        **_cluster_options(args),
     )
     for outcome in result.outcomes.values():
         print(format_outcome(outcome))

@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -271,6 +272,31 @@ def _decimate(idx: np.ndarray, max_points: int = 4000) -> np.ndarray:
     return idx[::step]
 
 
+def _result(
+    method: str,
+    terms: Sequence[str],
+    estimates: dict[str, Estimate],
+    fit: LeastSquaresFit,
+    gear_ratio: float,
+    kin: Kinematics,
+    min_speed: float,
+    **extra: Any,
+) -> FrictionIdentification:
+    """The result of either method from its final fit (``extra``: the method's own data)."""
+    return FrictionIdentification(
+        method,
+        tuple(terms),
+        estimates,
+        fit.condition_number,
+        fit.residual_rms,
+        fit.n,
+        gear_ratio,
+        kin.cutoff_hz,
+        min_speed,
+        **extra,
+    )
+
+
 def identify(
     time: np.ndarray | Sequence[float],
     position: np.ndarray | Sequence[float],
@@ -366,15 +392,13 @@ def _regression(
         if js:
             seg_out.append(_with_value(s, fpart[js], corr))
     dec = _decimate(np.arange(len(idx)))
-    return FrictionIdentification(
+    return _result(
         "regression",
         terms,
         est,
-        fit.condition_number,
-        fit.residual_rms,
-        fit.n,
+        fit,
         gear_ratio,
-        kin.cutoff_hz,
+        kin,
         min_speed,
         segments=seg_out,
         sample_speed=kin.v[idx][dec],
@@ -485,15 +509,13 @@ def _constant_velocity(
     est.update(_estimates(fit, gear_ratio))
     ordered = {k: est[k] for k in _UNITS if k in est}
     sample = _decimate(idx)
-    return FrictionIdentification(
+    return _result(
         "constant-velocity",
         terms,
         ordered,
-        fit.condition_number,
-        fit.residual_rms,
-        fit.n,
+        fit,
         gear_ratio,
-        kin.cutoff_hz,
+        kin,
         min_speed,
         segments=segs,
         curve_speed=cv_a,
