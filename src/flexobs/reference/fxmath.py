@@ -105,34 +105,31 @@ def _reduce(x: float) -> tuple[int, float, float]:
     return int(k) & 3, h, lo  # k mod 4 in 0..3, as fx_math.h
 
 
+def _quadrant(q: int, hi: float, lo: float) -> float:
+    """sin(q pi/2 + hi + lo) for q in 0..3; NaN for the reduction's out-of-range mark -1."""
+    if q == 0:
+        return _sin_kernel(hi, lo)
+    if q == 1:
+        return _cos_kernel(hi, lo)
+    if q == 2:
+        return -_sin_kernel(hi, lo)
+    if q == 3:
+        return -_cos_kernel(hi, lo)
+    return math.nan
+
+
 def sin(x: float) -> float:
     if abs(x) <= QUARTER_PI:
         return _sin_kernel(x, 0.0)
-    q, hi, lo = _reduce(x)
-    if q == 0:
-        return _sin_kernel(hi, lo)
-    if q == 1:
-        return _cos_kernel(hi, lo)
-    if q == 2:
-        return -_sin_kernel(hi, lo)
-    if q == 3:
-        return -_cos_kernel(hi, lo)
-    return math.nan
+    return _quadrant(*_reduce(x))
 
 
 def cos(x: float) -> float:
+    """cos x = sin(x + pi/2): one quadrant further (fx_math.h's switch, written once)."""
     if abs(x) <= QUARTER_PI:
         return _cos_kernel(x, 0.0)
     q, hi, lo = _reduce(x)
-    if q == 0:
-        return _cos_kernel(hi, lo)
-    if q == 1:
-        return -_sin_kernel(hi, lo)
-    if q == 2:
-        return -_cos_kernel(hi, lo)
-    if q == 3:
-        return _sin_kernel(hi, lo)
-    return math.nan
+    return _quadrant(q + 1 & 3 if q >= 0 else q, hi, lo)
 
 
 def _atan_small(z):
