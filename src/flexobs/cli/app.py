@@ -190,7 +190,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     )
     print(title)
     fit = "n/a" if r.fit is None else f"{r.fit:.3f} %"
-    print(f"  fit of dq2 (after {FIT_START:g} s): {fit}  ({r.realtime_factor:.0f}x real time)")
+    print(f"  fit of dq2 (after {FIT_START:g} s): {fit}  ({r.realtime_factor:.3g}x real time)")
     out = Path(args.out_dir)
     print(f"  wrote {write_signals_csv(out / 'demo.csv', r.signals)}")
     print(f"  wrote {plot_signals(out / 'demo_dq2.png', r, title)}")

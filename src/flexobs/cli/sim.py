@@ -82,7 +82,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     fit = "n/a (the run ends before 0.2 s)" if r.fit is None else f"{r.fit:.3f} %"
     print(
         f"fit of dq2 (after 0.2 s): {fit}   "
-        f"({r.realtime_factor:.0f}x real time, {r.us_per_tick:.1f} us per tick, "
+        f"({r.realtime_factor:.3g}x real time, {r.us_per_tick:.1f} us per tick, "
         f"{args.engine} engine)"
     )
     if args.out:
