@@ -91,7 +91,9 @@ def machine() -> list[str]:
     import fmpy
     import numpy
 
-    cc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout
+    from flexobs.toolchain import find_compiler
+
+    cc = find_compiler().version
     return [
         f"CPU: {model}; {os.cpu_count()} logical cores ({usable} usable by this process)",
         f"{platform.system()} {platform.release()}, Python {platform.python_version()}, "

@@ -39,12 +39,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from flexobs.toolchain import PORTABLE_FLAGS, find_compiler  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
 BUDGET_NS = 400_000.0
 BASES = ("4L", "5L", "6L", "5K", "6K", "7K")
 SUFFIXES = ("", "+coulomb", "+do", "+coulomb+do")
-FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+FLAGS = PORTABLE_FLAGS  # the FMUs' flags (flexobs.toolchain), for an executable
 # fx_atan where |t| <= 1/16 (t = -1/|x| for speeds above 16 rad/s, most ticks): z, z^2, the
 # 5-term Estrin kernel (4), t*z*p (2) and the reduction's sums (3), plus one division; the
 # 12-term branch for slower speeds is ~16
@@ -62,7 +64,7 @@ def build_harness(model: str, out: Path) -> Path:
     (gen / "model_vars.c").write_text(fmi_description.c_table(spec))
     exe = out / f"{model}-bench"
     cmd = [
-        os.environ.get("CC", "gcc"),
+        find_compiler().path,
         *FLAGS,
         f"-I{gen}",
         f"-I{REPO / 'fmus' / 'common'}",
@@ -131,9 +133,9 @@ def main() -> None:
         if line.startswith("model name"):
             model = line.split(":", 1)[1].strip()
             break
-    cc = subprocess.run([os.environ.get("CC", "gcc"), "--version"], capture_output=True, text=True)
+    cc = find_compiler()
     print(f"CPU: {model}; {os.cpu_count()} logical cores; {platform.system()} {platform.release()}")
-    print(f"compiler: {cc.stdout.splitlines()[0]}; flags {' '.join(FLAGS)}")
+    print(f"compiler: {cc.version.splitlines()[0]}; flags {' '.join(FLAGS)}")
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(
         f"harness: model_outputs() + model_tick() per tick, {args.iterations} ticks x "

@@ -271,14 +271,21 @@ def test_master_cost_per_tick(tmp_path: Path, fmus: FmuSet) -> None:
 
 
 def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
-    """DESIGN.md Sec. 7: flexobs.cosim is generic; it never imports the model side."""
+    """DESIGN.md Sec. 7: flexobs.cosim is generic; it never imports the model side.  Of
+    flexobs it may use the typed errors and the C toolchain, which knows no models either."""
     import ast
     import sys
 
     import flexobs.cosim
+    import flexobs.toolchain
 
-    allowed = {"fmpy", "numpy", "lxml"} | set(sys.stdlib_module_names)
-    for path in Path(flexobs.cosim.__file__).parent.glob("*.py"):
+    rules = [
+        (path, {"fmpy", "numpy", "lxml"}, ("flexobs.cosim", "flexobs.errors", "flexobs.toolchain"))
+        for path in Path(flexobs.cosim.__file__).parent.glob("*.py")
+    ]
+    rules.append((Path(flexobs.toolchain.__file__), set(), ("flexobs.errors",)))
+    for path, third_party, flexobs_modules in rules:
+        allowed = third_party | set(sys.stdlib_module_names)
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -290,7 +297,7 @@ def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
             else:
                 continue
             for name in names:
-                if name.startswith("flexobs."):  # itself and the typed errors, nothing else
-                    assert name.startswith(("flexobs.cosim", "flexobs.errors")), (path.name, name)
+                if name.startswith("flexobs."):
+                    assert name.startswith(flexobs_modules), (path.name, name)
                     continue
                 assert name.split(".")[0] in allowed, (path.name, name)

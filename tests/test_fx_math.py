@@ -11,12 +11,15 @@ import numpy as np
 import pytest
 
 from flexobs.reference import rng
+from flexobs.toolchain import COMPILE_FLAGS, find_compiler
 
 COMMON = Path(__file__).resolve().parents[1] / "fmus" / "common"
 
+# compiled with the FMUs' flags, so only what is marked visible is exported
 SOURCE = r"""
 #include "fx_math.h"
 #include "fx_rng.h"
+#pragma GCC visibility push(default)
 double t_sin(double x) { return fx_sin(x); }
 double t_cos(double x) { return fx_cos(x); }
 double t_atan(double x) { return fx_atan(x); }
@@ -24,6 +27,7 @@ double t_exp(double x) { return fx_exp(x); }
 double t_log(double x) { return fx_log(x); }
 double t_normal(uint64_t s, uint64_t st, uint64_t c) { return fx_rng_normal(s, st, c); }
 double t_uniform(uint64_t s, uint64_t st, uint64_t c) { return fx_rng_uniform(s, st, c); }
+#pragma GCC visibility pop
 """
 
 
@@ -32,25 +36,8 @@ def lib(tmp_path_factory):
     d = tmp_path_factory.mktemp("fx")
     (d / "t.c").write_text(SOURCE)
     so = d / "t.so"
-    subprocess.run(
-        [
-            "gcc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-ffp-contract=off",
-            "-fPIC",
-            "-shared",
-            f"-I{COMMON}",
-            str(d / "t.c"),
-            "-o",
-            str(so),
-            "-lm",
-        ],
-        check=True,
-    )
+    cmd = [find_compiler().path, *COMPILE_FLAGS, f"-I{COMMON}", str(d / "t.c"), "-o", str(so)]
+    subprocess.run([*cmd, "-lm"], check=True)
     L = ctypes.CDLL(str(so))
     for name in ("t_sin", "t_cos", "t_atan", "t_exp", "t_log"):
         getattr(L, name).restype = ctypes.c_double

@@ -37,6 +37,7 @@ from fmpy import extract, read_model_description
 
 from flexobs.errors import FMUError
 from flexobs.fmu.build import CROSS_TARGETS, build_fmus, cross_available, fmi_headers_dir, fmus_root
+from flexobs.toolchain import find_compiler
 
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
 VERSIONS = (2, 3)
@@ -309,7 +310,7 @@ def hosts(tmp_path_factory) -> dict[str, Path]:
     windows = out / "fmuhost.exe"
     zig = [sys.executable, "-m", "ziglang", "cc"]
     for command in (
-        [os.environ.get("CC", "gcc"), *flags, "-o", str(linux), "-ldl"],
+        [find_compiler().path, *flags, "-o", str(linux), "-ldl"],
         [*zig, "-target", "x86_64-windows-gnu", "-s", *flags, "-o", str(windows)],
     ):
         result = subprocess.run(command, capture_output=True, text=True, cwd=out, timeout=600)

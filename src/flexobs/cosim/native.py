@@ -27,11 +27,12 @@ take it back), and the FMUs are freed by the master in any case.
 The loop runs in chunks of :data:`CHUNK` ticks, so that the progress bar moves and Ctrl-C is
 seen between chunks.
 
-Building: at first use the C file is compiled with the system compiler (``$CC``, else ``cc``
-or ``gcc``) against the FMI headers of the installed fmpy into a cache directory
-(``$FLEXOBS_CACHE_DIR``, else ``$XDG_CACHE_HOME/flexobs``, else ``~/.cache/flexobs``), under a
-name that hashes the source, the flags, the compiler's version and the headers; later runs
-load the cached library.  :func:`build_native` does it explicitly.
+Building: at first use the C file is compiled with the system compiler and the flags of
+:mod:`flexobs.toolchain` (the FMUs' own) against the FMI headers of the installed fmpy into
+``native/`` in the user's cache folder (``$FLEXOBS_CACHE_DIR``, else
+``$XDG_CACHE_HOME/flexobs``, else ``~/.cache/flexobs``), under a name that hashes the source,
+the flags, the compiler's version and the headers; later runs load the cached library.
+:func:`build_native` does it explicitly.
 
 Not supported (refused with an :class:`~flexobs.errors.FMUError` before the run starts):
 String variables in the exchange or the recording (the Python engine handles them) and copies
@@ -46,7 +47,6 @@ import ctypes
 import functools
 import hashlib
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -59,17 +59,16 @@ import numpy as np
 from flexobs.cosim.fmu import Fmi3Instance, FmuInstance, Transfer
 from flexobs.cosim.progress import Progress
 from flexobs.errors import FMUError
+from flexobs.toolchain import COMPILE_FLAGS, cache_dir, find_compiler
 
 if TYPE_CHECKING:
     from flexobs.cosim.master import Master, _Plan
 
 __all__ = [
     "CHUNK",
-    "COMPILE_FLAGS",
     "ENGINES",
     "SOURCE",
     "build_native",
-    "cache_dir",
     "NativeRun",
     "load_native",
     "prepare_native",
@@ -81,20 +80,6 @@ ENGINES = ("python", "native")
 
 #: the C loop
 SOURCE = Path(__file__).with_name("native_loop.c")
-
-#: C99, every warning an error, no floating-point contraction (x * factor + offset must round
-#: like Python's), no fast-math
-COMPILE_FLAGS: tuple[str, ...] = (
-    "-std=c99",
-    "-O2",
-    "-Wall",
-    "-Wextra",
-    "-Werror",
-    "-ffp-contract=off",
-    "-fPIC",
-    "-shared",
-    "-fvisibility=hidden",
-)
 
 #: ticks per call of the C loop (progress and Ctrl-C between calls)
 CHUNK = 4096
@@ -238,15 +223,6 @@ _STRUCTS = (_PlanStruct, _Fmu, _Transfer, _Copy, _Record, _Error)  # flexobs_nat
 # ------------------------------------------------------------------------------- building
 
 
-def cache_dir() -> Path:
-    """Where the compiled loop is kept: ``$FLEXOBS_CACHE_DIR`` or the user's cache folder."""
-    env = os.environ.get("FLEXOBS_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "flexobs"
-
-
 def _headers_dir() -> Path:
     import fmpy
 
@@ -257,31 +233,18 @@ def _headers_dir() -> Path:
     return path
 
 
-def _compiler() -> str:
-    names = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
-    for name in names:
-        path = shutil.which(name)
-        if path:
-            return path
-    raise FMUError(
-        f"native engine: no C compiler found ({' or '.join(names)}); install one, set CC, "
-        f"or use engine='python'"
-    )
-
-
 def build_native(directory: str | os.PathLike[str] | None = None, *, force: bool = False) -> Path:
-    """Compile ``native_loop.c`` into ``directory`` (default :func:`cache_dir`/native) unless an
-    identical build is there; returns the shared library's path."""
-    cc = _compiler()
-    headers = _headers_dir()
+    """Compile ``native_loop.c`` into ``directory`` (default ``native/`` in the user's cache
+    folder, :func:`flexobs.toolchain.cache_dir`) unless an identical build is there; returns the
+    shared library's path."""
     try:
-        version = subprocess.run(
-            [cc, "--version"], capture_output=True, text=True, check=True, timeout=60
-        ).stdout
-    except (OSError, subprocess.SubprocessError) as e:
-        raise FMUError(f"native engine: {cc} --version failed: {e}") from None
+        compiler = find_compiler()
+    except FMUError as e:
+        raise FMUError(f"native engine: {e}, or use engine='python'") from None
+    cc = compiler.path
+    headers = _headers_dir()
     digest = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(COMPILE_FLAGS).encode(), version.encode()):
+    for part in (SOURCE.read_bytes(), " ".join(COMPILE_FLAGS).encode(), compiler.version.encode()):
         digest.update(part)
         digest.update(b"\0")
     for h in _HEADERS:

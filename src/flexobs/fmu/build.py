@@ -11,7 +11,8 @@ arm64), cross-compiled with ``zig cc`` in the folders each FMI version prescribe
 ``x86_64-linux``, ``x86_64-windows``, ``x86_64-darwin``, ``aarch64-darwin``; FMI 2: ``linux64``,
 ``win64`` and ``darwin64``, the latter a universal Mach-O with both macOS slices, since FMI 2
 has no arm64 folder and importers such as fmpy look in ``darwin64`` on every Mac).
-``cross=False`` builds the host platform only, with the system compiler (``$CC`` or gcc).
+``cross=False`` builds the host platform only, with the system compiler
+(:func:`flexobs.toolchain.find_compiler`: ``$CC``, else gcc, cc or clang).
 
 Every FMU also carries its ``sources/`` (framework, model, generated ``model_vars.[ch]`` and
 ``buildDescription.xml``; the FMI 2 flavour lists them in ``<SourceFiles>`` as well), so an
@@ -49,6 +50,7 @@ from flexobs.data import shipped_folder
 from flexobs.errors import FMUError
 from flexobs.fmu import spec as fmi_description
 from flexobs.fmu.spec import ModelSpec
+from flexobs.toolchain import COMPILE_FLAGS, cache_dir, find_compiler
 
 __all__ = [
     "COMPILE_FLAGS",
@@ -64,20 +66,8 @@ __all__ = [
     "universal_macho",
 ]
 
-#: C99, all warnings as errors, no floating-point contraction and no fast-math, so that results
-#: do not depend on the compiler's whims; hidden visibility keeps everything but the fmi*
-#: entry points private to the shared library.
-COMPILE_FLAGS: tuple[str, ...] = (
-    "-std=c99",
-    "-O2",
-    "-Wall",
-    "-Wextra",
-    "-Werror",
-    "-ffp-contract=off",
-    "-fPIC",
-    "-shared",
-    "-fvisibility=hidden",
-)
+# the compile flags are flexobs.toolchain.COMPILE_FLAGS, shared with the native tick loop
+
 #: Only libm; -z defs turns a missing model callback into a build error, not a load error.
 LINK_FLAGS: tuple[str, ...] = (("-Wl,-z,defs",) if sys.platform.startswith("linux") else ()) + (
     "-lm",
@@ -171,21 +161,6 @@ def _platform() -> tuple[str, str, str]:
     return fmpy.platform, fmpy.platform_tuple, fmpy.sharedLibraryExtension
 
 
-@functools.lru_cache(maxsize=4)
-def _compiler(cc: str) -> tuple[str, str]:
-    """(path, version text) of the C compiler; both are part of the build hash."""
-    path = shutil.which(cc)
-    if path is None:
-        raise FMUError(f"C compiler {cc!r} not found (set CC or install gcc)")
-    try:
-        out = subprocess.run(
-            [path, "--version"], capture_output=True, text=True, check=True, timeout=60
-        )
-    except (OSError, subprocess.SubprocessError) as e:
-        raise FMUError(f"{path} --version failed: {e}") from None
-    return path, out.stdout.strip()
-
-
 def cross_available() -> bool:
     """Whether the ``ziglang`` package (``python -m ziglang cc``) is installed."""
     return importlib.util.find_spec("ziglang") is not None
@@ -207,16 +182,16 @@ def _zig() -> tuple[tuple[str, ...], str]:
 def binary_cache_dir() -> Path | None:
     """Where cross-compiled binaries are cached by the hash of all their inputs.
 
-    ``$FLEXOBS_BUILD_CACHE`` if set (empty or ``0``: no cache), else
-    ``$XDG_CACHE_HOME/flexobs/binaries`` (default ``~/.cache/flexobs/binaries``).  An entry is a
-    pure function of its key (sources, command, zig version, FMI headers), so the cache can be
-    deleted at any time; ``build_fmus(..., force=True)`` bypasses it.
+    ``$FLEXOBS_BUILD_CACHE`` if set (empty or ``0``: no cache), else ``binaries/`` in the
+    user's cache folder (:func:`flexobs.toolchain.cache_dir`, by default
+    ``~/.cache/flexobs/binaries``).  An entry is a pure function of its key (sources, command,
+    zig version, FMI headers), so the cache can be deleted at any time;
+    ``build_fmus(..., force=True)`` bypasses it.
     """
     setting = os.environ.get("FLEXOBS_BUILD_CACHE")
     if setting is not None:
         return None if setting.strip() in ("", "0") else Path(setting)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "flexobs" / "binaries"
+    return cache_dir() / "binaries"
 
 
 def _cache_get(key: str, dest: Path) -> bool:
@@ -392,7 +367,8 @@ def _host_compiles(
 ) -> tuple[dict, list[_Compile], dict[str, list[Path]]]:
     platform2, platform3, _ = _platform()
     platform = platform3 if fmi_version == 3 else platform2
-    cc, cc_version = _compiler(os.environ.get("CC", "gcc"))
+    compiler = find_compiler()
+    cc, cc_version = compiler.path, compiler.version
     headers = fmi_headers_dir()
     c_files = sorted(p.name for p in src.glob("*.c"))
     output = scratch / platform / library

@@ -1,0 +1,88 @@
+"""The C toolchain on the user's machine: the compiler, the flags every C file gets, the cache.
+
+flexobs compiles C in three places: the FMUs' binaries (:mod:`flexobs.fmu.build`), the
+co-simulation master's native tick loop (:mod:`flexobs.cosim.native`) and the probes of the
+tests and benchmarks.  They share one compiler lookup and one set of flags, because the
+flags are what makes the C results equal the Python reference bit for bit: with
+``-ffp-contract=off`` the compiler may not fuse ``x * a + b`` into one fused multiply-add,
+which rounds once where Python (and numpy) round twice; there is no ``-ffast-math`` either.
+
+This module knows nothing about models, FMI or the master, so every part of flexobs may use it.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from flexobs.errors import FMUError
+
+__all__ = [
+    "COMPILE_FLAGS",
+    "PORTABLE_FLAGS",
+    "SHARED_LIBRARY_FLAGS",
+    "Compiler",
+    "cache_dir",
+    "find_compiler",
+]
+
+#: C99, every warning an error, no floating-point contraction and no fast-math: the numbers do
+#: not depend on the compiler's whims (see the module docstring)
+PORTABLE_FLAGS: tuple[str, ...] = (
+    "-std=c99",
+    "-O2",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-ffp-contract=off",
+)
+#: a shared library that exports only what is marked ``visibility("default")`` (the fmi*
+#: entry points of an FMU, the native loop's two functions)
+SHARED_LIBRARY_FLAGS: tuple[str, ...] = ("-fPIC", "-shared", "-fvisibility=hidden")
+#: the flags of every shared library flexobs builds
+COMPILE_FLAGS: tuple[str, ...] = PORTABLE_FLAGS + SHARED_LIBRARY_FLAGS
+
+
+@dataclass(frozen=True)
+class Compiler:
+    """The C compiler found on this machine."""
+
+    path: str
+    #: what ``--version`` prints: part of every build hash, so a new compiler rebuilds
+    version: str
+
+
+def find_compiler() -> Compiler:
+    """``$CC`` if set, else the first of gcc, cc and clang on the PATH."""
+    names = [os.environ["CC"]] if os.environ.get("CC") else ["gcc", "cc", "clang"]
+    for name in names:
+        path = shutil.which(name)
+        if path:
+            return Compiler(path, _version(path))
+    raise FMUError(f"no C compiler found ({' or '.join(names)}): install one or set CC")
+
+
+@functools.lru_cache(maxsize=8)
+def _version(path: str) -> str:
+    try:
+        out = subprocess.run(
+            [path, "--version"], capture_output=True, text=True, check=True, timeout=60
+        )
+    except (OSError, subprocess.SubprocessError) as e:
+        raise FMUError(f"{path} --version failed: {e}") from None
+    return out.stdout.strip()
+
+
+def cache_dir() -> Path:
+    """The per-user cache folder of flexobs: ``$FLEXOBS_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/flexobs``, else ``~/.cache/flexobs``.  What is kept there (compiled
+    binaries) is a pure function of its inputs, so it may be deleted at any time."""
+    env = os.environ.get("FLEXOBS_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "flexobs"
