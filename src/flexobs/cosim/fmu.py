@@ -5,9 +5,10 @@ declare the ctypes signatures of every ``fmi2*`` / ``fmi3*`` function.  Their co
 build new ctypes arrays on every call and raise a generic exception; per-call overhead is what a
 co-simulation master pays every tick, so the master calls the *raw* ctypes functions
 (``dll.fmi3GetFloat64`` etc.) with value-reference and value arrays built once
-(:class:`Transfer`).  The methods below (``fmi2DoStep``, ``fmi3EnterEventMode``, ...) are for
-the set-up phase and check the status themselves: anything worse than Warning becomes an
-:class:`FMUError` naming the component, the call, the tick and the FMU's last log messages.
+(:class:`Transfer`).  The methods named like C functions (``fmi2Instantiate``,
+``fmi3EnterInitializationMode``, ...) are for the set-up phase and check the status themselves:
+anything worse than Warning becomes an :class:`FMUError` naming the component, the call, the
+tick and the FMU's last log messages (:meth:`FmuInstance.error`, which the tick loops use too).
 
 Logging: the FMU's messages are kept per instance (and forwarded to the ``flexobs.cosim``
 logger).  FMI 3.0 (fmi3InstantiateCoSimulation, ``loggingOn``) says that with logging off the
@@ -96,11 +97,6 @@ class Transfer:
     args: tuple[Any, ...]
     values: Any  # ctypes array
     variables: tuple[Variable, ...]
-
-    def __call__(self, tick: int | None = None) -> None:
-        status = self.func(*self.args)
-        if status > 1:
-            raise self.instance.error(self.call, status, tick)
 
 
 # The FMI 2 logger is variadic in C; fmpy's native proxy formats the message and calls ONE
@@ -394,9 +390,6 @@ class Fmi2Instance(FmuInstance):
     def fmi2ExitInitializationMode(self) -> None:
         self._check("fmi2ExitInitializationMode", self.dll.fmi2ExitInitializationMode(self.handle))
 
-    def fmi2DoStep(self, t: float, h: float, tick: int | None = None) -> None:
-        self._check("fmi2DoStep", self.dll.fmi2DoStep(self.handle, t, h, fmi2.fmi2True), tick)
-
     def _terminate(self) -> int:
         return int(self.dll.fmi2Terminate(self.handle))
 
@@ -502,9 +495,6 @@ class Fmi3Instance(FmuInstance):
     def fmi3ExitInitializationMode(self) -> None:
         self._check("fmi3ExitInitializationMode", self.dll.fmi3ExitInitializationMode(self.handle))
 
-    def fmi3EnterEventMode(self, tick: int | None = None) -> None:
-        self._check("fmi3EnterEventMode", self.dll.fmi3EnterEventMode(self.handle), tick)
-
     def clock_activation(self, clocks: Sequence[int]) -> Transfer:
         """A prebuilt ``fmi3SetClock(..., true)`` for the given input clocks."""
         n = len(clocks)
@@ -513,26 +503,6 @@ class Fmi3Instance(FmuInstance):
         func = self.raw("fmi3SetClock")
         args = (self.handle, vrs, ctypes.c_size_t(n), values)
         return Transfer(self, "fmi3SetClock", func, args, values, ())
-
-    def fmi3UpdateDiscreteStates(self, tick: int | None = None) -> bool:
-        """One call; returns discreteStatesNeedUpdate."""
-        self._check(
-            "fmi3UpdateDiscreteStates",
-            self.raw("fmi3UpdateDiscreteStates")(*self.update_args),
-            tick,
-        )
-        if self.terminate_requested.value:
-            raise self.error("fmi3UpdateDiscreteStates", 0, tick, "requested to terminate")
-        return bool(self.need_update.value)
-
-    def fmi3EnterStepMode(self, tick: int | None = None) -> None:
-        self._check("fmi3EnterStepMode", self.dll.fmi3EnterStepMode(self.handle), tick)
-
-    def fmi3DoStep(self, t: float, h: float, tick: int | None = None) -> None:
-        self._check(
-            "fmi3DoStep", self.dll.fmi3DoStep(self.handle, t, h, True, *self.step_flags), tick
-        )
-        self.check_step_flags(tick)
 
     def check_step_flags(self, tick: int | None) -> None:
         if self.terminate_requested.value:

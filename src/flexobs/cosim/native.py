@@ -72,7 +72,6 @@ __all__ = [
     "NativeRun",
     "load_native",
     "prepare_native",
-    "run_native",
 ]
 
 #: the values of ``Master.run(engine=...)``
@@ -561,8 +560,3 @@ class NativeRun:
             # each timed call costs two clock reads, one inside its interval, one outside
             self.profile["(master)"] = acc[2 * m] / self.n - sum(inside) - 2 * calls * timer
             self.profile["(timer per call)"] = timer
-
-
-def run_native(master: Master, plan: _Plan, instances: Mapping[str, FmuInstance], n: int) -> None:
-    """Run ticks 0..n-1 of ``plan`` in C (the FMUs are initialised; the caller frees them)."""
-    prepare_native(master, plan, instances, n).run()
