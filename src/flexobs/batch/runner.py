@@ -902,7 +902,7 @@ def run_sweep(
     what it finished. ``engine``: the master's tick loop in every run, ``"python"`` or
     ``"native"`` (the compiled loop; equal results, see :func:`execute_run`).
     """
-    from flexobs.cosim.native import ENGINES
+    from flexobs.cosim.engines import ENGINES
     from flexobs.cosim.progress import Progress
 
     t0 = time.perf_counter()

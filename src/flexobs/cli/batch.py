@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from flexobs.cosim.engines import ENGINES
 from flexobs.errors import InputError
 
 __all__ = ["register", "cmd_sweep", "cmd_report", "format_outcome"]
@@ -100,7 +101,7 @@ def _add_cluster_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="the specs' [quick] overrides")
     p.add_argument(
         "--engine",
-        choices=("python", "native"),
+        choices=ENGINES,
         default="python",
         help="the master's tick loop in every run: python (default) or native (compiled; the "
         "same results bit for bit)",

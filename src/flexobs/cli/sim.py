@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from flexobs.cosim.engines import ENGINES
+
 __all__ = ["register"]
 
 
@@ -113,7 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="excitation seed")
     p.add_argument(
         "--engine",
-        choices=("python", "native"),
+        choices=ENGINES,
         default="python",
         help="tick loop: python (default) or native (the same loop compiled to C at first use; "
         "same results bit for bit)",

@@ -14,39 +14,58 @@ It knows SSP and FMI and nothing about the models it runs::
 Modules: :mod:`~flexobs.cosim.ssp` (reading and validating the SSP), :mod:`.parameters` (SSV,
 SSM, binding precedence), :mod:`.description` (modelDescription digest), :mod:`.schedule`
 (dependency ordering), :mod:`.timebase` (clock/step agreement), :mod:`.fmu` (FMI bindings),
-:mod:`.master` (the tick loop), :mod:`.csvlog` (CSV inputs), :mod:`.progress`.
+:mod:`.master` (set-up and run), :mod:`.plan` (what a tick touches), :mod:`.engines` (what
+runs the ticks: :mod:`.loop` in Python, :mod:`.native` in C), :mod:`.csvlog` (CSV logs),
+:mod:`.progress`.
+
+The names below are imported from their modules at first use, so that importing a light
+module such as :mod:`.engines` or :mod:`.csvlog` does not load fmpy and the master.
 """
 
-from flexobs.cosim.csvlog import read_csv_columns
-from flexobs.cosim.description import Clock, FmuDescription, Variable, read_fmu_description
-from flexobs.cosim.master import Master, ParameterSource, RunStats, simulate
-from flexobs.cosim.parameters import AppliedParameter, ParameterSet, ParameterValue
-from flexobs.cosim.schedule import Schedule, Step, build_schedule
-from flexobs.cosim.ssp import SSP, Component, Connection, Connector, Endpoint, load_ssp
-from flexobs.cosim.timebase import TimeBase, time_base
+from __future__ import annotations
 
-__all__ = [
-    "SSP",
-    "AppliedParameter",
-    "Clock",
-    "Component",
-    "Connection",
-    "Connector",
-    "Endpoint",
-    "FmuDescription",
-    "Master",
-    "ParameterSet",
-    "ParameterSource",
-    "ParameterValue",
-    "RunStats",
-    "Schedule",
-    "Step",
-    "TimeBase",
-    "Variable",
-    "build_schedule",
-    "load_ssp",
-    "read_csv_columns",
-    "read_fmu_description",
-    "simulate",
-    "time_base",
-]
+import importlib
+from typing import Any
+
+# public name -> the module that defines it
+_EXPORTS = {
+    "read_csv_columns": "csvlog",
+    "Clock": "description",
+    "FmuDescription": "description",
+    "Variable": "description",
+    "read_fmu_description": "description",
+    "ENGINES": "engines",
+    "Master": "master",
+    "ParameterSource": "master",
+    "RunStats": "master",
+    "simulate": "master",
+    "AppliedParameter": "parameters",
+    "ParameterSet": "parameters",
+    "ParameterValue": "parameters",
+    "Schedule": "schedule",
+    "Step": "schedule",
+    "build_schedule": "schedule",
+    "SSP": "ssp",
+    "Component": "ssp",
+    "Connection": "ssp",
+    "Connector": "ssp",
+    "Endpoint": "ssp",
+    "load_ssp": "ssp",
+    "TimeBase": "timebase",
+    "time_base": "timebase",
+}
+
+__all__ = sorted(_EXPORTS, key=lambda name: (name[0].islower(), name))
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # once imported, an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

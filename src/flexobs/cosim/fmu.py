@@ -26,7 +26,7 @@ import logging
 import shutil
 import tempfile
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -121,6 +121,8 @@ class FmuInstance:
     """Common part of one instantiated FMU: library, log, error reporting, cleanup."""
 
     fmi_version: int = 0
+    #: FMI type -> (ctypes element type, suffix of the fmiXGet*/fmiXSet* function)
+    TYPES: Mapping[str, tuple[Any, str]] = {}
 
     def __init__(
         self,
@@ -130,9 +132,12 @@ class FmuInstance:
         *,
         debug_logging: bool = False,
         keep_messages: int = 200,
+        tick_length: float = 0.0,
     ) -> None:
         self.name = name
         self.description = description
+        #: Ts, to give the time of a failing tick in messages
+        self.tick_length = tick_length
         self.messages: deque[LogMessage] = deque(maxlen=keep_messages)
         self.debug_logging = debug_logging
         self.handle: ctypes.c_void_p | None = None
@@ -214,7 +219,7 @@ class FmuInstance:
             what = f"returned {label}"
         when = ""
         if tick is not None:
-            when = f" at tick {tick} (t = {tick * self._tick_length:.9g} s)"
+            when = f" at tick {tick} (t = {tick * self.tick_length:.9g} s)"
         text = f"FMU {self.name} ({self.description.label}): {call} {what}{when}"
         recent = list(self.messages)[-10:]
         if recent:
@@ -223,19 +228,26 @@ class FmuInstance:
             text += " (the FMU logged nothing)"
         return FMUError(text)
 
-    _tick_length = 0.0  # set by the master, only for messages
-
     def _check(self, call: str, status: int, tick: int | None = None) -> None:
         if status > 1:
             raise self.error(call, status, tick)
 
     # -- prebuilt transfers
-    def _types(self) -> dict[str, tuple[Any, str]]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def by_call(self, variables: Sequence[Variable]) -> list[list[Variable]]:
+        """Split variables into groups served by one fmiXGet*/fmiXSet* function (one C type),
+        in order of first appearance."""
+        groups: dict[str, list[Variable]] = {}
+        for v in variables:
+            if v.type not in self.TYPES:
+                raise FMUError(
+                    f"FMU {self.name}: {v.name} has type {v.type}, which cannot be exchanged"
+                )
+            groups.setdefault(self.TYPES[v.type][1], []).append(v)
+        return list(groups.values())
 
     def transfer(self, direction: str, variables: Sequence[Variable]) -> Transfer:
         """A prebuilt get (``direction="Get"``) or set (``"Set"``) of variables of one type."""
-        types = self._types()
+        types = self.TYPES
         kinds = {types[v.type][1] for v in variables if v.type in types}
         if len(kinds) != 1 or any(v.type not in types for v in variables):
             raise FMUError(f"FMU {self.name}: cannot transfer {[v.type for v in variables]}")
@@ -255,7 +267,7 @@ class FmuInstance:
         """Set parameter/start values before initialisation (SSP 1.0 ParameterBinding:
         FMI 2.0 "before entering initialization mode"; FMI 3.0 in state Instantiated)."""
         groups: dict[str, list[AppliedParameter]] = {}
-        types = self._types()
+        types = self.TYPES
         for a in applied:
             if a.variable.type not in types:
                 raise FMUError(
@@ -314,6 +326,7 @@ class Fmi2Instance(FmuInstance):
     """An FMI 2.0 Co-Simulation instance (FMI 2.0 Sec. 4)."""
 
     fmi_version = 2
+    TYPES = _FMI2_TYPES
 
     def _load(self) -> fmi2.FMU2Slave:
         d = self.description
@@ -331,9 +344,6 @@ class Fmi2Instance(FmuInstance):
             modelIdentifier=d.model_identifier,
             instanceName=self.name,
         )
-
-    def _types(self) -> dict[str, tuple[Any, str]]:
-        return _FMI2_TYPES
 
     def fmi2Instantiate(self) -> None:
         self._env = next(_fmi2_ids)
@@ -404,6 +414,7 @@ class Fmi3Instance(FmuInstance):
     """An FMI 3.0 Co-Simulation instance (FMI 3.0 Sec. 4), optionally with Event Mode."""
 
     fmi_version = 3
+    TYPES = _FMI3_TYPES
 
     def _load(self) -> fmi3.FMU3Slave:
         d = self.description
@@ -421,9 +432,6 @@ class Fmi3Instance(FmuInstance):
             modelIdentifier=d.model_identifier,
             instanceName=self.name,
         )
-
-    def _types(self) -> dict[str, tuple[Any, str]]:
-        return _FMI3_TYPES
 
     def fmi3InstantiateCoSimulation(self, event_mode_used: bool) -> None:
         def on_log(env: Any, status: int, category: bytes, message: bytes) -> None:
@@ -518,11 +526,16 @@ class Fmi3Instance(FmuInstance):
 
 
 def open_fmu(
-    name: str, description: FmuDescription, fmu_path: Path, *, debug_logging: bool = False
+    name: str,
+    description: FmuDescription,
+    fmu_path: Path,
+    *,
+    debug_logging: bool = False,
+    tick_length: float = 0.0,
 ) -> FmuInstance:
     """Unpack and load the FMU for component ``name`` (not yet instantiated)."""
     cls = Fmi3Instance if description.fmi_version == 3 else Fmi2Instance
-    return cls(name, description, fmu_path, debug_logging=debug_logging)
+    return cls(name, description, fmu_path, debug_logging=debug_logging, tick_length=tick_length)
 
 
 def _text(b: bytes | None) -> str:

@@ -19,13 +19,14 @@ order comes from :mod:`flexobs.cosim.schedule`: values of the same tick propagat
 (Gauss-Seidel), unlike fmpy's ``simulate_ssp``, which sets every input from the previous step's
 outputs (Jacobi, one step of delay per connection).
 
-The tick loop calls the raw ctypes FMI functions with arrays built once (see
-:mod:`flexobs.cosim.fmu`); :attr:`Master.last_run` reports the measured cost per tick.
+The master checks the system, instantiates and initialises the FMUs, builds the run's
+:class:`~flexobs.cosim.plan.Plan` (the raw ctypes FMI functions and the arrays they exchange,
+built once) and hands it to an engine, the Python loop or the same loop in C
+(:mod:`flexobs.cosim.engines`); :attr:`Master.last_run` reports the measured cost per tick.
 """
 
 from __future__ import annotations
 
-import ctypes
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -34,26 +35,24 @@ from typing import Any
 
 import numpy as np
 
-from flexobs.cosim.description import Variable
-from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, Transfer, open_fmu
+from flexobs.cosim.engines import ENGINES, get_engine
+from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, open_fmu
 from flexobs.cosim.parameters import (
     AppliedParameter,
     ParameterSet,
     parameter_set_from_mapping,
     resolve_parameters,
 )
-from flexobs.cosim.progress import Progress
+from flexobs.cosim.plan import RECORD_DTYPES, Plan
 from flexobs.cosim.schedule import Schedule, build_schedule
 from flexobs.cosim.ssp import SSP, Endpoint, load_ssp, read_parameter_source
 from flexobs.cosim.timebase import TimeBase, time_base
-from flexobs.errors import FMUError, InputError, SSPError
+from flexobs.errors import InputError, SSPError
 
 __all__ = ["Master", "RunStats", "ParameterSource", "simulate"]
 
 #: one run-time parameter source: an .ssv (SSP-relative reference or file path) or name -> value
 ParameterSource = str | os.PathLike | Mapping[str, float | int | bool | str]
-
-_DTYPES = {"Real": np.float64, "Integer": np.int64, "Enumeration": np.int64, "Boolean": np.bool_}
 
 #: causalities whose values can be recorded
 _RECORDABLE = (
@@ -64,9 +63,6 @@ _RECORDABLE = (
     "calculatedParameter",
     "structuralParameter",
 )
-
-#: bound on fmi3UpdateDiscreteStates repetitions at one tick (super-dense time iterations)
-_MAX_EVENT_ITERATIONS = 100
 
 
 @dataclass(frozen=True)
@@ -208,7 +204,7 @@ class Master:
             raise SSPError(f"{what} {name!r}: component {best} has no such variable")
         if var.causality not in causalities:
             raise SSPError(f"{what} {name!r}: causality {var.causality} is not allowed here")
-        if var.ssp_type not in _DTYPES or not var.scalar:
+        if var.ssp_type not in RECORD_DTYPES or not var.scalar:
             raise SSPError(f"{what} {name!r}: {var.type} variables are not supported here")
         return Endpoint(best, var.name)
 
@@ -248,14 +244,11 @@ class Master:
         results bit for bit); fmpy still loads, instantiates and frees the FMUs.  ``profile``
         (native only) times every FMI call: :attr:`last_run` ``.profile``.
         """
-        if engine not in ("python", "native"):
-            raise InputError(f"engine {engine!r}: must be 'python' or 'native'")
-        if profile and engine != "native":
-            raise InputError("profile=True needs engine='native'")
-        if engine == "native":
-            from flexobs.cosim.native import load_native, prepare_native
-
-            load_native()  # compile (first use) before any FMU is instantiated
+        strategy = get_engine(engine)
+        if profile and not strategy.profiles:
+            can = [e for e in ENGINES if get_engine(e).profiles]
+            raise InputError(f"profile=True needs engine={' or '.join(map(repr, can))}")
+        strategy.load()  # e.g. compile, before any FMU is instantiated
         if stop_time is None:
             stop_time = self.ssp.default_stop_time
             if stop_time is None:
@@ -270,23 +263,31 @@ class Master:
         instances: dict[str, FmuInstance] = {}
         try:
             for name, comp in self.ssp.components.items():
-                inst = open_fmu(name, comp.fmu, comp.fmu_path, debug_logging=self.debug_logging)
-                instances[name] = inst
-                inst._tick_length = self.tick
+                instances[name] = open_fmu(
+                    name,
+                    comp.fmu,
+                    comp.fmu_path,
+                    debug_logging=self.debug_logging,
+                    tick_length=self.tick,
+                )
             self._initialize(instances)
-            plan = _Plan(self, instances, n)
-            native = None
-            if engine == "native":
-                native = prepare_native(self, plan, instances, n, profile=profile)
+            plan = Plan(
+                instances,
+                fmus=self.fmus,
+                clocks=self.time_base.clocks,
+                connections=self.ssp.connections,
+                schedule=self.schedule,
+                input_override=self.input_override,
+                record=self.record,
+                tick=self.tick,
+                n=n,
+            )
+            prepared = strategy.prepare(plan, progress=self.progress, profile=profile)
             t0, c0 = time.perf_counter(), time.thread_time()
-            if native is not None:
-                native.run()
-            else:
-                self._loop(plan, n)
+            prepared.run()
             seconds, cpu = time.perf_counter() - t0, time.thread_time() - c0
-            stats = native.profile if native else None
-            self.last_run = RunStats(n, seconds, engine, stats, cpu)
-            return plan.results(n)
+            self.last_run = RunStats(n, seconds, strategy.name, prepared.profile, cpu)
+            return plan.results()
         finally:
             for inst in instances.values():
                 inst.free()
@@ -313,197 +314,6 @@ class Master:
                 inst.fmi3ExitInitializationMode()
             else:
                 inst.fmi2ExitInitializationMode()  # type: ignore[union-attr]
-
-    def _loop(self, plan: _Plan, n: int) -> None:
-        ts = self.tick
-        enter_event = plan.enter_event
-        set_clocks = plan.set_clocks
-        overrides = plan.override_feeds
-        exchange = plan.exchange
-        record_gets = plan.record_gets
-        recorders = plan.recorders
-        updates = plan.updates
-        enter_step = plan.enter_step
-        steps3 = plan.steps3
-        steps2 = plan.steps2
-        c_double = ctypes.c_double
-        ts_c = c_double(ts)
-        true3 = ctypes.c_bool(True)  # noSetFMUStatePriorToCurrentPoint
-        true2 = ctypes.c_int(1)
-        bar = Progress(n, self.progress)
-        try:
-            for k in range(n):
-                t = c_double(k * ts)  # t_k = k * Ts, never accumulated
-                if k:
-                    for f, h, inst in enter_event:
-                        st = f(h)
-                        if st > 1:
-                            raise inst.error("fmi3EnterEventMode", st, k)
-                for tr in set_clocks:
-                    st = tr.func(*tr.args)
-                    if st > 1:
-                        raise tr.instance.error(tr.call, st, k)
-                for buf, samples in overrides:
-                    buf[0] = samples[k]
-                for tr, copies, affine in exchange:
-                    for dst, di, src, si in copies:
-                        dst[di] = src[si]
-                    for dst, di, src, si, fa, of in affine:
-                        dst[di] = src[si] * fa + of
-                    st = tr.func(*tr.args)
-                    if st > 1:
-                        raise tr.instance.error(tr.call, st, k)
-                for tr in record_gets:
-                    st = tr.func(*tr.args)
-                    if st > 1:
-                        raise tr.instance.error(tr.call, st, k)
-                for out, src, si in recorders:
-                    out[k] = src[si]
-                for f, inst in updates:
-                    for _ in range(_MAX_EVENT_ITERATIONS):
-                        st = f(*inst.update_args)
-                        if st > 1:
-                            raise inst.error("fmi3UpdateDiscreteStates", st, k)
-                        if inst.terminate_requested.value:
-                            raise inst.error(
-                                "fmi3UpdateDiscreteStates", st, k, "requested to terminate"
-                            )
-                        if not inst.need_update.value:
-                            break
-                    else:
-                        raise inst.error(
-                            "fmi3UpdateDiscreteStates",
-                            0,
-                            k,
-                            f"still needs updates after {_MAX_EVENT_ITERATIONS} event iterations",
-                        )
-                for f, h, inst in enter_step:
-                    st = f(h)
-                    if st > 1:
-                        raise inst.error("fmi3EnterStepMode", st, k)
-                for f, h, inst, flags in steps3:
-                    st = f(h, t, ts_c, true3, *flags)
-                    if st > 1:
-                        raise inst.error("fmi3DoStep", st, k)
-                    if inst.terminate_requested.value or inst.early_return.value:
-                        inst.check_step_flags(k)
-                for f, h, inst in steps2:
-                    st = f(h, t, ts_c, true2)
-                    if st > 1:
-                        raise inst.error("fmi2DoStep", st, k)
-                if not k & 255:
-                    bar.update(k)
-        finally:
-            bar.close()
-
-
-class _Plan:
-    """The prebuilt data plane of one run: transfers, copies, recorders, per-phase call lists."""
-
-    def __init__(self, master: Master, instances: Mapping[str, FmuInstance], n: int) -> None:
-        self.master = master
-        fmus = master.fmus
-        clocks = master.time_base.clocks
-        self.enter_event: list[tuple[Any, Any, Fmi3Instance]] = []
-        self.set_clocks: list[Transfer] = []
-        self.updates: list[tuple[Any, Fmi3Instance]] = []
-        self.enter_step: list[tuple[Any, Any, Fmi3Instance]] = []
-        self.steps3: list[tuple[Any, Any, Fmi3Instance, tuple[Any, ...]]] = []
-        self.steps2: list[tuple[Any, Any, Fmi2Instance]] = []
-        # raw (argtype-free) functions: every argument below is an exactly typed ctypes object
-        for name, inst in instances.items():
-            if isinstance(inst, Fmi3Instance):
-                if clocks.get(name):
-                    self.enter_event.append((inst.raw("fmi3EnterEventMode"), inst.handle, inst))
-                    self.set_clocks.append(inst.clock_activation(clocks[name]))
-                    self.updates.append((inst.raw("fmi3UpdateDiscreteStates"), inst))
-                    self.enter_step.append((inst.raw("fmi3EnterStepMode"), inst.handle, inst))
-                self.steps3.append((inst.raw("fmi3DoStep"), inst.handle, inst, inst.step_flags))
-            else:
-                assert isinstance(inst, Fmi2Instance)
-                self.steps2.append((inst.raw("fmi2DoStep"), inst.handle, inst))
-
-        # override samples enter through one-element buffers refreshed at the start of a tick
-        self.override_feeds: list[tuple[list[Any], list[Any]]] = []
-        feed: dict[Endpoint, list[Any]] = {}
-        for ep, samples in master.input_override.items():
-            buf = [samples[0].item()]
-            feed[ep] = buf
-            self.override_feeds.append((buf, samples[:n].tolist()))
-
-        # where each exchanged value lives: endpoint -> (ctypes array, index)
-        where: dict[Endpoint, tuple[Any, int]] = {}
-        source_of = {c.target: c for c in master.ssp.connections}
-        self.exchange: list[tuple[Transfer, list[tuple], list[tuple]]] = []
-        for step in master.schedule.steps:
-            inst = instances[step.component]
-            variables = [fmus[step.component].variables[v] for v in step.variables]
-            for group in _by_call(inst, variables):
-                tr = inst.transfer("Get" if step.action == "get" else "Set", group)
-                copies: list[tuple] = []
-                affine: list[tuple] = []
-                for i, var in enumerate(group):
-                    ep = Endpoint(step.component, var.name)
-                    where[ep] = (tr.values, i)
-                    if step.action == "get":
-                        continue
-                    if ep in feed:
-                        copies.append((tr.values, i, feed[ep], 0))
-                        continue
-                    c = source_of[ep]
-                    src = (feed[c.source], 0) if c.source in feed else where[c.source]
-                    if c.factor == 1.0 and c.offset == 0.0:
-                        copies.append((tr.values, i, *src))
-                    else:
-                        affine.append((tr.values, i, *src, c.factor, c.offset))
-                self.exchange.append((tr, copies, affine))
-
-        # recording: from the exchange buffers when the value passes through them, else one
-        # extra get per component and type after the exchange (all inputs are set by then)
-        self.results_arrays: dict[str, np.ndarray] = {}
-        self.record_gets: list[Transfer] = []
-        self.recorders: list[tuple[np.ndarray, Any, int]] = []
-        self._copied: dict[str, np.ndarray] = {}
-        extra: dict[str, list[Variable]] = {}
-        for ep in master.record:
-            var = fmus[ep.component].variables[ep.variable]
-            key = str(ep)
-            if ep in master.input_override:
-                self._copied[key] = master.input_override[ep][:n].copy()
-                continue
-            out = np.zeros(n, dtype=_DTYPES[var.ssp_type])
-            self.results_arrays[key] = out
-            if ep in where:
-                self.recorders.append((out, *where[ep]))
-            else:
-                extra.setdefault(ep.component, []).append(var)
-        for comp, variables in extra.items():
-            inst = instances[comp]
-            for group in _by_call(inst, variables):
-                tr = inst.transfer("Get", group)
-                self.record_gets.append(tr)
-                for i, var in enumerate(group):
-                    self.recorders.append((self.results_arrays[f"{comp}.{var.name}"], tr.values, i))
-
-    def results(self, n: int) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {"time": np.arange(n) * self.master.tick}
-        for ep in self.master.record:
-            key = str(ep)
-            out[key] = self._copied[key] if key in self._copied else self.results_arrays[key]
-        return out
-
-
-def _by_call(inst: FmuInstance, variables: Sequence[Variable]) -> list[list[Variable]]:
-    """Split variables into groups served by one fmiXGet*/fmiXSet* function (one C type)."""
-    types = inst._types()
-    groups: dict[str, list[Variable]] = {}
-    for v in variables:
-        if v.type not in types:
-            raise FMUError(
-                f"FMU {inst.name}: {v.name} has type {v.type}, which cannot be exchanged"
-            )
-        groups.setdefault(types[v.type][1], []).append(v)
-    return list(groups.values())
 
 
 def simulate(

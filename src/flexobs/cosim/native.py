@@ -1,12 +1,13 @@
-"""The native engine: the master's tick loop compiled to C (``Master.run(engine="native")``).
+"""The native engine: the tick loop compiled to C (``Master.run(engine="native")``).
 
 Python still does everything but the ticks: fmpy loads the FMUs, :class:`~.master.Master`
-instantiates, parameterises and initialises them and builds its plan of the run (the batched
-get/set transfers with their ctypes value-reference and value arrays, the copies along the
-connections, the recorders into preallocated numpy arrays; see ``master._Plan``).  This module
-hands that very plan to a small C loop (``native_loop.c``) as raw pointers -- the FMI function
-pointers fmpy resolved (``ctypes.cast(dll.fmi3DoStep, c_void_p)``), the instance handles, the
-addresses of the ctypes buffers -- and the loop runs the ticks in the Python loop's order:
+instantiates, parameterises and initialises them and builds the plan of the run
+(:class:`~.plan.Plan`: the batched get/set transfers with their ctypes value-reference and
+value arrays, the copies along the connections, the recorders into preallocated numpy arrays).
+This module hands that very plan to a small C loop (``native_loop.c``) as raw pointers -- the
+FMI function pointers fmpy resolved (``ctypes.cast(dll.fmi3DoStep, c_void_p)``), the instance
+handles, the addresses of the ctypes buffers -- and the loop runs the ticks in the Python
+loop's order (:mod:`.loop`):
 
 * FMI 3 with input clocks: ``[k > 0: fmi3EnterEventMode] -> fmi3SetClock``;
 * the exchange in schedule order (copies into an input buffer, then its ``fmi*Set*``; or an
@@ -50,32 +51,21 @@ import os
 import subprocess
 import sys
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flexobs.cosim.fmu import Fmi3Instance, FmuInstance, Transfer
+from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
 from flexobs.errors import FMUError
 from flexobs.toolchain import COMPILE_FLAGS, cache_dir, find_compiler
 
 if TYPE_CHECKING:
-    from flexobs.cosim.master import Master, _Plan
+    from flexobs.cosim.fmu import Transfer
 
-__all__ = [
-    "CHUNK",
-    "ENGINES",
-    "SOURCE",
-    "build_native",
-    "NativeRun",
-    "load_native",
-    "prepare_native",
-]
-
-#: the values of ``Master.run(engine=...)``
-ENGINES = ("python", "native")
+__all__ = ["CHUNK", "ENGINE", "SOURCE", "NativeEngine", "NativeRun", "build_native"]
 
 #: the C loop
 SOURCE = Path(__file__).with_name("native_loop.c")
@@ -312,36 +302,32 @@ def _element(array: Any, index: int) -> tuple[int, int]:
 
 
 class _NativePlan:
-    """The C mirror of one ``master._Plan``; keeps every buffer it points to alive."""
+    """The C mirror of one :class:`~.plan.Plan`; keeps every buffer it points to alive."""
 
-    def __init__(self, master: Master, plan: _Plan, instances: Mapping[str, FmuInstance], n: int):
-        from flexobs.cosim.master import _MAX_EVENT_ITERATIONS
-
-        self.instances = list(instances.values())
+    def __init__(self, plan: Plan):
+        self.instances = plan.instances
         index = {id(inst): i for i, inst in enumerate(self.instances)}
         self.keep: list[Any] = []
-        clocks = master.time_base.clocks
 
-        # FMUs, in the master's instance order (the order of every per-FMU phase)
-        set_clock = {id(tr.instance): tr for tr in plan.set_clocks}
-        fmus = (_Fmu * len(self.instances))()
-        for i, (name, inst) in enumerate(instances.items()):
-            f = fmus[i]
+        # FMUs, in the plan's order (the order of every per-FMU phase)
+        fmus = (_Fmu * len(plan.fmus))()
+        for f, calls in zip(fmus, plan.fmus, strict=True):
+            inst = calls.instance
             f.version = inst.fmi_version
             f.instance = inst.handle.value if inst.handle is not None else None
-            if isinstance(inst, Fmi3Instance):
-                f.do_step = _address(inst.raw("fmi3DoStep"))
-                if clocks.get(name):
-                    tr = set_clock[id(inst)]
-                    f.clocked = 1
-                    f.enter_event_mode = _address(inst.raw("fmi3EnterEventMode"))
-                    f.set_clock = _address(tr.func)
-                    f.update_discrete_states = _address(inst.raw("fmi3UpdateDiscreteStates"))
-                    f.enter_step_mode = _address(inst.raw("fmi3EnterStepMode"))
-                    vrs, count, values = tr.args[1], tr.args[2], tr.args[3]
-                    f.clock_vrs = ctypes.addressof(vrs)
-                    f.n_clocks = count.value
-                    f.clock_values = ctypes.addressof(values)
+            f.do_step = _address(calls.do_step)
+            if calls.clocked:
+                tr = calls.set_clock
+                f.clocked = 1
+                f.enter_event_mode = _address(calls.enter_event_mode)
+                f.set_clock = _address(tr.func)
+                f.update_discrete_states = _address(calls.update_discrete_states)
+                f.enter_step_mode = _address(calls.enter_step_mode)
+                vrs, count, values = tr.args[1], tr.args[2], tr.args[3]
+                f.clock_vrs = ctypes.addressof(vrs)
+                f.n_clocks = count.value
+                f.clock_values = ctypes.addressof(values)
+            if inst.fmi_version == 3:
                 for field, flag in (
                     ("need_update", inst.need_update),
                     ("terminate", inst.terminate_requested),
@@ -354,19 +340,17 @@ class _NativePlan:
                     ("last_successful_time", inst.last_successful_time),
                 ):
                     setattr(f, field, ctypes.addressof(flag))
-            else:
-                f.do_step = _address(inst.raw("fmi2DoStep"))
         self.fmus = fmus
 
-        # input_override samples: the Python loop feeds them through one-element lists, built
-        # in the order of master.input_override
+        # input_override samples: the copies read them from the feeds' one-element buffers,
+        # the C loop from the samples themselves
         samples: dict[int, np.ndarray] = {}
-        for (buf, _), arr in zip(plan.override_feeds, master.input_override.values(), strict=True):
-            a = np.ascontiguousarray(arr[:n])
+        for feed in plan.override_feeds:
+            a = np.ascontiguousarray(feed.samples)
             if a.dtype not in _NUMPY_CODES:
                 raise FMUError(f"native engine: input_override samples of dtype {a.dtype}")
             self.keep.append(a)
-            samples[id(buf)] = a
+            samples[id(feed.buffer)] = a
 
         copies: list[_Copy] = []
 
@@ -444,8 +428,8 @@ class _NativePlan:
         self.copies = array(_Copy, copies)
         self.records = array(_Record, records)
         self.struct = _PlanStruct(
-            ts=master.tick,
-            max_event_iterations=_MAX_EVENT_ITERATIONS,
+            ts=plan.tick,
+            max_event_iterations=MAX_EVENT_ITERATIONS,
             n_fmus=len(self.instances),
             fmus=self.fmus,
             n_exchange=len(exchange),
@@ -481,35 +465,15 @@ class _NativePlan:
         if e.reason == _EARLY_RETURN:
             return inst.error(name, 0, k, "returned early (earlyReturnAllowed = false)")
         if e.reason == _EVENT_ITERATIONS:
-            from flexobs.cosim.master import _MAX_EVENT_ITERATIONS
-
             return inst.error(
                 name,
                 0,
                 k,
-                f"still needs updates after {_MAX_EVENT_ITERATIONS} event iterations",
+                f"still needs updates after {MAX_EVENT_ITERATIONS} event iterations",
             )
         return FMUError(
             f"native engine: {name} of {inst.name} stopped the loop (reason {e.reason})"
         )
-
-
-def load_native() -> ctypes.CDLL:
-    """The compiled loop (built at first use, see :func:`build_native`)."""
-    return _library()
-
-
-def prepare_native(
-    master: Master,
-    plan: _Plan,
-    instances: Mapping[str, FmuInstance],
-    n: int,
-    *,
-    profile: bool = False,
-) -> NativeRun:
-    """The C mirror of ``plan`` for ticks 0..n-1 (checks what the native loop supports)."""
-    native = _NativePlan(master, plan, instances, n)
-    return NativeRun(_library(), native, n, master.progress, profile=profile)
 
 
 class NativeRun:
@@ -560,3 +524,22 @@ class NativeRun:
             # each timed call costs two clock reads, one inside its interval, one outside
             self.profile["(master)"] = acc[2 * m] / self.n - sum(inside) - 2 * calls * timer
             self.profile["(timer per call)"] = timer
+
+
+class NativeEngine:
+    """The tick loop in C (see the module docstring)."""
+
+    name = "native"
+    profiles = True
+
+    def load(self) -> None:
+        """Compile the loop (first use) and load it, before any FMU is instantiated."""
+        _library()
+
+    def prepare(self, plan: Plan, *, progress: bool | None, profile: bool = False) -> NativeRun:
+        """The C mirror of ``plan`` (checks what the native loop supports)."""
+        return NativeRun(_library(), _NativePlan(plan), plan.n, progress, profile=profile)
+
+
+#: the engine this module provides (:func:`.engines.get_engine`)
+ENGINE = NativeEngine()

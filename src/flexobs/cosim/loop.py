@@ -1,0 +1,132 @@
+"""The Python engine: the tick loop of a :class:`~.plan.Plan` in Python (the default).
+
+Per tick k, t_k = k * Ts (an integer times Ts, never an accumulated sum):
+
+* FMI 3 with input clocks: ``[k > 0: fmi3EnterEventMode] -> fmi3SetClock(clocks, true)``;
+* the override samples into their buffers, then the exchange in schedule order (the copies
+  into a set's array, then the set; or a get), the extra gets for recording, the recorders;
+* FMI 3 with input clocks: ``fmi3UpdateDiscreteStates`` (repeated while the FMU asks, at
+  most :data:`~.plan.MAX_EVENT_ITERATIONS` times) ``-> fmi3EnterStepMode``;
+* ``fmi3DoStep(t_k, Ts)`` for every FMI 3 FMU, then ``fmi2DoStep(t_k, Ts)`` for every FMI 2 one.
+
+The FMI functions are the raw ctypes ones (no argtypes), called with exactly typed ctypes
+arguments built before the first tick; a status worse than Warning, a request to terminate or
+an early return raises :meth:`~.fmu.FmuInstance.error` naming the call and the tick.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
+from flexobs.cosim.progress import Progress
+
+__all__ = ["ENGINE", "PythonEngine", "PythonRun"]
+
+
+class PythonRun:
+    """One prepared run: the plan's calls sorted into per-phase lists for the loop."""
+
+    profile = None
+
+    def __init__(self, plan: Plan, progress: bool | None) -> None:
+        self.plan, self.progress = plan, progress
+        clocked = [f for f in plan.fmus if f.clocked]
+        self.enter_event = [(f.enter_event_mode, f.instance.handle, f.instance) for f in clocked]
+        self.set_clocks = [f.set_clock for f in clocked]
+        self.overrides = [(feed.buffer, feed.samples.tolist()) for feed in plan.override_feeds]
+        self.updates = [(f.update_discrete_states, f.instance) for f in clocked]
+        self.enter_step = [(f.enter_step_mode, f.instance.handle, f.instance) for f in clocked]
+        steps = [(f.do_step, f.instance.handle, f.instance) for f in plan.fmus]
+        self.steps3 = [(*s, s[2].step_flags) for s in steps if s[2].fmi_version == 3]
+        self.steps2 = [s for s in steps if s[2].fmi_version == 2]
+
+    def run(self) -> None:
+        plan = self.plan
+        n, ts = plan.n, plan.tick
+        c_double = ctypes.c_double
+        ts_c = c_double(ts)
+        true3 = ctypes.c_bool(True)  # noSetFMUStatePriorToCurrentPoint
+        true2 = ctypes.c_int(1)
+        bar = Progress(n, self.progress)
+        try:
+            for k in range(n):
+                t = c_double(k * ts)  # t_k = k * Ts, never accumulated
+                if k:
+                    for f, h, inst in self.enter_event:
+                        st = f(h)
+                        if st > 1:
+                            raise inst.error("fmi3EnterEventMode", st, k)
+                for tr in self.set_clocks:
+                    st = tr.func(*tr.args)
+                    if st > 1:
+                        raise tr.instance.error(tr.call, st, k)
+                for buf, samples in self.overrides:
+                    buf[0] = samples[k]
+                for tr, copies, affine in plan.exchange:
+                    for dst, di, src, si in copies:
+                        dst[di] = src[si]
+                    for dst, di, src, si, fa, of in affine:
+                        dst[di] = src[si] * fa + of
+                    st = tr.func(*tr.args)
+                    if st > 1:
+                        raise tr.instance.error(tr.call, st, k)
+                for tr in plan.record_gets:
+                    st = tr.func(*tr.args)
+                    if st > 1:
+                        raise tr.instance.error(tr.call, st, k)
+                for out, src, si in plan.recorders:
+                    out[k] = src[si]
+                for f, inst in self.updates:
+                    for _ in range(MAX_EVENT_ITERATIONS):
+                        st = f(*inst.update_args)
+                        if st > 1:
+                            raise inst.error("fmi3UpdateDiscreteStates", st, k)
+                        if inst.terminate_requested.value:
+                            raise inst.error(
+                                "fmi3UpdateDiscreteStates", st, k, "requested to terminate"
+                            )
+                        if not inst.need_update.value:
+                            break
+                    else:
+                        raise inst.error(
+                            "fmi3UpdateDiscreteStates",
+                            0,
+                            k,
+                            f"still needs updates after {MAX_EVENT_ITERATIONS} event iterations",
+                        )
+                for f, h, inst in self.enter_step:
+                    st = f(h)
+                    if st > 1:
+                        raise inst.error("fmi3EnterStepMode", st, k)
+                for f, h, inst, flags in self.steps3:
+                    st = f(h, t, ts_c, true3, *flags)
+                    if st > 1:
+                        raise inst.error("fmi3DoStep", st, k)
+                    if inst.terminate_requested.value or inst.early_return.value:
+                        inst.check_step_flags(k)
+                for f, h, inst in self.steps2:
+                    st = f(h, t, ts_c, true2)
+                    if st > 1:
+                        raise inst.error("fmi2DoStep", st, k)
+                if not k & 255:
+                    bar.update(k)
+        finally:
+            bar.close()
+
+
+class PythonEngine:
+    """The tick loop in Python (see the module docstring)."""
+
+    name = "python"
+    profiles = False
+
+    def load(self) -> None:
+        pass
+
+    def prepare(self, plan: Plan, *, progress: bool | None, profile: bool = False) -> PythonRun:
+        return PythonRun(plan, progress)
+
+
+#: the engine this module provides (:func:`.engines.get_engine`)
+ENGINE = PythonEngine()
