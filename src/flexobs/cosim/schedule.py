@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from graphlib import CycleError, TopologicalSorter
 
 from flexobs.cosim.description import FmuDescription
 from flexobs.cosim.ssp import Connection, Endpoint
@@ -97,72 +98,44 @@ def build_schedule(
                 if inp in set_names:
                     succ[("set", Endpoint(comp, inp))].append(("get", out))
 
-    _refuse_cycles(succ)
-    level = _levels(succ)
     steps: list[Step] = []
-    for lv in sorted(set(level.values())):
+    for batch in _levels(succ):
         for action in ("get", "set"):
             for comp in order:
                 names = tuple(
-                    sorted(
-                        e.variable
-                        for (a, e), n in level.items()
-                        if n == lv and a == action and e.component == comp
-                    )
+                    sorted(e.variable for a, e in batch if a == action and e.component == comp)
                 )
                 if names:
                     steps.append(Step(action, comp, names))
     return Schedule(tuple(steps))
 
 
-def _levels(succ: Mapping[Node, list[Node]]) -> dict[Node, int]:
-    """Longest-path level of every node (Kahn's algorithm; the graph is acyclic here)."""
-    indeg = {n: 0 for n in succ}
-    for n in succ:
-        for m in succ[n]:
-            indeg[m] += 1
-    level = {n: 0 for n in succ}
-    ready = [n for n in succ if indeg[n] == 0]
-    while ready:
-        n = ready.pop()
-        for m in succ[n]:
-            level[m] = max(level[m], level[n] + 1)
-            indeg[m] -= 1
-            if indeg[m] == 0:
-                ready.append(m)
-    return level
+def _levels(succ: Mapping[Node, list[Node]]) -> list[list[Node]]:
+    """The nodes by level: level 0 depends on nothing, level i + 1 on levels <= i alone.
 
-
-def _refuse_cycles(succ: Mapping[Node, list[Node]]) -> None:
-    """Depth-first search; the first back edge found closes a loop, reported as a path."""
-    WHITE, GREY, BLACK = 0, 1, 2
-    color = {n: WHITE for n in succ}
-    for root in succ:
-        if color[root] != WHITE:
-            continue
-        stack: list[tuple[Node, int]] = [(root, 0)]
-        path: list[Node] = [root]
-        color[root] = GREY
-        while stack:
-            node, i = stack[-1]
-            nexts = succ[node]
-            if i < len(nexts):
-                stack[-1] = (node, i + 1)
-                m = nexts[i]
-                if color[m] == GREY:
-                    loop = path[path.index(m) :]
-                    raise SSPError(
-                        f"algebraic loop: {_describe(loop)}; break it with a delay "
-                        f"or declare the true output dependencies in ModelStructure"
-                    )
-                if color[m] == WHITE:
-                    color[m] = GREY
-                    stack.append((m, 0))
-                    path.append(m)
-            else:
-                color[node] = BLACK
-                stack.pop()
-                path.pop()
+    The batches of :meth:`graphlib.TopologicalSorter.get_ready`, marking each batch done at
+    once, are exactly these levels (the longest path from a source).  A cycle is an algebraic
+    loop, refused with the loop spelled out.
+    """
+    graph: TopologicalSorter[Node] = TopologicalSorter()
+    for n, nexts in succ.items():
+        graph.add(n)
+        for m in nexts:
+            graph.add(m, n)
+    try:
+        graph.prepare()
+    except CycleError as e:
+        loop = e.args[1][:-1]  # [n0, n1, ..., n0]: each node a successor of the previous one
+        raise SSPError(
+            f"algebraic loop: {_describe(loop)}; break it with a delay "
+            f"or declare the true output dependencies in ModelStructure"
+        ) from None
+    levels = []
+    while graph.is_active():
+        batch = list(graph.get_ready())
+        graph.done(*batch)
+        levels.append(batch)
+    return levels
 
 
 def _describe(loop: list[Node]) -> str:
