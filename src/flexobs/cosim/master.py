@@ -42,6 +42,7 @@ from flexobs.cosim.parameters import (
     ParameterSet,
     parameter_set_from_mapping,
     resolve_parameters,
+    split_name,
 )
 from flexobs.cosim.plan import RECORD_DTYPES, Plan
 from flexobs.cosim.schedule import Schedule, build_schedule
@@ -190,16 +191,14 @@ class Master:
         return out
 
     def _endpoint(self, name: str, what: str, causalities: Sequence[str]) -> Endpoint:
-        best = ""
-        for comp in self.fmus:
-            if name.startswith(comp + ".") and len(comp) > len(best):
-                best = comp
-        if not best:
+        parts = split_name(name, self.fmus)
+        if parts is None:
             raise SSPError(
                 f"{what} {name!r}: not of the form <Component>.<variable> (components: "
                 f"{', '.join(self.fmus)})"
             )
-        var = self.fmus[best].variables.get(name[len(best) + 1 :])
+        best, variable = parts
+        var = self.fmus[best].variables.get(variable)
         if var is None:
             raise SSPError(f"{what} {name!r}: component {best} has no such variable")
         if var.causality not in causalities:

@@ -56,6 +56,7 @@ __all__ = [
     "parse_transformation",
     "parameter_set_from_mapping",
     "resolve_parameters",
+    "split_name",
 ]
 
 Scalar = float | int | bool | str
@@ -355,21 +356,27 @@ def _transform(pv: ParameterValue, entry: MappingEntry, b: ParameterBinding) -> 
     return ParameterValue(pv.type, tr.table[pv.value], pv.unit)
 
 
+def split_name(name: str, components: Iterable[str]) -> tuple[str, str] | None:
+    """``Component.variable`` -> (component, variable), or None if no component matches; the
+    longest matching component wins, since variable names may contain dots (structured naming)
+    and so may element names."""
+    best = ""
+    for comp in components:
+        if name.startswith(comp + ".") and len(comp) > len(best):
+            best = comp
+    return (best, name[len(best) + 1 :]) if best else None
+
+
 def _split_system_name(
     name: str, fmus: Mapping[str, FmuDescription], b: ParameterBinding
 ) -> tuple[str, str]:
-    """``Component.variable`` -> (component, variable); the longest matching component wins,
-    since variable names may contain dots (structured naming) and so may element names."""
-    best = ""
-    for comp in fmus:
-        if name.startswith(comp + ".") and len(comp) > len(best):
-            best = comp
-    if not best:
+    parts = split_name(name, fmus)
+    if parts is None:
         raise SSPError(
             f"{b.values.origin} ({b.where}): parameter {name!r} does not name a component's "
             f"variable as <Component>.<variable> (components: {', '.join(fmus)})"
         )
-    return best, name[len(best) + 1 :]
+    return parts
 
 
 def _assign(
