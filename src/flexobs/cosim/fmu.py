@@ -123,6 +123,9 @@ class FmuInstance:
     fmi_version: int = 0
     #: FMI type -> (ctypes element type, suffix of the fmiXGet*/fmiXSet* function)
     TYPES: Mapping[str, tuple[Any, str]] = {}
+    #: the folder under ``binaries/`` with this platform's shared library
+    PLATFORM: str = ""
+    _SLAVE: Any = None  # fmpy's slave class for this FMI version
 
     def __init__(
         self,
@@ -182,9 +185,32 @@ class FmuInstance:
             self._raw[name] = f
         return f
 
+    def _load(self) -> Any:
+        """fmpy's slave object for this FMU's binary (FMI 2 ``fmpy.fmi2.FMU2Slave`` or FMI 3
+        ``fmpy.fmi3.FMU3Slave``), from ``binaries/<PLATFORM>/``."""
+        d = self.description
+        library = d.model_identifier + fmpy.sharedLibraryExtension
+        if not (self.unzipdir / "binaries" / self.PLATFORM / library).is_file():
+            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {self.PLATFORM}")
+        return self._SLAVE(
+            guid=d.instantiation_token,
+            unzipDirectory=str(self.unzipdir),
+            modelIdentifier=d.model_identifier,
+            instanceName=self.name,
+        )
+
+    def _instantiated(self, call: str, handle: int | None, categories: Sequence[str]) -> None:
+        """Keep the handle ``call`` returned (NULL: it failed) and switch on the log
+        ``categories`` (see :meth:`_categories_to_enable`)."""
+        if not handle:
+            raise self.error(call, 3)
+        self.handle = ctypes.c_void_p(handle)
+        if categories:
+            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
+            name = f"fmi{self.fmi_version}SetDebugLogging"
+            self._check(name, getattr(self.dll, name)(self.handle, True, len(categories), cats))
+
     # -- to be provided by the FMI-version classes
-    def _load(self) -> Any:  # pragma: no cover - abstract
-        raise NotImplementedError
 
     def _free_instance(self) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -327,23 +353,8 @@ class Fmi2Instance(FmuInstance):
 
     fmi_version = 2
     TYPES = _FMI2_TYPES
-
-    def _load(self) -> fmi2.FMU2Slave:
-        d = self.description
-        lib = (
-            self.unzipdir
-            / "binaries"
-            / fmpy.platform
-            / (d.model_identifier + fmpy.sharedLibraryExtension)
-        )
-        if not lib.is_file():
-            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {fmpy.platform}")
-        return fmi2.FMU2Slave(
-            guid=d.instantiation_token,
-            unzipDirectory=str(self.unzipdir),
-            modelIdentifier=d.model_identifier,
-            instanceName=self.name,
-        )
+    PLATFORM = fmpy.platform
+    _SLAVE = fmi2.FMU2Slave
 
     def fmi2Instantiate(self) -> None:
         self._env = next(_fmi2_ids)
@@ -368,15 +379,7 @@ class Fmi2Instance(FmuInstance):
             fmi2.fmi2False,
             fmi2.fmi2True if logging_on else fmi2.fmi2False,
         )
-        if not h:
-            raise self.error("fmi2Instantiate", 3)
-        self.handle = ctypes.c_void_p(h)
-        if logging_on and categories:
-            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
-            self._check(
-                "fmi2SetDebugLogging",
-                self.dll.fmi2SetDebugLogging(self.handle, fmi2.fmi2True, len(categories), cats),
-            )
+        self._instantiated("fmi2Instantiate", h, categories)
 
     def fmi2SetupExperiment(self, start_time: float, stop_time: float | None) -> None:
         self._check(
@@ -415,23 +418,8 @@ class Fmi3Instance(FmuInstance):
 
     fmi_version = 3
     TYPES = _FMI3_TYPES
-
-    def _load(self) -> fmi3.FMU3Slave:
-        d = self.description
-        lib = (
-            self.unzipdir
-            / "binaries"
-            / fmpy.platform_tuple
-            / (d.model_identifier + fmpy.sharedLibraryExtension)
-        )
-        if not lib.is_file():
-            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {fmpy.platform_tuple}")
-        return fmi3.FMU3Slave(
-            guid=d.instantiation_token,
-            unzipDirectory=str(self.unzipdir),
-            modelIdentifier=d.model_identifier,
-            instanceName=self.name,
-        )
+    PLATFORM = fmpy.platform_tuple
+    _SLAVE = fmi3.FMU3Slave
 
     def fmi3InstantiateCoSimulation(self, event_mode_used: bool) -> None:
         def on_log(env: Any, status: int, category: bytes, message: bytes) -> None:
@@ -456,15 +444,7 @@ class Fmi3Instance(FmuInstance):
             self._log_c,
             self._intermediate_c,
         )
-        if not h:
-            raise self.error("fmi3InstantiateCoSimulation", 3)
-        self.handle = ctypes.c_void_p(h)
-        if logging_on and categories:
-            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
-            self._check(
-                "fmi3SetDebugLogging",
-                self.dll.fmi3SetDebugLogging(self.handle, True, len(categories), cats),
-            )
+        self._instantiated("fmi3InstantiateCoSimulation", h, categories)
         # flags written by fmi3UpdateDiscreteStates / fmi3DoStep, allocated once
         self.need_update = ctypes.c_bool()
         self.terminate_requested = ctypes.c_bool()
