@@ -121,6 +121,20 @@ _STATUS, _TERMINATE, _EARLY_RETURN, _EVENT_ITERATIONS, _BAD_PLAN = 1, 2, 3, 4, 5
 _p = ctypes.c_void_p
 _i32 = ctypes.c_int32
 
+#: the flags an FMI 3 FMU writes in fmi3UpdateDiscreteStates / fmi3DoStep: ctypes objects of
+#: the instance (:class:`~.fmu.Fmi3Instance`), pointed to by the NlFmu fields of the same name
+_FLAGS = (
+    "need_update",
+    "terminate_requested",
+    "nominals_changed",
+    "values_changed",
+    "next_event_defined",
+    "event_handling_needed",
+    "early_return",
+    "next_event_time",
+    "last_successful_time",
+)
+
 
 class _Fmu(ctypes.Structure):
     _fields_ = [
@@ -135,15 +149,7 @@ class _Fmu(ctypes.Structure):
         ("clock_vrs", _p),
         ("n_clocks", ctypes.c_size_t),
         ("clock_values", _p),
-        ("need_update", _p),
-        ("terminate", _p),
-        ("nominals_changed", _p),
-        ("values_changed", _p),
-        ("next_event_defined", _p),
-        ("event_handling_needed", _p),
-        ("early_return", _p),
-        ("next_event_time", _p),
-        ("last_successful_time", _p),
+        *((flag, _p) for flag in _FLAGS),
     ]
 
 
@@ -328,18 +334,8 @@ class _NativePlan:
                 f.n_clocks = count.value
                 f.clock_values = ctypes.addressof(values)
             if inst.fmi_version == 3:
-                for field, flag in (
-                    ("need_update", inst.need_update),
-                    ("terminate", inst.terminate_requested),
-                    ("nominals_changed", inst.nominals_changed),
-                    ("values_changed", inst.values_changed),
-                    ("next_event_defined", inst.next_event_defined),
-                    ("event_handling_needed", inst.event_handling_needed),
-                    ("early_return", inst.early_return),
-                    ("next_event_time", inst.next_event_time),
-                    ("last_successful_time", inst.last_successful_time),
-                ):
-                    setattr(f, field, ctypes.addressof(flag))
+                for flag in _FLAGS:
+                    setattr(f, flag, ctypes.addressof(getattr(inst, flag)))
         self.fmus = fmus
 
         # input_override samples: the copies read them from the feeds' one-element buffers,

@@ -87,7 +87,7 @@ typedef struct {
     size_t n_clocks;
     const fmi3Clock *clock_values;
     /* flags written by the FMU: the Python instance's own ctypes objects */
-    fmi3Boolean *need_update, *terminate, *nominals_changed, *values_changed,
+    fmi3Boolean *need_update, *terminate_requested, *nominals_changed, *values_changed,
         *next_event_defined, *event_handling_needed, *early_return;
     fmi3Float64 *next_event_time, *last_successful_time;
 } NlFmu;
@@ -307,6 +307,21 @@ static double now_ns(void) {
 #define FAILED(st) ((st) > (int)fmi3Warning || (st) < 0)
 #define STATUS_REASON(st) ((st) < 0 ? NL_BAD_PLAN : NL_STATUS)
 
+/* fmi3EnterEventMode or fmi3EnterStepMode (call), of every clocked FMU in order.  Both take
+ * the instance alone.  Returns 0, or 1 with *err filled in. */
+static int enter_mode(const NlPlan *p, int64_t k, int32_t call, NlError *err) {
+    int32_t i;
+    int st;
+    for (i = 0; i < p->n_fmus; i++) {
+        const NlFmu *f = &p->fmus[i];
+        const nl_fn fn = call == NL_ENTER_EVENT_MODE ? f->enter_event_mode : f->enter_step_mode;
+        if (!f->clocked) continue;
+        CALL(i, ((fmi3EnterEventModeTYPE *)fn)(f->instance));
+        if (FAILED(st)) return fail(err, k, i, call, -1, st, NL_STATUS);
+    }
+    return 0;
+}
+
 /* Runs ticks k0 <= k < k1.  Returns 0, or 1 with *err filled in. */
 NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlError *err) {
     const double ts = p->ts;
@@ -333,14 +348,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
     }
     for (k = k0; k < k1; k++) {
         const double t = (double)k * ts; /* t_k = k * Ts, never accumulated */
-        if (k) {
-            for (i = 0; i < p->n_fmus; i++) {
-                const NlFmu *f = &p->fmus[i];
-                if (!f->clocked) continue;
-                CALL(i, ((fmi3EnterEventModeTYPE *)f->enter_event_mode)(f->instance));
-                if (FAILED(st)) return fail(err, k, i, NL_ENTER_EVENT_MODE, -1, st, NL_STATUS);
-            }
-        }
+        if (k && enter_mode(p, k, NL_ENTER_EVENT_MODE, err)) return 1;
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (!f->clocked) continue;
@@ -375,29 +383,27 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
                     return fail(err, k, i, NL_UPDATE_DISCRETE_STATES, -1, 0,
                                 NL_EVENT_ITERATIONS);
                 CALL(i, ((fmi3UpdateDiscreteStatesTYPE *)f->update_discrete_states)(
-                            f->instance, f->need_update, f->terminate, f->nominals_changed,
-                            f->values_changed, f->next_event_defined, f->next_event_time));
+                            f->instance, f->need_update, f->terminate_requested,
+                            f->nominals_changed, f->values_changed, f->next_event_defined,
+                            f->next_event_time));
                 if (FAILED(st))
                     return fail(err, k, i, NL_UPDATE_DISCRETE_STATES, -1, st, NL_STATUS);
-                if (*f->terminate)
+                if (*f->terminate_requested)
                     return fail(err, k, i, NL_UPDATE_DISCRETE_STATES, -1, st, NL_TERMINATE);
                 if (!*f->need_update) break;
             }
         }
-        for (i = 0; i < p->n_fmus; i++) {
-            const NlFmu *f = &p->fmus[i];
-            if (!f->clocked) continue;
-            CALL(i, ((fmi3EnterStepModeTYPE *)f->enter_step_mode)(f->instance));
-            if (FAILED(st)) return fail(err, k, i, NL_ENTER_STEP_MODE, -1, st, NL_STATUS);
-        }
+        if (enter_mode(p, k, NL_ENTER_STEP_MODE, err)) return 1;
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (f->version != 3) continue;
             CALL(i, ((fmi3DoStepTYPE *)f->do_step)(f->instance, t, ts, fmi3True,
-                                                    f->event_handling_needed, f->terminate,
-                                                    f->early_return, f->last_successful_time));
+                                                    f->event_handling_needed,
+                                                    f->terminate_requested, f->early_return,
+                                                    f->last_successful_time));
             if (FAILED(st)) return fail(err, k, i, NL_DO_STEP3, -1, st, NL_STATUS);
-            if (*f->terminate) return fail(err, k, i, NL_DO_STEP3, -1, st, NL_TERMINATE);
+            if (*f->terminate_requested)
+                return fail(err, k, i, NL_DO_STEP3, -1, st, NL_TERMINATE);
             if (*f->early_return) return fail(err, k, i, NL_DO_STEP3, -1, st, NL_EARLY_RETURN);
         }
         for (i = 0; i < p->n_fmus; i++) {
