@@ -8,20 +8,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cosim_fixtures.support import Comp, FmuSet, session_fmus, ssd, write_ssp
+from cosim_fixtures.support import (
+    COUNTER_CONNECTORS,
+    COUNTER_RECORD,
+    Comp,
+    FmuSet,
+    counter_input,
+    counters,
+    session_fmus,
+    ssd,
+    write_ssp,
+)
 
 from flexobs.cosim import Master, load_ssp
 from flexobs.errors import FMUError, SSPError
 
 TS = 0.0004
-CONNECTORS = [
-    ("u", "input"),
-    ("y", "output"),
-    ("offset", "input"),
-    ("z_out", "output"),
-    ("hold", "input"),
-    ("count", "output"),
-]
 
 
 @pytest.fixture(scope="session")
@@ -32,33 +34,12 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> FmuSet:
     return f
 
 
-def counters(tmp_path: Path, fmus: FmuSet, sources: dict[str, str]) -> Path:
-    """A -> B -> C -> D along y -> u, plus A.z_out -> B.offset (an unclocked pair)."""
-    comps = [Comp(n, src, CONNECTORS) for n, src in sources.items()]
-    names = list(sources)
-    conns = [(f"{a}.y", f"{b}.u") for a, b in zip(names, names[1:], strict=False)]
-    conns.append((f"{names[0]}.z_out", f"{names[1]}.offset"))
-    files = {
-        "resources/C3.fmu": fmus.counter3,
-        "resources/C2.fmu": fmus.counter2,
-        "resources/C3slow.fmu": fmus.counter3_slow,
-    }
-    return write_ssp(tmp_path / "counters.ssp", ssd(comps, conns), files)  # type: ignore[arg-type]
-
-
-def u_samples(n: int) -> np.ndarray:
-    return np.sin(0.37 * np.arange(n)) + 0.1 * (np.arange(n) % 5)
-
-
 def expected_chain(u: np.ndarray, depth: int, gain: float = 1.0) -> np.ndarray:
     """y = acc + gain*u, acc += gain*u per tick: y is the running sum, applied depth times."""
     y = u.copy()
     for i in range(depth):
         y = np.cumsum((gain if i == 0 else 1.0) * y)
     return y
-
-
-RECORD = ["A.y", "B.y", "C.y", "D.y", "D.count", "A.acc", "B.offset", "A.z_out"]
 
 
 def test_description_and_time_base(tmp_path: Path, fmus: FmuSet) -> None:
@@ -76,10 +57,10 @@ def test_description_and_time_base(tmp_path: Path, fmus: FmuSet) -> None:
 
 def test_clocked_chain_propagates_within_the_tick(tmp_path: Path, fmus: FmuSet) -> None:
     n = 25
-    u = u_samples(n)
+    u = counter_input(n)
     p = counters(tmp_path, fmus, dict.fromkeys("ABCD", "resources/C3.fmu"))
     with Master(
-        p, record=RECORD, input_override={"A.u": u}, extra_parameters={"A": {"gain": 2.0}}
+        p, record=COUNTER_RECORD, input_override={"A.u": u}, extra_parameters={"A": {"gain": 2.0}}
     ) as m:
         r = m.run(n * TS)
     for depth, name in enumerate(["A.y", "B.y", "C.y", "D.y"], 1):
@@ -92,7 +73,7 @@ def test_clocked_chain_propagates_within_the_tick(tmp_path: Path, fmus: FmuSet) 
 
 def test_fmi3_and_fmi2_flavours_mix_and_agree(tmp_path: Path, fmus: FmuSet) -> None:
     n = 25
-    u = u_samples(n)
+    u = counter_input(n)
     p3 = counters(tmp_path / "3", fmus, dict.fromkeys("ABCD", "resources/C3.fmu"))
     p_mixed = counters(
         tmp_path / "m",
@@ -104,30 +85,36 @@ def test_fmi3_and_fmi2_flavours_mix_and_agree(tmp_path: Path, fmus: FmuSet) -> N
             "D": "resources/C2.fmu",
         },
     )
-    with Master(p3, record=RECORD, input_override={"A.u": u}) as m:
+    with Master(p3, record=COUNTER_RECORD, input_override={"A.u": u}) as m:
         r3 = m.run(n * TS)
-    with Master(p_mixed, record=RECORD, input_override={"A.u": u}) as m:
+    with Master(p_mixed, record=COUNTER_RECORD, input_override={"A.u": u}) as m:
         assert m.time_base.clocks == {"A": (1,), "C": (1,)}
         rm = m.run(n * TS)
-    for name in RECORD:
+    for name in COUNTER_RECORD:
         np.testing.assert_array_equal(rm[name], r3[name], err_msg=name)
 
 
-def test_disagreeing_clocks_refused(tmp_path: Path, fmus: FmuSet) -> None:
-    p = counters(tmp_path, fmus, {"A": "resources/C3.fmu", "B": "resources/C3slow.fmu"})
-    with pytest.raises(
-        SSPError,
-        match=r"FMUs whose clocks disagree: A.tick interval = 0.0004 s; "
-        r"B.tick interval = 0.001 s",
-    ):
-        Master(p)
-    p = counters(tmp_path, fmus, {"A": "resources/C3slow.fmu", "B": "resources/C2.fmu"})
-    with pytest.raises(
-        SSPError,
-        match=r"A.tick interval = 0.001 s; B \(FMI 2 stepSize\) = "
-        r"0.0004 s",
-    ):
-        Master(p)
+@pytest.mark.parametrize(
+    "sources, message",
+    [
+        (
+            {"A": "resources/C3.fmu", "B": "resources/C3slow.fmu"},
+            r"FMUs whose clocks disagree: A.tick interval = 0.0004 s; B.tick interval = 0.001 s",
+        ),
+        (
+            {"A": "resources/C3slow.fmu", "B": "resources/C2.fmu"},
+            r"A.tick interval = 0.001 s; B \(FMI 2 stepSize\) = 0.0004 s",
+        ),
+    ],
+)
+def test_disagreeing_clocks_refused(
+    tmp_path: Path, fmus: FmuSet, sources: dict[str, str], message: str
+) -> None:
+    with pytest.raises(SSPError, match=message):
+        Master(counters(tmp_path, fmus, sources))
+
+
+def test_stop_time_off_the_tick_refused(tmp_path: Path, fmus: FmuSet) -> None:
     p = counters(tmp_path, fmus, dict.fromkeys("AB", "resources/C3slow.fmu"))
     with pytest.raises(SSPError, match="not a positive multiple of the tick Ts = 0.001 s"):
         Master(p).run(0.0014)
@@ -172,7 +159,7 @@ def test_cost_per_tick_of_four_clocked_fmus(tmp_path: Path, fmus: FmuSet) -> Non
 
 
 def test_clocked_loop_refused_and_units_checked(tmp_path: Path, fmus: FmuSet) -> None:
-    comps = [Comp(n, "resources/C3.fmu", CONNECTORS) for n in "AB"]
+    comps = [Comp(n, "resources/C3.fmu", COUNTER_CONNECTORS) for n in "AB"]
     files = {"resources/C3.fmu": fmus.counter3}
     loop = write_ssp(tmp_path / "loop.ssp", ssd(comps, [("A.y", "B.u"), ("B.y", "A.u")]), files)
     with pytest.raises(SSPError, match=r"algebraic loop: A.y -> B.u -> B.y -> A.u -> A.y"):

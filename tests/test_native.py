@@ -12,7 +12,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cosim_fixtures.support import Comp, FmuSet, linear, session_fmus, ssd, write_ssp
+from cosim_fixtures.support import (
+    COUNTER_RECORD,
+    Comp,
+    FmuSet,
+    counter_input,
+    counters,
+    linear,
+    session_fmus,
+    ssd,
+    write_ssp,
+)
 
 from flexobs.cosim import Master
 from flexobs.errors import FMUError, InputError
@@ -181,34 +191,19 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> FmuSet:
     return session_fmus(tmp_path_factory.mktemp("native-cosim"))
 
 
-COUNTER = [
-    ("u", "input"),
-    ("y", "output"),
-    ("offset", "input"),
-    ("z_out", "output"),
-    ("hold", "input"),
-    ("count", "output"),
-]
-
-
 def test_clocked_and_mixed_counters(tmp_path: Path, fmus: FmuSet) -> None:
     """FMI 3 clocked chain with an unclocked pair, and FMI 3/FMI 2 mixed, records of locals."""
     if fmus.counter3 is None:
         pytest.skip(f"the C Counter fixture could not be built: {fmus.counter_error}")
     n = 40
-    u = np.sin(0.37 * np.arange(n)) + 0.1 * (np.arange(n) % 5)
-    record = ["A.y", "B.y", "C.y", "D.y", "D.count", "A.acc", "B.offset", "A.z_out"]
+    u = counter_input(n)
     for i, sources in enumerate(["3333", "3232"]):
-        comps = [
-            Comp(c, f"resources/C{v}.fmu", COUNTER) for c, v in zip("ABCD", sources, strict=True)
-        ]
-        conns = [("A.y", "B.u"), ("B.y", "C.u"), ("C.y", "D.u"), ("A.z_out", "B.offset")]
-        files = {"resources/C3.fmu": fmus.counter3, "resources/C2.fmu": fmus.counter2}
-        p = write_ssp(tmp_path / f"c{i}.ssp", ssd(comps, conns), files)  # type: ignore[arg-type]
+        flavours = {c: f"resources/C{v}.fmu" for c, v in zip("ABCD", sources, strict=True)}
+        p = counters(tmp_path / f"c{i}", fmus, flavours)
         py, nat = both_engines(
             p,
             n * TS,
-            record=record,
+            record=COUNTER_RECORD,
             input_override={"A.u": u},
             extra_parameters={"A": {"gain": 2.0}},
         )

@@ -4,41 +4,21 @@ Also an Integer tick counter ``n`` and a Boolean ``even`` (n is even), to check 
 passes Integer and Boolean connections through.
 """
 
-from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Integer, Real
-from pythonfmu.enums import Fmi2Variability
+from fixture_slave import FixtureSlave
+from pythonfmu import Boolean, Integer, Real
 
 
-class Source(Fmi2Slave):
-    author = "flexobs"
+class Source(FixtureSlave):
     description = "ramp y = a*t + b, tick counter n, even = n % 2 == 0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=0.0004)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.a = 1.0
-        self.b = 0.0
-        self.n = 0
         self.t = 0.0
-        self.register_variable(
-            Real("a", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
-        )
-        self.register_variable(
-            Real("b", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
-        )
-        self.register_variable(
-            Real("y", causality=Fmi2Causality.output, getter=lambda: self.a * self.t + self.b)
-        )
-        self.register_variable(
-            Integer("n", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete)
-        )
-        self.register_variable(
-            Boolean(
-                "even",
-                causality=Fmi2Causality.output,
-                variability=Fmi2Variability.discrete,
-                getter=lambda: self.n % 2 == 0,
-            )
-        )
+        self.declare(Real, "a", "parameter", "tunable", start=1.0)
+        self.declare(Real, "b", "parameter", "tunable", start=0.0)
+        self.declare(Real, "y", "output", getter=lambda: self.a * self.t + self.b)
+        self.declare(Integer, "n", "output", "discrete", start=0)
+        self.declare(Boolean, "even", "output", "discrete", getter=lambda: self.n % 2 == 0)
 
     def do_step(self, current_time, step_size):
         self.n += 1

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
 from lxml import etree
 
 HERE = Path(__file__).resolve().parent
@@ -35,10 +36,12 @@ SSD_NS = (
 
 
 def build_pythonfmu(script: Path, dest: Path) -> Path:
-    """``pythonfmu build -f script -d dest``; returns the .fmu."""
+    """``pythonfmu build -f script -d dest fixture_slave.py`` (the slaves' shared base class
+    goes into the FMU's resources/ too); returns the .fmu."""
     dest.mkdir(parents=True, exist_ok=True)
+    base = HERE / "fixture_slave.py"
     subprocess.run(
-        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest)],
+        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest), str(base)],
         check=True,
         capture_output=True,
         cwd=dest,
@@ -248,6 +251,40 @@ def ssm(entries: Sequence[tuple[str, str] | tuple[str, str, str]]) -> str:
 
 def linear(factor: float = 1.0, offset: float = 0.0) -> str:
     return f'<ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+
+
+#: the connectors of the C Counter fixture (tests/fixtures/counter)
+COUNTER_CONNECTORS = [
+    ("u", "input"),
+    ("y", "output"),
+    ("offset", "input"),
+    ("z_out", "output"),
+    ("hold", "input"),
+    ("count", "output"),
+]
+#: what the Counter chains of :func:`counters` record: outputs, a local, an unclocked pair
+COUNTER_RECORD = ["A.y", "B.y", "C.y", "D.y", "D.count", "A.acc", "B.offset", "A.z_out"]
+
+
+def counters(tmp_path: Path, fmus: FmuSet, sources: Mapping[str, str]) -> Path:
+    """An .ssp of Counters (component -> "resources/C3.fmu", "resources/C2.fmu" or
+    "resources/C3slow.fmu"), chained A -> B -> C -> D along y -> u, plus A.z_out -> B.offset
+    (an unclocked pair)."""
+    comps = [Comp(n, src, COUNTER_CONNECTORS) for n, src in sources.items()]
+    names = list(sources)
+    conns = [(f"{a}.y", f"{b}.u") for a, b in zip(names, names[1:], strict=False)]
+    conns.append((f"{names[0]}.z_out", f"{names[1]}.offset"))
+    files = {
+        "resources/C3.fmu": fmus.counter3,
+        "resources/C2.fmu": fmus.counter2,
+        "resources/C3slow.fmu": fmus.counter3_slow,
+    }
+    return write_ssp(tmp_path / "counters.ssp", ssd(comps, conns), files)  # type: ignore[arg-type]
+
+
+def counter_input(n: int) -> np.ndarray:
+    """A varied input for Counter chains: samples 0..n-1."""
+    return np.sin(0.37 * np.arange(n)) + 0.1 * (np.arange(n) % 5)
 
 
 def write_ssp(path: Path, ssd_text: str, files: Mapping[str, Path | str | bytes]) -> Path:
