@@ -30,6 +30,7 @@ from typing import Any
 # public name -> the module that defines it
 _EXPORTS = {
     "read_csv_columns": "csvlog",
+    "write_csv_columns": "csvlog",
     "Clock": "description",
     "FmuDescription": "description",
     "Variable": "description",

@@ -1,10 +1,13 @@
-"""Reading recorded signals (CSV logs) to drive a run through ``Master(input_override=...)``.
+"""CSV logs of signals: reading them to drive a run (``Master(input_override=...)``), writing.
 
 The format is the plain one every logger writes: a header line of column names, then one row
 per sample, comma separated (surrounding blanks ignored).  Everything that would silently
 corrupt a run is an :class:`InputError` naming the file, the row and the column: a missing
 column, a non-numeric cell, NaN/inf, ragged rows, and -- when the tick is given -- a time column
 that is not the tick grid 0, Ts, 2 Ts, ... (sample k drives tick k).
+
+:func:`write_csv_columns` writes that format so that it reads back exactly (every float64 as
+the shortest text that parses to it) and atomically (a reader never sees half a file).
 """
 
 from __future__ import annotations
@@ -12,14 +15,15 @@ from __future__ import annotations
 import csv
 import math
 import os
-from collections.abc import Sequence
+import secrets
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from flexobs.errors import InputError
 
-__all__ = ["read_csv_columns"]
+__all__ = ["GRID_TOLERANCE", "read_csv_columns", "write_csv_columns"]
 
 #: a time stamp is "on the grid" when within this fraction of Ts of k * Ts (logs printed with
 #: 6 significant digits are off by up to ~1e-2 Ts at 4 s; half a tick off is clearly wrong)
@@ -95,3 +99,32 @@ def _check_grid(path: Path, t: np.ndarray, tick: float, name: str) -> None:
             f"(expected {i} * {tick} = {i * tick!r} s; the log must start at 0 with one row "
             f"per tick)"
         )
+
+
+def write_csv_columns(path: str | os.PathLike[str], columns: Mapping[str, Sequence[float]]) -> Path:
+    """Write equal-length columns as a CSV log: a header row of the names, then one row per
+    sample, each value as ``repr(float(v))`` (17 significant digits at most, so a float64
+    round-trips exactly).
+
+    The rows go to a temporary file in the same folder, which then replaces ``path`` in one
+    rename: a concurrent reader sees the old file or the new one, and an interrupted write
+    leaves no half-written log behind.
+    """
+    names = list(columns)
+    arrays = [np.asarray(columns[n], dtype=float) for n in names]
+    if not arrays or any(a.shape != arrays[0].shape or a.ndim != 1 for a in arrays):
+        raise InputError("CSV columns must be 1-D arrays of equal length")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    try:
+        with tmp.open("x", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(names)
+            for row in zip(*arrays, strict=True):
+                w.writerow([repr(float(v)) for v in row])
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from flexobs.constants import TS
+from flexobs.cosim.csvlog import write_csv_columns
 from flexobs.errors import InputError, ParameterError
 from flexobs.model.params import NOMINAL, PlantParams
 from flexobs.reference import Plant, run_position_loop
@@ -216,20 +217,10 @@ def run_friction_experiment(
 def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
     """Write equal-length columns as a plain CSV: a header row, then one row per sample.
 
-    Values are written with 17 significant digits, so a float64 round-trips exactly.
+    Values are written with 17 significant digits, so a float64 round-trips exactly; the file
+    is replaced atomically (:func:`flexobs.cosim.csvlog.write_csv_columns`).
     """
-    names = list(columns)
-    arrays = [np.asarray(columns[n], dtype=float) for n in names]
-    if not arrays or any(a.shape != arrays[0].shape or a.ndim != 1 for a in arrays):
-        raise InputError("CSV columns must be 1-D arrays of equal length")
-    try:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for row in zip(*arrays, strict=True):
-                w.writerow([repr(float(v)) for v in row])
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    write_csv_columns(path, columns)
 
 
 def read_csv(path: str | Path, names: Sequence[str]) -> dict[str, np.ndarray]:
