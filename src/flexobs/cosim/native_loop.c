@@ -2,10 +2,11 @@
  * flexobs.cosim native engine: the master's tick loop in C (see native.py).
  *
  * Python (fmpy and flexobs.cosim.master) loads, instantiates, parameterises, initialises and
- * frees the FMUs and builds the plan of one run: the FMI function pointers of every instance,
- * the value-reference and value buffers of every batched get/set (the very ctypes arrays the
- * Python loop uses), the copies along the connections, the recorders into preallocated numpy
- * arrays.  This file only runs ticks [k0, k1) of that plan, in exactly the Python loop's order:
+ * frees the FMUs and builds the plan of one run (flexobs.cosim.plan; native.py mirrors it in
+ * the structs below): the FMI function pointers of every instance, the value-reference and
+ * value buffers of every batched get/set (the very ctypes arrays the Python loop uses), the
+ * copies along the connections, the recorders into preallocated numpy arrays.  This file only
+ * runs ticks [k0, k1) of that plan, in exactly the Python loop's order:
  *
  *   FMI 3 with input clocks, per FMU:   [k > 0: fmi3EnterEventMode] -> fmi3SetClock
  *   all FMUs, in schedule order:        copies into the inputs, then fmi*Set* / fmi*Get*
@@ -19,8 +20,9 @@
  * terminate, an early return, too many event iterations) stops the loop; the tick, the FMU, the
  * call and the status go back to Python, which raises the same FMUError as its own loop.
  *
- * Compiled with -std=c99 -O2 -Wall -Wextra -Werror -ffp-contract=off (no fused multiply-add in
- * the affine connections, so that factor * x + offset rounds like Python's).
+ * Compiled with flexobs.toolchain.COMPILE_FLAGS: -std=c99 -O2 -Wall -Wextra -Werror
+ * -ffp-contract=off (no fused multiply-add in the affine connections, so that factor * x +
+ * offset rounds like Python's).
  */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime, for the optional profile */
 
