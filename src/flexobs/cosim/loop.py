@@ -44,6 +44,11 @@ class PythonRun:
     def run(self) -> None:
         plan = self.plan
         n, ts = plan.n, plan.tick
+        # locals: the loop reads every list once per tick
+        enter_event, set_clocks, overrides = self.enter_event, self.set_clocks, self.overrides
+        exchange, record_gets, recorders = plan.exchange, plan.record_gets, plan.recorders
+        updates, enter_step = self.updates, self.enter_step
+        steps3, steps2 = self.steps3, self.steps2
         c_double = ctypes.c_double
         ts_c = c_double(ts)
         true3 = ctypes.c_bool(True)  # noSetFMUStatePriorToCurrentPoint
@@ -53,17 +58,17 @@ class PythonRun:
             for k in range(n):
                 t = c_double(k * ts)  # t_k = k * Ts, never accumulated
                 if k:
-                    for f, h, inst in self.enter_event:
+                    for f, h, inst in enter_event:
                         st = f(h)
                         if st > 1:
                             raise inst.error("fmi3EnterEventMode", st, k)
-                for tr in self.set_clocks:
+                for tr in set_clocks:
                     st = tr.func(*tr.args)
                     if st > 1:
                         raise tr.instance.error(tr.call, st, k)
-                for buf, samples in self.overrides:
+                for buf, samples in overrides:
                     buf[0] = samples[k]
-                for tr, copies, affine in plan.exchange:
+                for tr, copies, affine in exchange:
                     for dst, di, src, si in copies:
                         dst[di] = src[si]
                     for dst, di, src, si, fa, of in affine:
@@ -71,13 +76,13 @@ class PythonRun:
                     st = tr.func(*tr.args)
                     if st > 1:
                         raise tr.instance.error(tr.call, st, k)
-                for tr in plan.record_gets:
+                for tr in record_gets:
                     st = tr.func(*tr.args)
                     if st > 1:
                         raise tr.instance.error(tr.call, st, k)
-                for out, src, si in plan.recorders:
+                for out, src, si in recorders:
                     out[k] = src[si]
-                for f, inst in self.updates:
+                for f, inst in updates:
                     for _ in range(MAX_EVENT_ITERATIONS):
                         st = f(*inst.update_args)
                         if st > 1:
@@ -95,17 +100,17 @@ class PythonRun:
                             k,
                             f"still needs updates after {MAX_EVENT_ITERATIONS} event iterations",
                         )
-                for f, h, inst in self.enter_step:
+                for f, h, inst in enter_step:
                     st = f(h)
                     if st > 1:
                         raise inst.error("fmi3EnterStepMode", st, k)
-                for f, h, inst, flags in self.steps3:
+                for f, h, inst, flags in steps3:
                     st = f(h, t, ts_c, true3, *flags)
                     if st > 1:
                         raise inst.error("fmi3DoStep", st, k)
                     if inst.terminate_requested.value or inst.early_return.value:
                         inst.check_step_flags(k)
-                for f, h, inst in self.steps2:
+                for f, h, inst in steps2:
                     st = f(h, t, ts_c, true2)
                     if st > 1:
                         raise inst.error("fmi2DoStep", st, k)
