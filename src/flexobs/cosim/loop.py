@@ -17,6 +17,7 @@ an early return raises :meth:`~.fmu.FmuInstance.error` naming the call and the t
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Mapping
 
 from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
@@ -27,7 +28,7 @@ __all__ = ["ENGINE", "PythonEngine", "PythonRun"]
 class PythonRun:
     """One prepared run: the plan's calls sorted into per-phase lists for the loop."""
 
-    profile = None
+    profile: Mapping[str, float] | None = None  # no profiling in Python
 
     def __init__(self, plan: Plan, progress: bool | None) -> None:
         self.plan, self.progress = plan, progress
@@ -37,9 +38,16 @@ class PythonRun:
         self.overrides = [(feed.buffer, feed.samples.tolist()) for feed in plan.override_feeds]
         self.updates = [(f.update_discrete_states, f.instance) for f in clocked]
         self.enter_step = [(f.enter_step_mode, f.instance.handle, f.instance) for f in clocked]
-        steps = [(f.do_step, f.instance.handle, f.instance) for f in plan.fmus]
-        self.steps3 = [(*s, s[2].step_flags) for s in steps if s[2].fmi_version == 3]
-        self.steps2 = [s for s in steps if s[2].fmi_version == 2]
+        self.steps3 = [
+            (f.do_step, f.instance.handle, f.instance, f.instance.step_flags)
+            for f in plan.fmus
+            if f.instance.fmi_version == 3
+        ]
+        self.steps2 = [
+            (f.do_step, f.instance.handle, f.instance)
+            for f in plan.fmus
+            if f.instance.fmi_version == 2
+        ]
 
     def run(self) -> None:
         plan = self.plan
