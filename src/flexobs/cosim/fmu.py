@@ -5,9 +5,10 @@ declare the ctypes signatures of every ``fmi2*`` / ``fmi3*`` function.  Their co
 build new ctypes arrays on every call and raise a generic exception; per-call overhead is what a
 co-simulation master pays every tick, so the master calls the *raw* ctypes functions
 (``dll.fmi3GetFloat64`` etc.) with value-reference and value arrays built once
-(:class:`Transfer`).  The methods below (``fmi2DoStep``, ``fmi3EnterEventMode``, ...) are for
-the set-up phase and check the status themselves: anything worse than Warning becomes an
-:class:`FMUError` naming the component, the call, the tick and the FMU's last log messages.
+(:class:`Transfer`).  The methods named like C functions (``fmi2Instantiate``,
+``fmi3EnterInitializationMode``, ...) are for the set-up phase and check the status themselves:
+anything worse than Warning becomes an :class:`FMUError` naming the component, the call, the
+tick and the FMU's last log messages (:meth:`FmuInstance.error`, which the tick loops use too).
 
 Logging: the FMU's messages are kept per instance (and forwarded to the ``flexobs.cosim``
 logger).  FMI 3.0 (fmi3InstantiateCoSimulation, ``loggingOn``) says that with logging off the
@@ -25,7 +26,7 @@ import logging
 import shutil
 import tempfile
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,11 +98,6 @@ class Transfer:
     values: Any  # ctypes array
     variables: tuple[Variable, ...]
 
-    def __call__(self, tick: int | None = None) -> None:
-        status = self.func(*self.args)
-        if status > 1:
-            raise self.instance.error(self.call, status, tick)
-
 
 # The FMI 2 logger is variadic in C; fmpy's native proxy formats the message and calls ONE
 # Python function per process (the last one registered).  So there is one dispatcher, and each
@@ -125,6 +121,11 @@ class FmuInstance:
     """Common part of one instantiated FMU: library, log, error reporting, cleanup."""
 
     fmi_version: int = 0
+    #: FMI type -> (ctypes element type, suffix of the fmiXGet*/fmiXSet* function)
+    TYPES: Mapping[str, tuple[Any, str]] = {}
+    #: the folder under ``binaries/`` with this platform's shared library
+    PLATFORM: str = ""
+    _SLAVE: Any = None  # fmpy's slave class for this FMI version
 
     def __init__(
         self,
@@ -134,9 +135,12 @@ class FmuInstance:
         *,
         debug_logging: bool = False,
         keep_messages: int = 200,
+        tick_length: float = 0.0,
     ) -> None:
         self.name = name
         self.description = description
+        #: Ts, to give the time of a failing tick in messages
+        self.tick_length = tick_length
         self.messages: deque[LogMessage] = deque(maxlen=keep_messages)
         self.debug_logging = debug_logging
         self.handle: ctypes.c_void_p | None = None
@@ -181,9 +185,32 @@ class FmuInstance:
             self._raw[name] = f
         return f
 
+    def _load(self) -> Any:
+        """fmpy's slave object for this FMU's binary (FMI 2 ``fmpy.fmi2.FMU2Slave`` or FMI 3
+        ``fmpy.fmi3.FMU3Slave``), from ``binaries/<PLATFORM>/``."""
+        d = self.description
+        library = d.model_identifier + fmpy.sharedLibraryExtension
+        if not (self.unzipdir / "binaries" / self.PLATFORM / library).is_file():
+            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {self.PLATFORM}")
+        return self._SLAVE(
+            guid=d.instantiation_token,
+            unzipDirectory=str(self.unzipdir),
+            modelIdentifier=d.model_identifier,
+            instanceName=self.name,
+        )
+
+    def _instantiated(self, call: str, handle: int | None, categories: Sequence[str]) -> None:
+        """Keep the handle ``call`` returned (NULL: it failed) and switch on the log
+        ``categories`` (see :meth:`_categories_to_enable`)."""
+        if not handle:
+            raise self.error(call, 3)
+        self.handle = ctypes.c_void_p(handle)
+        if categories:
+            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
+            name = f"fmi{self.fmi_version}SetDebugLogging"
+            self._check(name, getattr(self.dll, name)(self.handle, True, len(categories), cats))
+
     # -- to be provided by the FMI-version classes
-    def _load(self) -> Any:  # pragma: no cover - abstract
-        raise NotImplementedError
 
     def _free_instance(self) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -218,7 +245,7 @@ class FmuInstance:
             what = f"returned {label}"
         when = ""
         if tick is not None:
-            when = f" at tick {tick} (t = {tick * self._tick_length:.9g} s)"
+            when = f" at tick {tick} (t = {tick * self.tick_length:.9g} s)"
         text = f"FMU {self.name} ({self.description.label}): {call} {what}{when}"
         recent = list(self.messages)[-10:]
         if recent:
@@ -227,19 +254,26 @@ class FmuInstance:
             text += " (the FMU logged nothing)"
         return FMUError(text)
 
-    _tick_length = 0.0  # set by the master, only for messages
-
     def _check(self, call: str, status: int, tick: int | None = None) -> None:
         if status > 1:
             raise self.error(call, status, tick)
 
     # -- prebuilt transfers
-    def _types(self) -> dict[str, tuple[Any, str]]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def by_call(self, variables: Sequence[Variable]) -> list[list[Variable]]:
+        """Split variables into groups served by one fmiXGet*/fmiXSet* function (one C type),
+        in order of first appearance."""
+        groups: dict[str, list[Variable]] = {}
+        for v in variables:
+            if v.type not in self.TYPES:
+                raise FMUError(
+                    f"FMU {self.name}: {v.name} has type {v.type}, which cannot be exchanged"
+                )
+            groups.setdefault(self.TYPES[v.type][1], []).append(v)
+        return list(groups.values())
 
     def transfer(self, direction: str, variables: Sequence[Variable]) -> Transfer:
         """A prebuilt get (``direction="Get"``) or set (``"Set"``) of variables of one type."""
-        types = self._types()
+        types = self.TYPES
         kinds = {types[v.type][1] for v in variables if v.type in types}
         if len(kinds) != 1 or any(v.type not in types for v in variables):
             raise FMUError(f"FMU {self.name}: cannot transfer {[v.type for v in variables]}")
@@ -259,7 +293,7 @@ class FmuInstance:
         """Set parameter/start values before initialisation (SSP 1.0 ParameterBinding:
         FMI 2.0 "before entering initialization mode"; FMI 3.0 in state Instantiated)."""
         groups: dict[str, list[AppliedParameter]] = {}
-        types = self._types()
+        types = self.TYPES
         for a in applied:
             if a.variable.type not in types:
                 raise FMUError(
@@ -318,26 +352,9 @@ class Fmi2Instance(FmuInstance):
     """An FMI 2.0 Co-Simulation instance (FMI 2.0 Sec. 4)."""
 
     fmi_version = 2
-
-    def _load(self) -> fmi2.FMU2Slave:
-        d = self.description
-        lib = (
-            self.unzipdir
-            / "binaries"
-            / fmpy.platform
-            / (d.model_identifier + fmpy.sharedLibraryExtension)
-        )
-        if not lib.is_file():
-            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {fmpy.platform}")
-        return fmi2.FMU2Slave(
-            guid=d.instantiation_token,
-            unzipDirectory=str(self.unzipdir),
-            modelIdentifier=d.model_identifier,
-            instanceName=self.name,
-        )
-
-    def _types(self) -> dict[str, tuple[Any, str]]:
-        return _FMI2_TYPES
+    TYPES = _FMI2_TYPES
+    PLATFORM = fmpy.platform
+    _SLAVE = fmi2.FMU2Slave
 
     def fmi2Instantiate(self) -> None:
         self._env = next(_fmi2_ids)
@@ -362,15 +379,7 @@ class Fmi2Instance(FmuInstance):
             fmi2.fmi2False,
             fmi2.fmi2True if logging_on else fmi2.fmi2False,
         )
-        if not h:
-            raise self.error("fmi2Instantiate", 3)
-        self.handle = ctypes.c_void_p(h)
-        if logging_on and categories:
-            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
-            self._check(
-                "fmi2SetDebugLogging",
-                self.dll.fmi2SetDebugLogging(self.handle, fmi2.fmi2True, len(categories), cats),
-            )
+        self._instantiated("fmi2Instantiate", h, categories)
 
     def fmi2SetupExperiment(self, start_time: float, stop_time: float | None) -> None:
         self._check(
@@ -394,9 +403,6 @@ class Fmi2Instance(FmuInstance):
     def fmi2ExitInitializationMode(self) -> None:
         self._check("fmi2ExitInitializationMode", self.dll.fmi2ExitInitializationMode(self.handle))
 
-    def fmi2DoStep(self, t: float, h: float, tick: int | None = None) -> None:
-        self._check("fmi2DoStep", self.dll.fmi2DoStep(self.handle, t, h, fmi2.fmi2True), tick)
-
     def _terminate(self) -> int:
         return int(self.dll.fmi2Terminate(self.handle))
 
@@ -411,26 +417,9 @@ class Fmi3Instance(FmuInstance):
     """An FMI 3.0 Co-Simulation instance (FMI 3.0 Sec. 4), optionally with Event Mode."""
 
     fmi_version = 3
-
-    def _load(self) -> fmi3.FMU3Slave:
-        d = self.description
-        lib = (
-            self.unzipdir
-            / "binaries"
-            / fmpy.platform_tuple
-            / (d.model_identifier + fmpy.sharedLibraryExtension)
-        )
-        if not lib.is_file():
-            raise FMUError(f"FMU {self.name} ({d.label}) has no binary for {fmpy.platform_tuple}")
-        return fmi3.FMU3Slave(
-            guid=d.instantiation_token,
-            unzipDirectory=str(self.unzipdir),
-            modelIdentifier=d.model_identifier,
-            instanceName=self.name,
-        )
-
-    def _types(self) -> dict[str, tuple[Any, str]]:
-        return _FMI3_TYPES
+    TYPES = _FMI3_TYPES
+    PLATFORM = fmpy.platform_tuple
+    _SLAVE = fmi3.FMU3Slave
 
     def fmi3InstantiateCoSimulation(self, event_mode_used: bool) -> None:
         def on_log(env: Any, status: int, category: bytes, message: bytes) -> None:
@@ -455,15 +444,7 @@ class Fmi3Instance(FmuInstance):
             self._log_c,
             self._intermediate_c,
         )
-        if not h:
-            raise self.error("fmi3InstantiateCoSimulation", 3)
-        self.handle = ctypes.c_void_p(h)
-        if logging_on and categories:
-            cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
-            self._check(
-                "fmi3SetDebugLogging",
-                self.dll.fmi3SetDebugLogging(self.handle, True, len(categories), cats),
-            )
+        self._instantiated("fmi3InstantiateCoSimulation", h, categories)
         # flags written by fmi3UpdateDiscreteStates / fmi3DoStep, allocated once
         self.need_update = ctypes.c_bool()
         self.terminate_requested = ctypes.c_bool()
@@ -502,9 +483,6 @@ class Fmi3Instance(FmuInstance):
     def fmi3ExitInitializationMode(self) -> None:
         self._check("fmi3ExitInitializationMode", self.dll.fmi3ExitInitializationMode(self.handle))
 
-    def fmi3EnterEventMode(self, tick: int | None = None) -> None:
-        self._check("fmi3EnterEventMode", self.dll.fmi3EnterEventMode(self.handle), tick)
-
     def clock_activation(self, clocks: Sequence[int]) -> Transfer:
         """A prebuilt ``fmi3SetClock(..., true)`` for the given input clocks."""
         n = len(clocks)
@@ -513,26 +491,6 @@ class Fmi3Instance(FmuInstance):
         func = self.raw("fmi3SetClock")
         args = (self.handle, vrs, ctypes.c_size_t(n), values)
         return Transfer(self, "fmi3SetClock", func, args, values, ())
-
-    def fmi3UpdateDiscreteStates(self, tick: int | None = None) -> bool:
-        """One call; returns discreteStatesNeedUpdate."""
-        self._check(
-            "fmi3UpdateDiscreteStates",
-            self.raw("fmi3UpdateDiscreteStates")(*self.update_args),
-            tick,
-        )
-        if self.terminate_requested.value:
-            raise self.error("fmi3UpdateDiscreteStates", 0, tick, "requested to terminate")
-        return bool(self.need_update.value)
-
-    def fmi3EnterStepMode(self, tick: int | None = None) -> None:
-        self._check("fmi3EnterStepMode", self.dll.fmi3EnterStepMode(self.handle), tick)
-
-    def fmi3DoStep(self, t: float, h: float, tick: int | None = None) -> None:
-        self._check(
-            "fmi3DoStep", self.dll.fmi3DoStep(self.handle, t, h, True, *self.step_flags), tick
-        )
-        self.check_step_flags(tick)
 
     def check_step_flags(self, tick: int | None) -> None:
         if self.terminate_requested.value:
@@ -548,11 +506,16 @@ class Fmi3Instance(FmuInstance):
 
 
 def open_fmu(
-    name: str, description: FmuDescription, fmu_path: Path, *, debug_logging: bool = False
+    name: str,
+    description: FmuDescription,
+    fmu_path: Path,
+    *,
+    debug_logging: bool = False,
+    tick_length: float = 0.0,
 ) -> FmuInstance:
     """Unpack and load the FMU for component ``name`` (not yet instantiated)."""
     cls = Fmi3Instance if description.fmi_version == 3 else Fmi2Instance
-    return cls(name, description, fmu_path, debug_logging=debug_logging)
+    return cls(name, description, fmu_path, debug_logging=debug_logging, tick_length=tick_length)
 
 
 def _text(b: bytes | None) -> str:
