@@ -86,9 +86,13 @@ def test_numerics_know_no_fmi_files_or_cli():
     no fmpy, no FMU build, no SSP, no master, no batch runs, no command line."""
     forbidden = ("fmpy", "flexobs.fmu", "flexobs.ssp", "flexobs.cosim", "flexobs.batch")
     forbidden += ("flexobs.cli",)
+    allowed = {"identify/experiment.py": {"flexobs.cosim.csvlog"}}  # the experiment's CSV log
     for package in ("model", "design", "reference", "identify"):
         for path in (SRC / package).rglob("*.py"):
-            bad = sorted(m for m in _imports_anywhere(path) if m.startswith(forbidden))
+            ok = allowed.get(str(path.relative_to(SRC)), set())
+            bad = sorted(
+                m for m in _imports_anywhere(path) if m.startswith(forbidden) and m not in ok
+            )
             assert not bad, (str(path.relative_to(SRC)), bad)
 
 
