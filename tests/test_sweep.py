@@ -229,3 +229,21 @@ def test_cli_sweep_handler(ssps, tmp_path, capsys):
         args.func(args)
     with pytest.raises(SystemExit):  # --workers and --scheduler exclude each other
         parser.parse_args(["sweep", str(spec), "--workers", "1", "--scheduler", "tcp://x:1"])
+
+
+def test_a_planted_ssp_in_the_worker_cache_is_not_run(tmp_path, monkeypatch):
+    """Issue 14: a stale or planted file at the worker's cache path was loaded as is (a copy
+    with beta_c22 x 10 gave fits of -3141 % marked ok). The full hash decides."""
+    import hashlib
+
+    from flexobs.batch.runner import _materialise, _SspBlob
+
+    monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(tmp_path))
+    data = b"the genuine archive"
+    blob = _SspBlob("x.ssp", hashlib.sha256(data).hexdigest(), data)
+    path = _materialise(blob)
+    with open(path, "wb") as f:
+        f.write(b"a planted archive!!")
+    assert _materialise(blob) == path
+    assert open(path, "rb").read() == data
+    assert (tmp_path / "sweep").stat().st_mode & 0o777 == 0o700

@@ -13,8 +13,10 @@ This module knows nothing about models, FMI or the master, so every part of flex
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import shutil
+import stat
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +30,10 @@ __all__ = [
     "Compiler",
     "cache_dir",
     "find_compiler",
+    "private_dir",
+    "sha256_file",
+    "cache_store",
+    "cache_load",
 ]
 
 #: C99, every warning an error, no floating-point contraction and no fast-math: the numbers do
@@ -86,3 +92,67 @@ def cache_dir() -> Path:
         return Path(env)
     xdg = os.environ.get("XDG_CACHE_HOME")
     return (Path(xdg) if xdg else Path.home() / ".cache") / "flexobs"
+
+
+def private_dir(path: Path) -> Path:
+    """``path`` as a folder only this user can write (created with 0700 rights).
+
+    A cache is trusted with what flexobs compiles and runs, so a folder that another user owns,
+    or one behind a symbolic link, is refused; one of ours that others may write is closed.
+    """
+    path = Path(path)
+    try:
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+        st = path.lstat()
+    except OSError as e:
+        raise FMUError(f"cannot create the cache folder {path}: {e.strerror}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise FMUError(f"the cache folder {path} is not a directory (a link or a file)")
+    if hasattr(os, "getuid"):
+        if st.st_uid != os.getuid():
+            raise FMUError(f"the cache folder {path} belongs to another user: refusing to use it")
+        if st.st_mode & 0o077:
+            os.chmod(path, 0o700)
+    return path
+
+
+def sha256_file(path: Path) -> str:
+    """The SHA-256 of a file's whole content, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{id(data)}.tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def cache_store(entry: Path, data: bytes) -> None:
+    """Stores ``data`` as the cache entry ``entry`` with the digest of its content beside it
+    (``<entry>.sha256``), both written atomically."""
+    _write_atomic(entry, data)
+    _write_atomic(
+        entry.with_name(entry.name + ".sha256"), hashlib.sha256(data).hexdigest().encode()
+    )
+
+
+def cache_load(entry: Path) -> bytes | None:
+    """The content of a cache entry if it is intact (its full hash is the stored digest); None
+    if it is missing, corrupt or tampered with: the caller then builds it anew and stores it
+    (a writer racing this read costs at most one needless rebuild, never a wrong entry)."""
+    digest = entry.with_name(entry.name + ".sha256")
+    try:
+        data = entry.read_bytes()
+        expected = digest.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        data, expected = b"", ""
+    if data and hashlib.sha256(data).hexdigest() == expected:
+        return data
+    return None

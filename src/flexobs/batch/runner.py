@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import os
 import socket
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -53,16 +52,31 @@ class _SspBlob:
     data: bytes
 
 
+#: .ssp copies a worker keeps (the newest); older ones are removed when a new one is written
+_SSP_CACHE_ENTRIES = 8
+
+
 def _materialise(blob: _SspBlob | str) -> str:
+    """The worker's file of the shipped .ssp: named by its full SHA-256 in this user's cache
+    folder and used only if its content hashes to that name (else written anew), so a stale,
+    corrupt or planted file is never run."""
     if isinstance(blob, str):
         return blob
-    folder = Path(tempfile.gettempdir()) / "flexobs-sweep"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{blob.sha256[:16]}-{blob.name}"
-    if not path.is_file():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    from flexobs.toolchain import cache_dir, private_dir, sha256_file
+
+    folder = private_dir(cache_dir() / "sweep")
+    path = folder / f"{blob.sha256}-{blob.name}"
+    try:
+        intact = path.is_file() and sha256_file(path) == blob.sha256
+    except OSError:
+        intact = False
+    if not intact:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_bytes(blob.data)
         os.replace(tmp, path)
+        kept = sorted(folder.glob("*.ssp"), key=lambda p: p.stat().st_mtime, reverse=True)
+        for old in kept[_SSP_CACHE_ENTRIES:]:
+            old.unlink(missing_ok=True)
     return str(path)
 
 

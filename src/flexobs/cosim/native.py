@@ -60,7 +60,14 @@ import numpy as np
 from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
 from flexobs.errors import FMUError
-from flexobs.toolchain import COMPILE_FLAGS, cache_dir, find_compiler
+from flexobs.toolchain import (
+    COMPILE_FLAGS,
+    cache_dir,
+    cache_load,
+    cache_store,
+    find_compiler,
+    private_dir,
+)
 
 if TYPE_CHECKING:
     from flexobs.cosim.fmu import Transfer
@@ -247,10 +254,14 @@ def build_native(directory: str | os.PathLike[str] | None = None, *, force: bool
     ext = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
     out_dir = Path(directory) if directory is not None else cache_dir() / "native"
     lib = out_dir / f"flexobs_native-{digest.hexdigest()[:20]}{ext}"
-    if lib.is_file() and not force:
+    try:
+        private_dir(out_dir)
+    except FMUError as e:
+        raise FMUError(f"native engine: {e}") from None
+    # the library is loaded into this process: only an intact build of ours is reused
+    if not force and cache_load(lib) is not None:
         return lib
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".flexobs_native-", suffix=ext, dir=out_dir)
         os.close(fd)
     except OSError as e:
@@ -263,7 +274,7 @@ def build_native(directory: str | os.PathLike[str] | None = None, *, force: bool
                 f"native engine: compiling {SOURCE.name} failed (exit status {r.returncode}):\n"
                 f"{(r.stderr or r.stdout).strip()}"
             )
-        os.replace(tmp, lib)  # atomic: concurrent builders agree on the result
+        cache_store(lib, Path(tmp).read_bytes())  # atomic, with the digest of its bytes
     except (OSError, subprocess.SubprocessError) as e:
         raise FMUError(f"native engine: running {cc} failed: {e}") from None
     finally:

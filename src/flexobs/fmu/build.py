@@ -50,7 +50,14 @@ from flexobs.data import shipped_folder
 from flexobs.errors import FMUError
 from flexobs.fmu import spec as fmi_description
 from flexobs.fmu.spec import ModelSpec
-from flexobs.toolchain import COMPILE_FLAGS, cache_dir, find_compiler
+from flexobs.toolchain import (
+    COMPILE_FLAGS,
+    cache_dir,
+    cache_load,
+    cache_store,
+    find_compiler,
+    private_dir,
+)
 
 __all__ = [
     "COMPILE_FLAGS",
@@ -195,14 +202,17 @@ def binary_cache_dir() -> Path | None:
 
 
 def _cache_get(key: str, dest: Path) -> bool:
+    """Copies the cached binary ``key`` to ``dest`` if the cache holds it intact."""
     cache = binary_cache_dir()
-    entry = None if cache is None else cache / key
-    if entry is None or not entry.is_file():
+    if cache is None:
         return False
     try:
-        shutil.copyfile(entry, dest)
-        os.utime(entry)  # least recently used goes first
-    except OSError:
+        data = cache_load(private_dir(cache) / key)
+        if data is None:
+            return False
+        dest.write_bytes(data)
+        os.utime(cache / key)  # least recently used goes first
+    except (OSError, FMUError):
         return False
     return True
 
@@ -212,17 +222,15 @@ def _cache_put(key: str, src: Path) -> None:
     if cache is None:
         return
     try:
-        cache.mkdir(parents=True, exist_ok=True)
-        tmp = cache / f".{key}.{os.getpid()}.{id(src)}.tmp"
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, cache / key)
+        cache_store(private_dir(cache) / key, src.read_bytes())
         entries = sorted(
-            (p for p in cache.iterdir() if not p.name.startswith(".")),
+            (p for p in cache.iterdir() if not p.name.startswith(".") and p.suffix != ".sha256"),
             key=lambda p: p.stat().st_mtime,
         )
         for old in entries[: max(0, len(entries) - _CACHE_MAX_ENTRIES)]:
             old.unlink(missing_ok=True)
-    except OSError:  # a cache is an optimisation: never fail a build for it
+            old.with_name(old.name + ".sha256").unlink(missing_ok=True)
+    except (OSError, FMUError):  # a cache is an optimisation: never fail a build for it
         pass
 
 
