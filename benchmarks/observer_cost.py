@@ -53,13 +53,14 @@ ATAN_MAC = 10
 
 def build_harness(model: str, out: Path) -> Path:
     """Compile the harness against fmus/<model>/model.c and its generated model_vars.[ch]."""
-    from flexobs.fmu import spec as fmi_description
+    from flexobs.fmu.codegen_c import c_header, c_table
+    from flexobs.fmu.spec import load_model
 
-    spec = fmi_description.load_model(REPO / "fmus" / model)
+    spec = load_model(REPO / "fmus" / model)
     gen = out / f"{model}-gen"
     gen.mkdir(parents=True, exist_ok=True)
-    (gen / "model_vars.h").write_text(fmi_description.c_header(spec, "{benchmark}"))
-    (gen / "model_vars.c").write_text(fmi_description.c_table(spec))
+    (gen / "model_vars.h").write_text(c_header(spec, "{benchmark}"))
+    (gen / "model_vars.c").write_text(c_table(spec))
     exe = out / f"{model}-bench"
     cmd = [
         os.environ.get("CC", "gcc"),

@@ -47,8 +47,9 @@ from pathlib import Path
 
 from flexobs.data import shipped_folder
 from flexobs.errors import FMUError
-from flexobs.fmu import spec as fmi_description
-from flexobs.fmu.spec import ModelSpec
+from flexobs.fmu.codegen_c import c_header, c_table, make_token
+from flexobs.fmu.model_xml import build_description_xml, model_description_xml
+from flexobs.fmu.spec import ModelSpec, load_model
 
 __all__ = [
     "COMPILE_FLAGS",
@@ -326,7 +327,7 @@ def _token(spec: ModelSpec) -> str:
     parts = [(spec.directory / "description.toml").read_bytes()]
     for p in (*spec.source_files, *sorted(common_dir().glob("*.[ch]"))):
         parts += [p.name.encode(), p.read_bytes()]
-    return fmi_description.make_token(parts)
+    return make_token(parts)
 
 
 def _write_zip(path: Path, root: Path) -> None:
@@ -456,8 +457,8 @@ def _plan(
     headers = fmi_headers_dir()
     sources = {**_sources(spec, fmi_version), **generated}
     c_files = sorted(n for n in sources if n.endswith(".c"))
-    sources["buildDescription.xml"] = fmi_description.build_description_xml(spec, c_files)
-    model_description = fmi_description.model_description_xml(spec, fmi_version, token, c_files)
+    sources["buildDescription.xml"] = build_description_xml(spec, c_files)
+    model_description = model_description_xml(spec, fmi_version, token, c_files)
 
     inputs = {
         "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(sources.items())},
@@ -555,14 +556,14 @@ def build_fmus(
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
         plans: list[tuple[str, int, _Plan | Path]] = []
         for directory in _resolve_models(models):
-            spec = fmi_description.load_model(directory)
+            spec = load_model(directory)
             if spec.name in results:
                 raise FMUError(f"{directory}: a second model named {spec.name!r}")
             results[spec.name] = {}
             token = _token(spec)
             generated = {
-                "model_vars.h": fmi_description.c_header(spec, token).encode(),
-                "model_vars.c": fmi_description.c_table(spec).encode(),
+                "model_vars.h": c_header(spec, token).encode(),
+                "model_vars.c": c_table(spec).encode(),
             }
             for v in versions:
                 plan = _plan(spec, v, token, generated, out, force, cross, work)

@@ -1,0 +1,265 @@
+"""The XML side of an FMU: ``modelDescription.xml`` (FMI 3.0 and 2.0), ``buildDescription.xml``.
+
+Both flavours are written from the same :class:`~flexobs.fmu.spec.ModelSpec` and declare the same
+variables, value references, clock and output dependencies; the pythonfmu flavour reuses
+:func:`default_experiment` and :func:`fmi2_model_structure` to correct the description pythonfmu
+writes (:mod:`flexobs.fmu.pythonfmu.build`).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+
+from flexobs.errors import FMUError
+from flexobs.fmu.codegen_c import GENERATION_TOOL
+from flexobs.fmu.spec import VR_TICK, VR_TIME, ModelSpec, Variable
+
+__all__ = [
+    "build_description_xml",
+    "default_experiment",
+    "fmi2_model_structure",
+    "model_description_xml",
+]
+
+
+def _xml_number(value: float | int | bool) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    return repr(float(value))
+
+
+def _to_bytes(root: ET.Element) -> bytes:
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def _units(parent: ET.Element, spec: ModelSpec) -> None:
+    if not spec.units:
+        return
+    defs = ET.SubElement(parent, "UnitDefinitions")
+    for name, exponents in spec.units.items():
+        unit = ET.SubElement(defs, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
+
+
+def _log_categories(parent: ET.Element) -> None:
+    cats = ET.SubElement(parent, "LogCategories")
+    ET.SubElement(
+        cats,
+        "Category",
+        name="logEvents",
+        description="Debug trace: mode changes, ticks, state save and restore",
+    )
+    ET.SubElement(
+        cats,
+        "Category",
+        name="logStatusError",
+        description="Errors: refused calls and arguments, with the reason",
+    )
+
+
+def default_experiment(spec: ModelSpec) -> ET.Element:
+    """``<DefaultExperiment>``: from 0 to the description's stop time, one tick per step."""
+    return ET.Element(
+        "DefaultExperiment",
+        startTime="0.0",
+        stopTime=repr(spec.stop_time),
+        stepSize=repr(spec.sample_time),
+    )
+
+
+def _unknown(parent: ET.Element, tag: str, key: str, ref: int, dependencies: Iterable[int]) -> None:
+    """An output or initial unknown that depends on exactly ``dependencies`` (references)."""
+    deps = sorted(dependencies)
+    ET.SubElement(
+        parent,
+        tag,
+        {
+            key: str(ref),
+            "dependencies": " ".join(map(str, deps)),
+            "dependenciesKind": " ".join("dependent" for _ in deps),
+        },
+    )
+
+
+def fmi2_model_structure(structure: ET.Element, spec: ModelSpec, index: Mapping[str, int]) -> None:
+    """Fills an FMI 2 ``<ModelStructure>``: the outputs' dependencies at a tick and at init.
+
+    ``index`` maps variable names to their 1-based position among the ScalarVariables, which is
+    how FMI 2 refers to variables here (the Unknowns listed in that order, as FMI 2 requires).
+    """
+    outputs = sorted(spec.outputs, key=lambda v: index[v.name])
+    if not outputs:
+        return
+    el = ET.SubElement(structure, "Outputs")
+    for v in outputs:
+        _unknown(el, "Unknown", "index", index[v.name], (index[d] for d in v.depends_on or ()))
+    el = ET.SubElement(structure, "InitialUnknowns")
+    for v in outputs:
+        deps = (index[d] for d in v.initial_depends_on or ())
+        _unknown(el, "Unknown", "index", index[v.name], deps)
+
+
+def _root(spec: ModelSpec, fmi_version: str, token: tuple[str, str], **extra: str) -> ET.Element:
+    """``<fmiModelDescription>``; ``token`` is (attribute, value): FMI 3 names it
+    ``instantiationToken``, FMI 2 ``guid``."""
+    attrs = {"fmiVersion": fmi_version, "modelName": spec.name}
+    if spec.description:
+        attrs["description"] = spec.description
+    if spec.author:
+        attrs["author"] = spec.author
+    if spec.version:
+        attrs["version"] = spec.version
+    attrs[token[0]] = token[1]
+    attrs["generationTool"] = GENERATION_TOOL
+    attrs["variableNamingConvention"] = "structured"
+    return ET.Element("fmiModelDescription", {**attrs, **extra})
+
+
+def _variable_attributes(v: Variable, clocks: bool) -> dict[str, str]:
+    """A variable's identity; with ``clocks`` (FMI 3) also the clock a clocked one belongs to."""
+    attrs = {
+        "name": v.name,
+        "valueReference": str(v.vr),
+        "causality": v.causality,
+        "variability": v.variability,
+    }
+    if clocks and v.clocked:
+        attrs["clocks"] = str(VR_TICK)
+    if v.description:
+        attrs["description"] = v.description
+    return attrs
+
+
+def _type_attributes(v: Variable) -> dict[str, str]:
+    """Unit, bounds and start value: the attributes of the type element."""
+    attrs: dict[str, str] = {}
+    if v.unit:
+        attrs["unit"] = v.unit
+    if v.min is not None:
+        attrs["min"] = _xml_number(v.min)
+    if v.max is not None:
+        attrs["max"] = _xml_number(v.max)
+    if v.start is not None:
+        attrs["start"] = _xml_number(v.start)
+    return attrs
+
+
+def _fmi3(spec: ModelSpec, token: str) -> bytes:
+    by_name = {v.name: v for v in spec.variables}
+    root = _root(spec, "3.0", ("instantiationToken", token))
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=spec.identifier,
+        canBeInstantiatedOnlyOncePerProcess="false",
+        canGetAndSetFMUState="true",
+        canSerializeFMUState="true",
+        canHandleVariableCommunicationStepSize="false",
+        fixedInternalStepSize=repr(spec.substep),
+        hasEventMode="true",
+    )
+    _units(root, spec)
+    _log_categories(root)
+    root.append(default_experiment(spec))
+    variables = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(
+        variables,
+        "Float64",
+        name="time",
+        valueReference=str(VR_TIME),
+        causality="independent",
+        variability="continuous",
+        description="Simulation time [s]",
+    )
+    ET.SubElement(
+        variables,
+        "Clock",
+        name="tick",
+        valueReference=str(VR_TICK),
+        causality="input",
+        variability="discrete",
+        description=f"Sample clock: a tick every Ts = {spec.sample_time!r} s",
+        intervalVariability="constant",
+        intervalDecimal=repr(spec.sample_time),
+    )
+    for v in spec.variables:
+        attrs = _variable_attributes(v, clocks=True)
+        attrs.update(_type_attributes(v))
+        ET.SubElement(variables, v.type, attrs)
+    structure = ET.SubElement(root, "ModelStructure")
+    for v in spec.outputs:
+        deps = (by_name[d].vr for d in v.depends_on or ())
+        _unknown(structure, "Output", "valueReference", v.vr, deps)
+    for v in spec.outputs:
+        if v.clocked:
+            continue  # clocked outputs have no value before the first tick
+        deps = (by_name[d].vr for d in v.initial_depends_on or ())
+        _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
+    return _to_bytes(root)
+
+
+def _fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> bytes:
+    index = {v.name: i for i, v in enumerate(spec.variables, 1)}
+    root = _root(spec, "2.0", ("guid", token), numberOfEventIndicators="0")
+    cs = ET.SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=spec.identifier,
+        canHandleVariableCommunicationStepSize="false",
+        canInterpolateInputs="false",
+        canBeInstantiatedOnlyOncePerProcess="false",
+        canNotUseMemoryManagementFunctions="false",
+        canGetAndSetFMUstate="true",
+        canSerializeFMUstate="true",
+    )
+    if source_files:
+        files = ET.SubElement(cs, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", name=name)
+    _units(root, spec)
+    _log_categories(root)
+    root.append(default_experiment(spec))
+    variables = ET.SubElement(root, "ModelVariables")
+    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+    for v in spec.variables:
+        sv = ET.SubElement(variables, "ScalarVariable", _variable_attributes(v, clocks=False))
+        ET.SubElement(sv, type_elements[v.type], _type_attributes(v))
+    fmi2_model_structure(ET.SubElement(root, "ModelStructure"), spec, index)
+    return _to_bytes(root)
+
+
+def model_description_xml(
+    spec: ModelSpec, fmi_version: int, token: str, source_files: Sequence[str] = ()
+) -> bytes:
+    """``modelDescription.xml`` for FMI 3.0 or 2.0.
+
+    ``source_files`` (FMI 2 only) lists the C files of ``sources/`` in ``<SourceFiles>``, which is
+    where FMI 2 importers (and ``fmpy compile``) look for them.
+    """
+    if fmi_version == 3:
+        return _fmi3(spec, token)
+    if fmi_version == 2:
+        return _fmi2(spec, token, source_files)
+    raise FMUError(f"FMI version {fmi_version!r} is not supported (2 or 3)")
+
+
+def build_description_xml(spec: ModelSpec, source_files: Sequence[str]) -> bytes:
+    """``sources/buildDescription.xml`` (FMI 3.0 format) for importers that compile the FMU."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    config = ET.SubElement(
+        root,
+        "BuildConfiguration",
+        modelIdentifier=spec.identifier,
+        description="Compile all files into one shared library; the FMI headers come from "
+        "the importer. Results assume no floating-point contraction (no FMA).",
+    )
+    file_set = ET.SubElement(
+        config, "SourceFileSet", language="C99", compilerOptions="-ffp-contract=off"
+    )
+    for name in source_files:
+        ET.SubElement(file_set, "SourceFile", name=name)
+    return _to_bytes(root)
