@@ -21,6 +21,7 @@ from xml.etree import ElementTree as ET
 
 from flexobs.errors import FMUError
 from flexobs.fmu.build import fmus_root
+from flexobs.fmu.model_xml import default_experiment, fmi2_model_structure
 from flexobs.fmu.spec import ModelSpec, load_model
 
 __all__ = ["build_pythonfmus", "SLAVES", "fix_model_description"]
@@ -75,38 +76,14 @@ def fix_model_description(xml: bytes, spec: ModelSpec) -> bytes:
             sv.attrib.pop("initial", None)
     for old in root.findall("DefaultExperiment"):
         root.remove(old)
-    de = ET.Element(
-        "DefaultExperiment",
-        startTime="0.0",
-        stopTime=repr(spec.stop_time),
-        stepSize=repr(spec.sample_time),
-    )
     # FMI 2 element order: ... LogCategories, DefaultExperiment, VendorAnnotations, ModelVariables
-    root.insert(list(root).index(variables), de)
+    root.insert(list(root).index(variables), default_experiment(spec))
     structure = root.find("ModelStructure")
     for child in list(structure):
         structure.remove(child)
-    outputs = ET.SubElement(structure, "Outputs")
-    initial = ET.SubElement(structure, "InitialUnknowns")
-    for v in spec.outputs:
-        deps = sorted(index[d] for d in (v.depends_on or ()))
-        ET.SubElement(
-            outputs,
-            "Unknown",
-            index=str(index[v.name]),
-            dependencies=" ".join(map(str, deps)),
-            dependenciesKind=" ".join("dependent" for _ in deps),
-        )
-    for v in sorted(spec.outputs, key=lambda v: index[v.name]):
-        deps = sorted(index[d] for d in (v.initial_depends_on or ()) if d in index)
-        ET.SubElement(
-            initial,
-            "Unknown",
-            index=str(index[v.name]),
-            dependencies=" ".join(map(str, deps)),
-            dependenciesKind=" ".join("dependent" for _ in deps),
-        )
-    for unknown in list(outputs) + list(initial):
+    fmi2_model_structure(structure, spec, index)
+    # this flavour has always left out an empty dependenciesKind (its FMUs stay byte-identical)
+    for unknown in structure.iter("Unknown"):
         if not unknown.get("dependencies"):
             unknown.attrib.pop("dependenciesKind")
     buf = io.BytesIO()
