@@ -122,6 +122,10 @@ class _ReferenceSlave(Fmi2Slave):
 
         return setter
 
+    def values(self, *names: str) -> dict[str, Any]:
+        """The variables ``names`` by name: keyword arguments of the reference's constructors."""
+        return {name: self.v[name] for name in names}
+
     def vec(self, base: str, n: int) -> list[float]:
         return [float(self.v[f"{base}[{i + 1}]"]) for i in range(n)]
 
@@ -179,17 +183,12 @@ class PlantSlave(_ReferenceSlave):
     component = "plant"
 
     def setup(self) -> None:
-        v = self.v
-        params = PlantParams(**{k: v[k] for k in PlantParams.__dataclass_fields__})
+        params = PlantParams(**self.values(*PlantParams.__dataclass_fields__))
         self.plant = ref.Plant(
             params,
-            delay=v["delay"],
-            encoder_bits=v["encoder_bits"],
-            noise_std=v["noise_std"],
-            seed=v["seed"],
-            beta_s22=v["beta_s22"],
-            v_s22=v["v_s22"],
-            beta_lc22=v["beta_lc22"],
+            **self.values(
+                "delay", "encoder_bits", "noise_std", "seed", "beta_s22", "v_s22", "beta_lc22"
+            ),
         )
         self.state = self.plant.initial_state()
 
@@ -284,21 +283,23 @@ class ExcitationSlave(_ReferenceSlave):
         speeds = tuple(self.vec("speed", 5)[: int(v["n_speeds"])])
         cfg = ref.ExcitationConfig(
             kind="multisine" if int(v["kind"]) == 0 else "slow",
-            rms=v["rms"],
-            noise_rms=v["noise_rms"],
-            f_min=v["f_min"],
-            f_max=v["f_max"],
             n_components=int(v["n_components"]),
             seed=int(v["seed"]),
             speeds=speeds,
-            accel=v["accel"],
-            hold=v["hold"],
-            dwell=v["dwell"],
-            J_ff=v["J_ff"],
-            Ntr_ff=v["Ntr_ff"],
-            Kt_ff=v["Kt_ff"],
-            beta_m_ff=v["beta_m_ff"],
-            beta_c_ff=v["beta_c_ff"],
+            **self.values(
+                "rms",
+                "noise_rms",
+                "f_min",
+                "f_max",
+                "accel",
+                "hold",
+                "dwell",
+                "J_ff",
+                "Ntr_ff",
+                "Kt_ff",
+                "beta_m_ff",
+                "beta_c_ff",
+            ),
         )
         self.excitation = ref.Excitation(cfg)
         self.state = {"k": 0}
