@@ -1,15 +1,17 @@
 """A minimal master for one or a few FMUs, driven tick by tick through fmpy's low-level APIs.
 
-It follows DESIGN Sec. 4 literally (FMI 3: event mode, setClock, set inputs, get outputs,
-updateDiscreteStates, enterStepMode, doStep; FMI 2: set, get, doStep) so that tests compare the
-FMUs with the numpy reference without involving the co-simulation master.
+A tick is, in FMI 3: event mode, setClock, set inputs, get outputs, updateDiscreteStates,
+enterStepMode, doStep; in FMI 2: set, get, doStep. The tests of the product FMUs and of the
+build pipeline's fixture use it to compare FMUs with a Python reference without involving the
+co-simulation master.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
-from collections.abc import Mapping
+import itertools
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,13 +53,37 @@ class Unzipped:
         self.vars = {v.name: v for v in self.md.modelVariables}
 
 
+class Log:
+    """Collects an instance's log messages with their status (fmpy raises on Error but drops the
+    reason)."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[int, str]] = []
+
+    def fmi3(self, env: Any, status: int, category: bytes, message: bytes) -> None:
+        self.messages.append((status, message.decode()))
+
+    def fmi2(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+        self.messages.append((status, message.decode()))
+
+    @property
+    def text(self) -> str:
+        return "\n".join(m for _, m in self.messages)
+
+
+#: the FMI 3 names of the variable types, and their FMI 2 spelling in fmpy's get/set functions
+_FMI3_TYPE = {"Real": "Float64", "Integer": "Int32"}
+_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+_CAST: dict[str, Callable[[Any], Any]] = {"Float64": float, "Int32": int, "Boolean": bool}
+
+
 class Driver:
     """One FMU instance; ``tick(inputs)`` runs one tick and returns the requested outputs."""
 
     def __init__(self, u: Unzipped, name: str = "inst", outputs: list[str] | None = None) -> None:
         self.u = u
         self.version = u.version
-        self.messages: list[str] = []
+        self.log = Log()
         kw = dict(
             guid=u.md.guid,
             unzipDirectory=u.dir,
@@ -66,41 +92,44 @@ class Driver:
         )
         if self.version == 3:
             self.fmu: Any = FMU3Slave(**kw)
-            self.fmu.instantiate(
-                eventModeUsed=True,
-                logMessage=lambda env, status, cat, msg: self.messages.append(msg.decode()),
-            )
+            self.fmu.instantiate(eventModeUsed=True, logMessage=self.log.fmi3)
         else:
             self.fmu = FMU2Slave(**kw)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(
-                lambda env, inst, status, cat, msg: self.messages.append(msg.decode())
-            )
+            cb.logger = fmi2CallbackLoggerTYPE(self.log.fmi2)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-            self._cb = cb
+            self._cb = cb  # the callbacks must outlive the instance
             self.fmu.instantiate(callbacks=cb)
         self.outputs = outputs or [v.name for v in u.md.modelVariables if v.causality == "output"]
         self.k = 0
 
-    def set(self, values: Mapping[str, float | int | bool]) -> None:
-        for name, value in values.items():
-            v = self.u.vars[name]
-            t = v.type
-            if t in ("Float64", "Real"):
-                (self.fmu.setFloat64 if self.version == 3 else self.fmu.setReal)(
-                    [v.valueReference], [float(value)]
-                )
-            elif t in ("Int32", "Integer"):
-                (self.fmu.setInt32 if self.version == 3 else self.fmu.setInteger)(
-                    [v.valueReference], [int(value)]
-                )
-            else:
-                self.fmu.setBoolean([v.valueReference], [bool(value)])
+    @property
+    def messages(self) -> list[str]:
+        """The log messages so far, without their status."""
+        return [m for _, m in self.log.messages]
 
-    def get(self, names: list[str]) -> list[float]:
-        vrs = [self.u.vars[n].valueReference for n in names]
-        return list((self.fmu.getFloat64 if self.version == 3 else self.fmu.getReal)(vrs))
+    def _type(self, name: str) -> str:
+        t = self.u.vars[name].type
+        return _FMI3_TYPE.get(t, t)
+
+    def _function(self, verb: str, type_: str) -> Callable[..., Any]:
+        """fmpy's ``getFloat64``, ``setInteger``, ... for this FMI version."""
+        return getattr(self.fmu, verb + (type_ if self.version == 3 else _FMI2_TYPE[type_]))
+
+    def set(self, values: Mapping[str, float | int | bool]) -> None:
+        """Sets each variable with its type's setter, one call per variable, in the given order."""
+        for name, value in values.items():
+            type_ = self._type(name)
+            self._function("set", type_)([self.u.vars[name].valueReference], [_CAST[type_](value)])
+
+    def get(self, names: Sequence[str]) -> list[Any]:
+        """The values of ``names``, read with one call per run of names of the same type."""
+        out: list[Any] = []
+        for type_, group in itertools.groupby(names, key=self._type):
+            vrs = [self.u.vars[n].valueReference for n in group]
+            out += self._function("get", type_)(vrs)
+        return out
 
     def initialize(self, parameters: Mapping[str, float | int | bool] | None = None) -> None:
         self.set(parameters or {})

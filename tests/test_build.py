@@ -18,18 +18,11 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
-from fmu_driver import _calloc, _free  # FMI 2 memory callbacks straight to libc
+from fmu_driver import Driver, Log, Unzipped
 
 from flexobs.errors import FMUError
 from flexobs.fmu.build import build_fmus, fmus_root
@@ -96,120 +89,29 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
 
 
 @pytest.fixture(scope="session")
-def unzipped(built: dict[int, Path], tmp_path_factory: pytest.TempPathFactory) -> dict[int, Any]:
-    result = {}
-    for version, path in built.items():
-        directory = extract(str(path), unzipdir=str(tmp_path_factory.mktemp(f"fmi{version}")))
-        result[version] = (directory, read_model_description(directory))
-    return result
+def unzipped(
+    built: dict[int, Path], tmp_path_factory: pytest.TempPathFactory
+) -> dict[int, Unzipped]:
+    return {v: Unzipped(path, tmp_path_factory.mktemp(f"fmi{v}")) for v, path in built.items()}
 
 
-class Log:
-    """Collects the FMU's log messages (fmpy raises on Error but drops the reason)."""
+class Counter(Driver):
+    """An instance of the fixture, with its inputs set as a master would at every tick."""
 
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str]] = []
-
-    def fmi3(self, env: Any, status: int, category: bytes, message: bytes) -> None:
-        self.messages.append((status, message.decode()))
-
-    def fmi2(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
-        self.messages.append((status, message.decode()))
-
-    @property
-    def text(self) -> str:
-        return "\n".join(m for _, m in self.messages)
-
-
-class Driver:
-    """One instance of the fixture, FMI 3 or FMI 2, stepped tick by tick like a master would."""
-
-    def __init__(self, unzipped: dict[int, Any], version: int, name: str = "counter") -> None:
-        directory, md = unzipped[version]
-        self.version = version
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.log = Log()
-        kwargs = dict(
-            guid=md.guid,
-            unzipDirectory=directory,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        if version == 3:
-            self.fmu: Any = FMU3Slave(**kwargs)
-            self.fmu.instantiate(eventModeUsed=True, logMessage=self.log.fmi3)
-        else:
-            self.fmu = FMU2Slave(**kwargs)
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(self.log.fmi2)
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-            self._callbacks = callbacks  # keep alive
-            self.fmu.instantiate(callbacks=callbacks)
-        self.k = 0
-
-    # typed access by name
-    def set_real(self, name: str, value: float) -> None:
-        setter = self.fmu.setFloat64 if self.version == 3 else self.fmu.setReal
-        setter([self.vr[name]], [value])
-
-    def get_real(self, *names: str) -> list[float]:
-        getter = self.fmu.getFloat64 if self.version == 3 else self.fmu.getReal
-        return list(getter([self.vr[n] for n in names]))
-
-    def set_int(self, name: str, value: int) -> None:
-        setter = self.fmu.setInt32 if self.version == 3 else self.fmu.setInteger
-        setter([self.vr[name]], [value])
-
-    def get_int(self, name: str) -> int:
-        getter = self.fmu.getInt32 if self.version == 3 else self.fmu.getInteger
-        return getter([self.vr[name]])[0]
-
-    def set_bool(self, name: str, value: bool) -> None:
-        self.fmu.setBoolean([self.vr[name]], [value])
-
-    def initialize(self, **parameters: float) -> None:
-        for name, value in parameters.items():
-            if name == "delay_substeps":
-                self.set_int(name, int(value))
-            else:
-                self.set_real(name, value)
-        if self.version == 3:
-            self.fmu.enterInitializationMode(startTime=0.0)
-        else:
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def tick(self, u: float, hold: bool, offset: float) -> dict[str, float]:
+    def row(self, u: float, hold: bool, offset: float) -> dict[str, float]:
         """One tick: inputs at t_k, outputs at t_k, then the step to t_k + Ts."""
-        t = self.k * TS
-        if self.version == 3:
-            if self.k > 0:
-                self.set_real("offset", offset)  # unclocked input, set in Step Mode
-                self.fmu.enterEventMode()
-            else:
-                self.set_real("offset", offset)  # at t = 0 the FMU is already in Event Mode
-            self.fmu.setClock([VR_TICK], [True])
-        else:
-            self.set_real("offset", offset)
-        self.set_real("u", u)
-        self.set_bool("hold", hold)
-        row = dict(zip(CLOCKED_REAL, self.get_real(*CLOCKED_REAL), strict=True))
-        row["count"] = self.get_int("count")
-        if self.version == 3:
-            self.fmu.updateDiscreteStates()
-            self.fmu.enterStepMode()
-        self.fmu.doStep(t, TS)
-        row["z_out"] = self.get_real("z_out")[0]
-        self.k += 1
+        # the unclocked input is set in Step Mode (FMI 3; at t = 0 already in Event Mode)
+        self.set({"offset": offset})
+        self.begin_tick()
+        self.set({"u": u, "hold": hold})
+        row = dict(zip(CLOCKED_REAL, self.get(CLOCKED_REAL), strict=True))
+        (row["count"],) = self.get(["count"])
+        self.end_tick()
+        (row["z_out"],) = self.get(["z_out"])
         return row
 
     def run(self, seq: list[tuple[float, bool, float]]) -> list[dict[str, float]]:
-        return [self.tick(*x) for x in seq]
-
-    def free(self) -> None:
-        self.fmu.freeInstance()
+        return [self.row(*x) for x in seq]
 
 
 def refused(call: Callable[[], Any]) -> None:
@@ -260,8 +162,10 @@ def test_fmpy_validates(built: dict[int, Path], version: int) -> None:
 
 
 @pytest.mark.parametrize("version", [3, 2])
-def test_declared_structure(built: dict[int, Path], unzipped: dict[int, Any], version: int) -> None:
-    md = unzipped[version][1]
+def test_declared_structure(
+    built: dict[int, Path], unzipped: dict[int, Unzipped], version: int
+) -> None:
+    md = unzipped[version].md
     deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in md.outputs}
     assert deps["y"] == ["hold", "u"]
     assert deps["count"] == [] and deps["zk"] == []
@@ -379,12 +283,12 @@ def test_fmus_root() -> None:
 # ------------------------------------------------------------------------------------------------
 
 
-def test_tick_by_tick_matches_reference_in_both_versions(unzipped: dict[int, Any]) -> None:
+def test_tick_by_tick_matches_reference_in_both_versions(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(60)
     expected = reference(seq)
     results = {}
     for version in (3, 2):
-        d = Driver(unzipped, version)
+        d = Counter(unzipped[version])
         d.initialize()
         results[version] = d.run(seq)
         d.free()
@@ -392,69 +296,70 @@ def test_tick_by_tick_matches_reference_in_both_versions(unzipped: dict[int, Any
     assert results[2] == results[3]
 
 
-def test_parameters_reach_the_model(unzipped: dict[int, Any]) -> None:
+def test_parameters_reach_the_model(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(20)
     expected = reference(seq, gain=2.5, tau=0.001, delay=0)
     for version in (3, 2):
-        d = Driver(unzipped, version)
-        d.initialize(gain=2.5, tau=0.001, delay_substeps=0)
+        d = Counter(unzipped[version])
+        d.initialize({"gain": 2.5, "tau": 0.001, "delay_substeps": 0})
         assert d.run(seq) == expected
         d.free()
 
 
-def test_sub_steps_equal_one_whole_step(unzipped: dict[int, Any]) -> None:
+def test_sub_steps_equal_one_whole_step(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(12)
     expected = reference(seq)
-    d = Driver(unzipped, 3)
+    d = Counter(unzipped[3])
     d.initialize()
     fmu = d.fmu
     for k, (u, hold, offset) in enumerate(seq):
-        d.set_real("offset", offset)
+        d.set({"offset": offset})
         if k > 0:
             fmu.enterEventMode()
         fmu.setClock([VR_TICK], [True])
-        d.set_real("u", u)
-        d.set_bool("hold", hold)
+        d.set({"u": u, "hold": hold})
         fmu.updateDiscreteStates()
         fmu.enterStepMode()
         for s in range(N_SUB):
             fmu.doStep(k * TS + s * H, H)
-        assert d.get_real("z_out")[0] == expected[k]["z_out"]
+        assert d.get(["z_out"])[0] == expected[k]["z_out"]
     d.free()
 
 
 @pytest.mark.parametrize("version", [3, 2])
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_non_finite_input_is_refused(unzipped: dict[int, Any], version: int, bad: float) -> None:
+def test_non_finite_input_is_refused(
+    unzipped: dict[int, Unzipped], version: int, bad: float
+) -> None:
     seq = inputs(8)
     expected = reference(seq)
-    d = Driver(unzipped, version)
+    d = Counter(unzipped[version])
     d.initialize()
     d.run(seq[:5])
     state = d.fmu.getFMUState()
     if version == 3:
         d.fmu.enterEventMode()
         d.fmu.setClock([VR_TICK], [True])
-    before = d.get_real("u")[0]
-    refused(lambda: d.set_real("u", bad))
+    before = d.get(["u"])[0]
+    refused(lambda: d.set({"u": bad}))
     assert "not finite; value not taken" in d.log.text
-    assert d.get_real("u")[0] == before  # still readable (Terminated / Error), unchanged
+    assert d.get(["u"])[0] == before  # still readable (Terminated / Error), unchanged
     refused(lambda: d.fmu.doStep(5 * TS, TS))  # the instance is out of business ...
     d.fmu.setFMUState(state)  # ... until a saved state is restored
     assert d.run(seq[5:]) == expected[5:]
     d.free()
 
 
-def test_out_of_order_calls_are_refused(unzipped: dict[int, Any]) -> None:
-    cases3: list[tuple[Callable[[Driver], Any], str]] = [
+def test_out_of_order_calls_are_refused(unzipped: dict[int, Unzipped]) -> None:
+    cases3: list[tuple[Callable[[Counter], Any], str]] = [
         (lambda d: d.fmu.doStep(0.0, TS), "fmi3DoStep called in state Event Mode"),
         (lambda d: (d.fmu.enterStepMode(), d.fmu.doStep(0.0, TS)), "has not been handled"),
         (
-            lambda d: (d.fmu.updateDiscreteStates(), d.fmu.enterStepMode(), d.get_real("y")),
+            lambda d: (d.fmu.updateDiscreteStates(), d.fmu.enterStepMode(), d.get(["y"])),
             "can only be read while the clock is active",
         ),
         (
-            lambda d: (d.fmu.enterStepMode(), d.set_real("u", 1.0)),
+            lambda d: (d.fmu.enterStepMode(), d.set({"u": 1.0})),
             "can only be set while the clock is active",
         ),
         (
@@ -465,8 +370,8 @@ def test_out_of_order_calls_are_refused(unzipped: dict[int, Any]) -> None:
             lambda d: d.fmu.exitInitializationMode(),
             "fmi3ExitInitializationMode called in state Event Mode",
         ),
-        (lambda d: d.set_real("gain", 2.0), "fixed parameter"),
-        (lambda d: d.set_real("y", 2.0), "is an output and cannot be set"),
+        (lambda d: d.set({"gain": 2.0}), "fixed parameter"),
+        (lambda d: d.set({"y": 2.0}), "is an output and cannot be set"),
         (
             lambda d: (
                 d.fmu.setClock([VR_TICK], [True]),
@@ -477,69 +382,69 @@ def test_out_of_order_calls_are_refused(unzipped: dict[int, Any]) -> None:
         ),
     ]
     for call, message in cases3:
-        d = Driver(unzipped, 3)
+        d = Counter(unzipped[3])
         d.initialize()
         refused(lambda d=d, call=call: call(d))
         assert message in d.log.text, (message, d.log.text)
         d.free()
-    cases2: list[tuple[Callable[[Driver], Any], str]] = [
+    cases2: list[tuple[Callable[[Counter], Any], str]] = [
         (lambda d: d.fmu.doStep(0.0, TS), "fmi2DoStep called in state Initialization Mode"),
         (lambda d: d.fmu.exitInitializationMode(), "fmi2ExitInitializationMode called in state"),
     ]
     for call, message in cases2:
-        d = Driver(unzipped, 2)
+        d = Counter(unzipped[2])
         d.fmu.setupExperiment(startTime=0.0)
         if "DoStep" in message:
             d.fmu.enterInitializationMode()
         refused(lambda d=d, call=call: call(d))
         assert message in d.log.text, (message, d.log.text)
         d.free()
-    d = Driver(unzipped, 2)
+    d = Counter(unzipped[2])
     d.initialize()
-    refused(lambda: d.set_real("gain", 3.0))
+    refused(lambda: d.set({"gain": 3.0}))
     assert "fixed parameter" in d.log.text
     d.free()
 
 
 @pytest.mark.parametrize("version", [3, 2])
-def test_invalid_parameters_are_refused(unzipped: dict[int, Any], version: int) -> None:
-    d = Driver(unzipped, version)
-    d.set_real("gain", -1.0)  # taken: parameters are checked as a set, at exitInitializationMode
+def test_invalid_parameters_are_refused(unzipped: dict[int, Unzipped], version: int) -> None:
+    d = Counter(unzipped[version])
+    d.set({"gain": -1.0})  # taken: parameters are checked as a set, at exitInitializationMode
     refused(lambda: d.initialize())
     assert "invalid parameters: gain = -1 must be > 0" in d.log.text
     d.free()
-    d = Driver(unzipped, version)
-    refused(lambda: d.set_int("delay_substeps", 9))  # outside the declared min/max: not taken
+    d = Counter(unzipped[version])
+    refused(lambda: d.set({"delay_substeps": 9}))  # outside the declared min/max: not taken
     assert "above its maximum 8" in d.log.text
     d.free()
 
 
 @pytest.mark.parametrize("version", [3, 2])
-def test_tunable_parameter_change_is_validated(unzipped: dict[int, Any], version: int) -> None:
-    d = Driver(unzipped, version)
+def test_tunable_parameter_change_is_validated(unzipped: dict[int, Unzipped], version: int) -> None:
+    d = Counter(unzipped[version])
     d.initialize()
     d.run(inputs(3))
-    d.set_real("tau", 0.004)  # tunable: accepted in Step Mode
-    assert d.get_real("tau") == [0.004]
-    refused(lambda: d.set_real("tau", -1.0))
+    d.set({"tau": 0.004})  # tunable: accepted in Step Mode
+    assert d.get(["tau"]) == [0.004]
+    refused(lambda: d.set({"tau": -1.0}))
     assert "parameter change refused: tau = -1 must be > 0" in d.log.text
-    assert d.get_real("tau") == [0.004]
+    assert d.get(["tau"]) == [0.004]
     d.free()
 
 
-def test_step_sizes_are_checked(unzipped: dict[int, Any]) -> None:
-    d = Driver(unzipped, 2)
+def test_step_sizes_are_checked(unzipped: dict[int, Unzipped]) -> None:
+    d = Counter(unzipped[2])
     d.initialize()
     refused(lambda: d.fmu.doStep(0.0, TS / 2))
     assert "differs from the fixed communication step Ts" in d.log.text
     d.free()
-    d = Driver(unzipped, 2)
+    d = Counter(unzipped[2])
     d.initialize()
     refused(lambda: d.fmu.doStep(TS, TS))
     assert "differs from the FMU's time" in d.log.text
     d.free()
     for step, message in ((1.5 * TS, "crosses the tick"), (TS / 3, "not a positive multiple")):
-        d = Driver(unzipped, 3)
+        d = Counter(unzipped[3])
         d.initialize()
         d.fmu.setClock([VR_TICK], [True])
         d.fmu.updateDiscreteStates()
@@ -548,7 +453,7 @@ def test_step_sizes_are_checked(unzipped: dict[int, Any]) -> None:
         assert message in d.log.text
         d.free()
     # a master that accumulates its time in floats is accepted (relative tolerance)
-    d = Driver(unzipped, 2)
+    d = Counter(unzipped[2])
     d.initialize()
     t = 0.0
     for _ in range(100):
@@ -557,26 +462,26 @@ def test_step_sizes_are_checked(unzipped: dict[int, Any]) -> None:
     d.free()
 
 
-def test_fifty_instances_are_independent(unzipped: dict[int, Any]) -> None:
+def test_fifty_instances_are_independent(unzipped: dict[int, Unzipped]) -> None:
     """50 instances of each version in one process, stepped in turn: no shared state."""
     seq = inputs(12)
     gains = [0.5 + 0.1 * i for i in range(50)]
-    drivers = [Driver(unzipped, v, name=f"c{v}_{i}") for v in (3, 2) for i in range(50)]
+    drivers = [Counter(unzipped[v], name=f"c{v}_{i}") for v in (3, 2) for i in range(50)]
     for d, g in zip(drivers, gains * 2, strict=True):
-        d.initialize(gain=g)
+        d.initialize({"gain": g})
     rows: list[list[dict[str, float]]] = [[] for _ in drivers]
     for x in seq:  # interleaved: every instance advances one tick in turn
         for i, d in enumerate(drivers):
-            rows[i].append(d.tick(*x))
+            rows[i].append(d.row(*x))
     for i, d in enumerate(drivers):
         assert rows[i] == reference(seq, gain=gains[i % 50]), d.fmu.instanceName
         d.free()
 
 
 @pytest.mark.parametrize("version", [3, 2])
-def test_fmu_state_replays_bit_identically(unzipped: dict[int, Any], version: int) -> None:
+def test_fmu_state_replays_bit_identically(unzipped: dict[int, Unzipped], version: int) -> None:
     seq = inputs(30)
-    d = Driver(unzipped, version)
+    d = Counter(unzipped[version])
     d.initialize()
     d.run(seq[:10])
     fmu = d.fmu  # fmpy gives FMI 2 the FMI 3 names too: getFMUState, serializeFMUState, ...
@@ -588,7 +493,7 @@ def test_fmu_state_replays_bit_identically(unzipped: dict[int, Any], version: in
     fmu.setFMUState(state)
     assert d.run(seq[10:]) == first
     # 2. deserialize into a fresh instance, then replay there
-    other = Driver(unzipped, version, name="other")
+    other = Counter(unzipped[version], name="other")
     restored = other.fmu.deserializeFMUState(blob)
     assert other.fmu.serializeFMUState(restored) == blob
     other.fmu.setFMUState(restored)
@@ -603,10 +508,10 @@ def test_fmu_state_replays_bit_identically(unzipped: dict[int, Any], version: in
     other.free()
 
 
-def test_reset_starts_over(unzipped: dict[int, Any]) -> None:
+def test_reset_starts_over(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(10)
     for version in (3, 2):
-        d = Driver(unzipped, version)
+        d = Counter(unzipped[version])
         d.initialize()
         first = d.run(seq)
         d.fmu.reset()
@@ -617,12 +522,12 @@ def test_reset_starts_over(unzipped: dict[int, Any]) -> None:
 
 
 @pytest.mark.parametrize("version", [3, 2])
-def test_debug_logging_only_when_asked(unzipped: dict[int, Any], version: int) -> None:
-    quiet = Driver(unzipped, version)
+def test_debug_logging_only_when_asked(unzipped: dict[int, Unzipped], version: int) -> None:
+    quiet = Counter(unzipped[version])
     quiet.initialize()
     quiet.run(inputs(2))
     assert quiet.log.messages == []  # errors are always logged, debug messages not by default
-    loud = Driver(unzipped, version)
+    loud = Counter(unzipped[version])
     loud.fmu.setDebugLogging(True, ["logEvents"])
     loud.initialize()
     loud.run(inputs(2))
@@ -634,17 +539,17 @@ def test_debug_logging_only_when_asked(unzipped: dict[int, Any], version: int) -
     loud.free()
 
 
-def test_instantiation_is_checked(unzipped: dict[int, Any]) -> None:
-    directory, md = unzipped[3]
+def test_instantiation_is_checked(unzipped: dict[int, Unzipped]) -> None:
+    u = unzipped[3]
     log = Log()
     fmu = FMU3Slave(
-        guid=md.guid, unzipDirectory=directory, modelIdentifier="Counter", instanceName="x"
+        guid=u.md.guid, unzipDirectory=u.dir, modelIdentifier="Counter", instanceName="x"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):
         fmu.instantiate(eventModeUsed=False, logMessage=log.fmi3)
     assert "eventModeUsed must be true" in log.text
     fmu = FMU3Slave(
-        guid="{wrong}", unzipDirectory=directory, modelIdentifier="Counter", instanceName="x"
+        guid="{wrong}", unzipDirectory=u.dir, modelIdentifier="Counter", instanceName="x"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):
         fmu.instantiate(eventModeUsed=True, logMessage=log.fmi3)
@@ -667,9 +572,9 @@ def test_fmpy_simulates_the_fmi2_fmu(built: dict[int, Path]) -> None:
 
 @pytest.mark.parametrize("version", [3, 2])
 def test_binary_links_no_python_and_exports_only_fmi(
-    unzipped: dict[int, Any], version: int
+    unzipped: dict[int, Unzipped], version: int
 ) -> None:
-    directory = Path(unzipped[version][0])
+    directory = Path(unzipped[version].dir)
     library = next((directory / "binaries").rglob("Counter.so"))
     readelf = shutil.which("readelf")
     nm = shutil.which("nm")
@@ -696,12 +601,11 @@ def test_source_fmu_rebuilds_with_fmpy(
         pytest.skip("cmake not installed")
     from fmpy.build import build_platform_binary
 
-    directory = Path(extract(str(built[version]), unzipdir=str(tmp_path / "fmu")))
-    shutil.rmtree(directory / "binaries")
+    u = Unzipped(built[version], tmp_path / "fmu")
+    shutil.rmtree(Path(u.dir) / "binaries")
     (tmp_path / "build").mkdir()
-    build_platform_binary(directory, build_dir=tmp_path / "build")
-    md = read_model_description(str(directory))
-    d = Driver({version: (str(directory), md)}, version)
+    build_platform_binary(u.dir, build_dir=tmp_path / "build")
+    d = Counter(u)
     d.initialize()
     seq = inputs(20)
     assert d.run(seq) == reference(seq)
