@@ -3,7 +3,8 @@
 pythonfmu declares no output dependencies and no InitialUnknowns (so "depends on everything",
 which turns the Observer-DO pair into a false algebraic loop, and fmpy's validation fails) and
 no fixed step. This module rewrites those parts from the C flavour's own description
-(``fmus/<name>/description.toml``), so both flavours declare the same structure.
+(``fmus/<name>/description.toml``) with the C flavour's writers (:mod:`flexobs.fmu.model_xml`),
+so both flavours declare the same structure.
 """
 
 from __future__ import annotations
