@@ -79,7 +79,8 @@ void model_outputs(ModelData *m, const FmuTime *now) {
         /* sin(w t_k + p) = sin(w t_a + p) cos(w t_j) + cos(w t_a + p) sin(w t_j), k = a + j:
          * two fx_sin/fx_cos per component and block instead of one fx_sin per tick, as
          * accurate (a few ulp of 1; the phase w t_k + p itself is rounded to ~1e-13 rad) */
-        const int64_t a = now->tick / BLOCK * BLOCK;
+        /* floor division: a negative startTime must not index sin_b/cos_b below 0 */
+        const int64_t a = (now->tick >= 0 ? now->tick : now->tick - (BLOCK - 1)) / BLOCK * BLOCK;
         const int j = (int)(now->tick - a);
         double s = 0.0;
         if (a != m->block) {
