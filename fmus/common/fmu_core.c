@@ -484,6 +484,21 @@ static double numeric_value(const FmuInstance *I, FmuType type, const void *valu
     }
 }
 
+/* What a set demands of a value of v (a restored state of each parameter and input, too):
+ * finite and within the declared min and max.  NULL if it passes, else the reason. */
+static const char *check_value(FmuInstance *I, const FmuVariable *v, double x) {
+    if (!isfinite(x))
+        return fmu_msgf(&I->msg, "value %g for '%s' (vr %u) is not finite", x, v->name,
+                        (unsigned)v->vr);
+    if (v->has_min && x < v->min)
+        return fmu_msgf(&I->msg, "value %.17g for '%s' is below its minimum %.17g", x, v->name,
+                        v->min);
+    if (v->has_max && x > v->max)
+        return fmu_msgf(&I->msg, "value %.17g for '%s' is above its maximum %.17g", x, v->name,
+                        v->max);
+    return NULL;
+}
+
 static void store_value(const FmuInstance *I, FmuType type, void *p, const void *values, size_t i) {
     switch (type) {
     case FMU_FLOAT64: *(double *)p = ((const double *)values)[i]; break;
@@ -505,6 +520,7 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
     bool tunable_running = false;
     bool any_parameter = false;
     ModelData *target;
+    const char *why;
     size_t i;
     FmuStatus st;
     if (nvr == 0) return FMU_OK;
@@ -515,7 +531,6 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
     /* 1. check everything; take nothing if anything is refused */
     for (i = 0; i < nvr; i++) {
         const FmuVariable *v;
-        double x;
         if (I->fmi_version == 3 && vr[i] == MODEL_VR_TIME)
             return fmu_fail(I, "%s: 'time' (vr %u) is the independent variable and cannot be set",
                             fn, (unsigned)vr[i]);
@@ -543,16 +558,8 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
             if (st != FMU_OK) return st;
             break;
         }
-        x = numeric_value(I, type, values, i);
-        if (!isfinite(x))
-            return fmu_fail(I, "%s: value %g for '%s' (vr %u) is not finite; value not taken", fn,
-                            x, v->name, (unsigned)vr[i]);
-        if (v->has_min && x < v->min)
-            return fmu_fail(I, "%s: value %.17g for '%s' is below its minimum %.17g; value not "
-                               "taken", fn, x, v->name, v->min);
-        if (v->has_max && x > v->max)
-            return fmu_fail(I, "%s: value %.17g for '%s' is above its maximum %.17g; value not "
-                               "taken", fn, x, v->name, v->max);
+        why = check_value(I, v, numeric_value(I, type, values, i));
+        if (why) return fmu_fail(I, "%s: %s; value not taken", fn, why);
     }
     /* 2. a tunable parameter changed while running: let the model accept or refuse the new set */
     target = &I->s.model;
@@ -566,7 +573,6 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
         store_value(I, type, (char *)target + v->offset, values, i);
     }
     if (tunable_running) {
-        const char *why;
         I->msg.text[0] = '\0';
         why = model_validate(target, &I->msg);
         if (why) {
@@ -772,8 +778,102 @@ FmuStatus fmu_get_state(FmuInstance *I, const char *fn, void **state) {
     return FMU_OK;
 }
 
+static bool valid_mode(const FmuInstance *I, int32_t mode) {
+    if (I->fmi_version == 3)
+        return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_EVENT ||
+               mode == FMU_STEP || mode == FMU_TERMINATED;
+    return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_STEP ||
+           mode == FMU_TERMINATED || mode == FMU_ERROR_STATE;
+}
+
+static bool is_flag(int32_t x) { return x == 0 || x == 1; }
+
+/* Ticks a state may be at: startTime is within 1e15 ticks (fmu_setup_experiment), and the
+ * position tick * MODEL_SUBSTEPS + substep must not overflow. */
+#define START_TICK_LIMIT INT64_C(1000000000000000)
+#define TICK_LIMIT (INT64_MAX / 4 / MODEL_SUBSTEPS)
+
+/* Can the instance continue from state s?  What the framework's own bookkeeping guarantees,
+ * the checks of a set on every parameter and input, and, if the model can run from s, the
+ * model's checks at exitInitializationMode (model_validate) and of its state
+ * (model_validate_state).  NULL if s passes, else the reason (in I->msg). */
+static const char *check_state(FmuInstance *I, const FmuState *s) {
+    const ModelData *m = &s->model;
+    const char *why;
+    size_t i;
+    if (!valid_mode(I, s->mode))
+        return fmu_msgf(&I->msg, "mode %d is not a state of the FMI %d state machine",
+                        (int)s->mode, I->fmi_version);
+    if (s->substep < 0 || s->substep >= MODEL_SUBSTEPS)
+        return fmu_msgf(&I->msg, "sub-step %d is outside 0..%d", (int)s->substep,
+                        MODEL_SUBSTEPS - 1);
+    if (!is_flag(s->clock_active) || !is_flag(s->outputs_dirty) || !is_flag(s->initialized) ||
+        !is_flag(s->stop_defined))
+        return fmu_msgf(&I->msg, "a flag (clock active, outputs dirty, initialized, stop "
+                                 "defined) is neither 0 nor 1");
+    if (s->start_tick < -START_TICK_LIMIT || s->start_tick > START_TICK_LIMIT ||
+        s->tick < s->start_tick || s->tick > TICK_LIMIT)
+        return fmu_msgf(&I->msg, "tick %lld does not lie in start tick %lld .. %lld",
+                        (long long)s->tick, (long long)s->start_tick, (long long)TICK_LIMIT);
+    /* a tick is handled once, before the sub-steps after it */
+    if (!(s->tick_done == s->tick || s->tick_done == s->tick - 1) ||
+        (s->substep > 0 && s->tick_done != s->tick))
+        return fmu_msgf(&I->msg, "last handled tick %lld does not fit tick %lld, sub-step %d",
+                        (long long)s->tick_done, (long long)s->tick, (int)s->substep);
+    if (s->clock_active && (I->fmi_version != 3 || s->tick_done != s->tick - 1))
+        return fmu_msgf(&I->msg, "the clock is active at an already handled tick");
+    if (s->stop_defined && !isfinite(s->stop_time))
+        return fmu_msgf(&I->msg, "stopTime %g is not finite", s->stop_time);
+    if ((s->mode & (FMU_EVENT | FMU_STEP)) && !s->initialized)
+        return fmu_msgf(&I->msg, "in %s but not initialized", fmu_mode_name(I, s->mode));
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
+        const FmuVariable *v = &fmu_variables[i];
+        const char *p = (const char *)m + v->offset;
+        double x;
+        if (v->causality != FMU_PARAMETER && v->causality != FMU_INPUT) continue;
+        if (v->type == FMU_FLOAT64) {
+            memcpy(&x, p, sizeof x);
+        } else if (v->type == FMU_INT32) {
+            int32_t k;
+            memcpy(&k, p, sizeof k);
+            x = (double)k;
+        } else { /* a bool's byte: anything but 0 or 1 is no bool value at all */
+            uint8_t b;
+            memcpy(&b, p, 1);
+            if (b > 1) return fmu_msgf(&I->msg, "Boolean '%s' holds %u", v->name, (unsigned)b);
+            x = b;
+        }
+        why = check_value(I, v, x);
+        if (why) return why;
+    }
+    /* The model runs only where it is initialized; elsewhere model_initialize runs (after
+     * model_validate) before it does, and the model's state is overwritten. */
+    if (!s->initialized || !(s->mode & (FMU_INIT | FMU_EVENT | FMU_STEP))) return NULL;
+    why = model_validate(m, &I->msg);
+    if (why) return why;
+    why = model_validate_state(m, &I->msg);
+    if (why) return why;
+    if (!s->outputs_dirty) { /* what update_outputs guarantees until something changes */
+        for (i = 0; i < MODEL_NUM_CALCULATED_F64; i++) {
+            const FmuVariable *v = &fmu_variables[fmu_calculated_f64[i]];
+            double x;
+            memcpy(&x, (const char *)m + v->offset, sizeof x);
+            if (!isfinite(x))
+                return fmu_msgf(&I->msg, "output '%s' = %g is not finite", v->name, x);
+        }
+    }
+    return NULL;
+}
+
+/* A refused state changes none of the instance's data; like every Error, it moves the instance
+ * to the error mode (FMI 3 Terminated, FMI 2 error state), from where fmi*SetFMUState with a
+ * valid state (or reset) resumes. */
 FmuStatus fmu_set_state(FmuInstance *I, const char *fn, const void *state) {
+    const char *why;
     if (!state) return fmu_fail(I, "%s: FMUState is NULL", fn);
+    I->msg.text[0] = '\0';
+    why = check_state(I, (const FmuState *)state);
+    if (why) return fmu_fail(I, "%s: state refused, nothing restored: %s", fn, why);
     memcpy(&I->s, state, sizeof I->s);
     fmu_debug(I, "%s: state restored at t = %.17g, %s", fn, fmu_time(I),
               fmu_mode_name(I, I->s.mode));
@@ -813,19 +913,11 @@ FmuStatus fmu_serialize(FmuInstance *I, const char *fn, const void *state, uint8
     return FMU_OK;
 }
 
-static bool valid_mode(const FmuInstance *I, int32_t mode) {
-    if (I->fmi_version == 3)
-        return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_EVENT ||
-               mode == FMU_STEP || mode == FMU_TERMINATED;
-    return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_STEP ||
-           mode == FMU_TERMINATED || mode == FMU_ERROR_STATE;
-}
-
 FmuStatus fmu_deserialize(FmuInstance *I, const char *fn, const uint8_t *buffer, size_t size,
                           void **state) {
     uint8_t header[STATE_HEADER_SIZE];
-    FmuState probe;
-    FmuState *copy;
+    FmuState *probe; /* on the heap: a ModelData can be large (Excitation: 75 kB) */
+    const char *why;
     if (!buffer || !state) return fmu_fail(I, "%s: NULL buffer or FMUState", fn);
     if (size != fmu_serialized_size())
         return fmu_fail(I, "%s: size %zu differs from the serialized state size %zu of %s", fn,
@@ -834,16 +926,21 @@ FmuStatus fmu_deserialize(FmuInstance *I, const char *fn, const uint8_t *buffer,
     if (memcmp(header, buffer, STATE_HEADER_SIZE) != 0)
         return fmu_fail(I, "%s: not a serialized state of this FMU (model, FMI version or build "
                            "differ)", fn);
-    memcpy(&probe, buffer + STATE_HEADER_SIZE, sizeof probe);
-    if (!valid_mode(I, probe.mode) || probe.substep < 0 || probe.substep >= MODEL_SUBSTEPS ||
-        (probe.clock_active != 0 && probe.clock_active != 1))
-        return fmu_fail(I, "%s: corrupt serialized state", fn);
-    copy = (FmuState *)*state;
-    if (!copy) {
-        copy = (FmuState *)I->alloc(1, sizeof *copy);
-        if (!copy) return fmu_fail(I, "%s: out of memory", fn);
+    probe = (FmuState *)I->alloc(1, sizeof *probe);
+    if (!probe) return fmu_fail(I, "%s: out of memory", fn);
+    memcpy(probe, buffer + STATE_HEADER_SIZE, sizeof *probe);
+    I->msg.text[0] = '\0';
+    why = check_state(I, probe);
+    if (why) {
+        FmuStatus st = fmu_fail(I, "%s: corrupt serialized state refused: %s", fn, why);
+        I->dealloc(probe);
+        return st;
     }
-    memcpy(copy, &probe, sizeof *copy);
-    *state = copy;
+    if (*state) { /* reuse the caller's state object; it is untouched if the blob is refused */
+        memcpy(*state, probe, sizeof *probe);
+        I->dealloc(probe);
+    } else {
+        *state = probe;
+    }
     return FMU_OK;
 }

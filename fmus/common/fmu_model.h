@@ -2,7 +2,7 @@
  * flexobs FMU framework -- the interface between ONE model file and the FMI front ends.
  *
  * A model file (fmus/<name>/model.c) includes this header FIRST, before any system header,
- * and defines the five model_* callbacks declared below.  It knows its equations, not FMI:
+ * and defines the six model_* callbacks declared below.  It knows its equations, not FMI:
  * the state machine, time keeping, clocks, argument checks, logging and FMU-state handling
  * live in fmu_core.c, fmi3_api.c and fmi2_api.c.  See fmus/README.md.
  *
@@ -71,6 +71,15 @@ FMU_HIDDEN const char *fmu_msgf(FmuMsg *msg, const char *fmt, ...) FMU_PRINTF(2,
  * in Initialization Mode, and after a tunable parameter changes (the change is then undone if the
  * model refuses it).  Must not modify anything. */
 FMU_HIDDEN const char *model_validate(const ModelData *m, FmuMsg *msg);
+
+/* Can the model run from this restored FMU state (fmi*SetFMUState, fmi*DeserializeFMUState)?
+ * Called only for a state whose model was initialized and which can run (Initialization, Event
+ * or Step Mode), after its parameters and inputs passed the checks of a set and model_validate:
+ * checks what model_initialize, model_tick and model_continuous_step leave behind (indices and
+ * counters in range, floats finite where the equations need them).  A state is a byte blob an
+ * importer may have stored anywhere: nothing in it may crash the model.  Must not modify
+ * anything. */
+FMU_HIDDEN const char *model_validate_state(const ModelData *m, FmuMsg *msg);
 
 /* Sets the initial state (and [[internal]] fields) from the parameters and start values.
  * Called once the parameters are valid; must be idempotent (it may be called more than once in

@@ -28,6 +28,19 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     return NULL;
 }
 
+/* n_do is checked by model_validate; the state must be finite, 0 beyond n_do as
+ * model_initialize leaves it (model_tick updates z[0..n_do) only). */
+const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
+    int i;
+    for (i = 0; i < NDO; i++) {
+        if (!(fabs(m->z[i]) < INFINITY)) return fmu_msgf(msg, "z[%d] = %g", i + 1, m->z[i]);
+        if (i >= m->n_do && m->z[i] != 0.0)
+            return fmu_msgf(msg, "z[%d] = %g lies beyond n_do = %d and must be 0", i + 1,
+                            m->z[i], m->n_do);
+    }
+    return NULL;
+}
+
 void model_initialize(ModelData *m) {
     int i;
     for (i = 0; i < NDO; i++) m->z[i] = 0.0;

@@ -31,6 +31,37 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     return NULL;
 }
 
+/* kind, n_components and n_speeds are checked by their min/max, the rest by model_validate.
+ * What model_initialize derived must be usable: n_seg indexes seg, the tables hold finite
+ * values (sines and cosines within [-1, 1]), and the block cache belongs to a block. */
+const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
+    const int n = m->n_components;
+    int i, s;
+    if (m->n_seg != 8 * m->n_speeds)
+        return fmu_msgf(msg, "n_seg = %d differs from 8 n_speeds = %d", (int)m->n_seg,
+                        8 * (int)m->n_speeds);
+    for (s = 0; s < m->n_seg; s++)
+        for (i = 0; i < 4; i++)
+            if (!(fabs(m->seg[s][i]) < INFINITY))
+                return fmu_msgf(msg, "profile piece seg[%d][%d] = %g", s, i, m->seg[s][i]);
+    if (!(fabs(m->amplitude) < INFINITY))
+        return fmu_msgf(msg, "amplitude = %g must be finite", m->amplitude);
+    if (m->block != -1 && m->block % BLOCK != 0)
+        return fmu_msgf(msg, "block = %lld is not the first tick of a block",
+                        (long long)m->block);
+    for (i = 0; i < n; i++) {
+        if (!(fabs(m->omega[i]) < INFINITY && fabs(m->phase[i]) < INFINITY))
+            return fmu_msgf(msg, "omega[%d] or phase[%d] is not finite", i, i);
+        if (!(fabs(m->sin_a[i]) <= 1.0 && fabs(m->cos_a[i]) <= 1.0))
+            return fmu_msgf(msg, "sin_a[%d] or cos_a[%d] lies outside [-1, 1]", i, i);
+        for (s = 0; s < BLOCK; s++)
+            if (!(fabs(m->sin_b[s][i]) <= 1.0 && fabs(m->cos_b[s][i]) <= 1.0))
+                return fmu_msgf(msg, "sin_b[%d][%d] or cos_b[%d][%d] lies outside [-1, 1]", s, i,
+                                s, i);
+    }
+    return NULL;
+}
+
 void model_initialize(ModelData *m) {
     const int n = m->n_components;
     const double ratio = m->f_max / m->f_min;

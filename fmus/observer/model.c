@@ -38,6 +38,21 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     return NULL;
 }
 
+/* n and comp_index are checked by model_validate; the estimate must be finite, 0 beyond n as
+ * model_initialize leaves it (model_tick updates x[0..n) only). */
+const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
+    int i;
+    for (i = 0; i < NMAX; i++) {
+        if (!(fabs(m->x[i]) < INFINITY)) return fmu_msgf(msg, "x[%d] = %g", i + 1, m->x[i]);
+        if (i >= m->n && m->x[i] != 0.0)
+            return fmu_msgf(msg, "x[%d] = %g lies beyond n = %d and must be 0", i + 1, m->x[i],
+                            m->n);
+    }
+    if (!(fabs(m->u1) < INFINITY && fabs(m->u2) < INFINITY))
+        return fmu_msgf(msg, "the past currents u1 = %g, u2 = %g must be finite", m->u1, m->u2);
+    return NULL;
+}
+
 void model_initialize(ModelData *m) {
     int i;
     for (i = 0; i < NMAX; i++) m->x[i] = 0.0;

@@ -55,6 +55,28 @@ void model_initialize(ModelData *m) {
     m->delay_substeps = (int32_t)floor(m->delay / MODEL_H + 0.5);
 }
 
+/* The parameters passed model_validate.  The derived fields (the delay as an index into hist,
+ * M^-1, the encoder count, ...) must be exactly what model_initialize makes of them; the state
+ * and the command history must be finite. */
+const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
+    ModelData d = *m;
+    int j;
+    model_initialize(&d);
+    if (m->delay_substeps != d.delay_substeps)
+        return fmu_msgf(msg, "delay_substeps = %d differs from delay / h = %d",
+                        (int)m->delay_substeps, (int)d.delay_substeps);
+    if (m->minv[0] != d.minv[0] || m->minv[1] != d.minv[1] || m->minv[2] != d.minv[2] ||
+        m->inv_Ntr2 != d.inv_Ntr2 || m->inv_Jm2 != d.inv_Jm2 || m->quantum != d.quantum)
+        return fmu_msgf(msg, "M^-1, 1/Ntr2, 1/Jm2 or the encoder count differ from what the "
+                             "parameters give");
+    for (j = 0; j < 6; j++)
+        if (!(fabs(m->x[j]) < INFINITY)) return fmu_msgf(msg, "state x[%d] = %g", j, m->x[j]);
+    for (j = 0; j < HIST; j++)
+        if (!(fabs(m->hist[j]) < INFINITY))
+            return fmu_msgf(msg, "command history hist[%d] = %g", j, m->hist[j]);
+    return NULL;
+}
+
 /* tau_f = (beta_c22 + Stribeck bump) atan(dq2m) + beta_m22 dq2m (Sec. 5.1, Eq. (26)) */
 static double motor_friction(const ModelData *m, double dq2m) {
     double c = m->beta_c22;
