@@ -1,4 +1,4 @@
-"""Hostile FMU states (issue 14, reliability of the C FMUs).
+"""Hostile FMU states and dead instance handles (issue 14, reliability of the C FMUs).
 
 - A restored state must pass the checks a parameter set passes, plus its own invariants, or be
   refused with Error: for each native FMU, FMI 3 and FMI 2, a state serialized after a few ticks
@@ -6,6 +6,8 @@
   seeded random ones; each blob is deserialized, restored and stepped a few ticks, then the good
   state is restored again.  Nothing may crash, and afterwards the instance still replays the good
   state's future bit for bit.
+- Freeing an instance twice, or calling any function on a freed handle, returns Error (void
+  functions: nothing) without touching the freed memory or its callbacks.
 
 Each case runs in a child process (this file run as a script), so that a crash fails the test
 with the field, value and phase it died in instead of killing pytest.
@@ -23,6 +25,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -353,6 +356,97 @@ def fuzz_child(directory: str, version: int, progress_path: str) -> dict:
     return counts
 
 
+def handles_child(directory: str, version: int) -> dict:
+    """Dead handles: every entry point refuses them, free is harmless twice, and several threads
+    instantiating and freeing at once keep the registry consistent."""
+    fmu = Raw(directory, version, env=7)
+    other = fmu.instantiate(8)  # stays alive throughout
+    assert other
+    fmu.initialize(other)
+    dead = fmu.instance
+    fmu.initialize(dead)
+    state = fmu.get_state()
+    fmu.free_state(state)
+    fmu.f["FreeInstance"](dead)
+    fmu.f["FreeInstance"](dead)  # twice: harmless
+    before = len(fmu.messages)
+    refused = 0
+    p = ctypes.c_void_p()
+    if version == 3:
+        calls = {
+            "EnterInitializationMode": (dead, False, 0.0, 0.0, False, 0.0),
+            "ExitInitializationMode": (dead,),
+            "EnterEventMode": (dead,),
+            "SetClock": (dead, fmu.tick_vr, 1, fmu.true),
+            "GetFloat64": (dead, fmu.out_vrs, 1, fmu.out_values, 1),
+            "SetFloat64": (dead, fmu.in_vrs, 1, fmu.in_values, 1),
+            "EnterStepMode": (dead,),
+            "DoStep": (dead, 0.0, TS, True, None, None, None, None),
+        }
+    else:
+        calls = {
+            "SetupExperiment": (dead, False, 0.0, 0.0, False, 0.0),
+            "EnterInitializationMode": (dead,),
+            "ExitInitializationMode": (dead,),
+            "GetReal": (dead, fmu.out_vrs, 1, fmu.out_values),
+            "SetReal": (dead, fmu.in_vrs, 1, fmu.in_values),
+            "GetRealStatus": (dead, 2, ctypes.byref(fmu.real)),
+            "DoStep": (dead, 0.0, TS, True),
+        }
+    calls |= {
+        "GetFMUState": (dead, ctypes.byref(p)),
+        "SetFMUState": (dead, None),
+        "FreeFMUState": (dead, ctypes.byref(p)),
+        "SerializedFMUStateSize": (dead, None, ctypes.byref(ctypes.c_size_t())),
+        "DeserializeFMUState": (dead, None, 0, ctypes.byref(p)),
+        "SetDebugLogging": (dead, True, 0, None),
+        "Reset": (dead,),
+        "Terminate": (dead,),
+    }
+    for name, args in calls.items():
+        st = fmu.f[name](*args)
+        assert st == ERROR, f"fmi{version}{name} on a freed instance returned {st}"
+        refused += 1
+    # an unsupported entry point and one taking the handle unchecked by a macro
+    unsupported = getattr(fmu.lib, f"fmi{version}CancelStep" if version == 2 else "fmi3SetTime")
+    unsupported.argtypes = [ctypes.c_void_p] + ([] if version == 2 else [ctypes.c_double])
+    unsupported.restype = ctypes.c_int
+    assert unsupported(dead, *([] if version == 2 else [0.0])) == ERROR
+    assert len(fmu.messages) == before, f"logged through a dead instance: {fmu.messages[before:]}"
+    # a handle that never was an instance
+    bogus = ctypes.c_void_p(0x1000)
+    assert fmu.f["Reset"](bogus) == ERROR
+    fmu.f["FreeInstance"](bogus)
+    # the live instance is unaffected
+    fmu.instance = other
+    assert fmu.tick(first=True) == OK, fmu.messages
+    # threads instantiating, using and freeing at once (ctypes drops the GIL in foreign calls);
+    # no stale handles here: another thread may have been given the same address meanwhile
+    errors: list[str] = []
+
+    def worker(seed: int) -> None:
+        try:
+            for _ in range(300):
+                inst = fmu.instantiate(100 + seed)
+                assert inst, "instantiate failed"
+                fmu.initialize(inst)
+                assert fmu.f["Reset"](inst) == OK
+                fmu.f["FreeInstance"](inst)
+        except AssertionError as e:  # pragma: no cover - reported by the parent
+            errors.append(f"thread {seed}: {e}")
+
+    threads = [threading.Thread(target=worker, args=(s,)) for s in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert fmu.tick() == OK, fmu.messages
+    fmu.f["FreeInstance"](other)
+    assert fmu.f["Reset"](other) == ERROR
+    return {"refused": refused + 2}
+
+
 # ------------------------------------------------------------------------------------------------
 # the tests
 # ------------------------------------------------------------------------------------------------
@@ -533,9 +627,22 @@ def test_excitation_from_a_negative_start_time_equals_reference(fmu, version):
     assert got == Excitation(ExcitationConfig(seed=3)).current(np.arange(k0, k0 + 60)).tolist()
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_freed_instance_handles_are_refused(fmu, version):
+    u = fmu("Observer", version)
+    result = _child(["handles", str(u.dir), str(version)])
+    assert result.returncode == 0, (
+        f"FMI {version}: the child died ({_death(result.returncode)})\n{result.stderr[-3000:]}"
+    )
+    assert json.loads(result.stdout.splitlines()[-1])["refused"] > 10
+
+
 if __name__ == "__main__":
     mode, directory, version_text = sys.argv[1:4]
-    out = fuzz_child(directory, int(version_text), sys.argv[4])
+    if mode == "fuzz":
+        out = fuzz_child(directory, int(version_text), sys.argv[4])
+    else:
+        out = handles_child(directory, int(version_text))
     sys.stdout.flush()
     print(json.dumps(out))
     sys.stdout.flush()

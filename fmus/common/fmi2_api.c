@@ -27,14 +27,14 @@
 #define M_SET (FMU_INSTANTIATED | FMU_INIT | FMU_STEP)
 
 #define BEGIN(name, modes)                                                                      \
-    FmuInstance *I = (FmuInstance *)c;                                                          \
+    FmuInstance *I = fmu_instance(c); /* NULL: not a live instance */                           \
     const char *FN = name;                                                                      \
     (void)FN;                                                                                   \
     if (!I) return fmi2Error;                                                                   \
     if (!(I->s.mode & (modes)) && !fmu_allowed(I, FN, (modes))) return fmi2Error
 
 #define UNSUPPORTED(name)                                                                       \
-    FmuInstance *I = (FmuInstance *)c;                                                          \
+    FmuInstance *I = fmu_instance(c); /* NULL: not a live instance */                           \
     if (!I) return fmi2Error;                                                                   \
     return (fmi2Status)fmu_unsupported(I, name)
 
@@ -85,7 +85,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return I;
 }
 
-void fmi2FreeInstance(fmi2Component c) { fmu_destroy((FmuInstance *)c); }
+void fmi2FreeInstance(fmi2Component c) { fmu_destroy(c); }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined,

@@ -26,14 +26,14 @@
 
 /* Resolve the instance and check the state machine; returns fmi3Error if not allowed. */
 #define BEGIN(name, modes)                                                                      \
-    FmuInstance *I = (FmuInstance *)instance;                                                   \
+    FmuInstance *I = fmu_instance(instance); /* NULL: not a live instance */                    \
     const char *FN = name;                                                                      \
     (void)FN;                                                                                   \
     if (!I) return fmi3Error;                                                                   \
     if (!(I->s.mode & (modes)) && !fmu_allowed(I, FN, (modes))) return fmi3Error
 
 #define UNSUPPORTED(name)                                                                       \
-    FmuInstance *I = (FmuInstance *)instance;                                                   \
+    FmuInstance *I = fmu_instance(instance); /* NULL: not a live instance */                    \
     if (!I) return fmi3Error;                                                                   \
     return (fmi3Status)fmu_unsupported(I, name)
 
@@ -115,7 +115,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) { fmu_destroy((FmuInstance *)instance); }
+void fmi3FreeInstance(fmi3Instance instance) { fmu_destroy(instance); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,

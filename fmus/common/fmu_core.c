@@ -1,9 +1,9 @@
 /*
  * flexobs FMU framework -- the FMI-version independent core (see fmu_core.h).
  *
- * No global mutable state: everything lives in the FmuInstance, so any number of instances can
- * run in one process.  The core uses no libm function (the source-FMU build of an importer may
- * not link libm); isfinite is a macro.
+ * No global mutable state but the registry of live instances: everything else lives in the
+ * FmuInstance, so any number of instances can run in one process, in any threads.  The core uses
+ * no libm function (the source-FMU build of an importer may not link libm); isfinite is a macro.
  */
 #include "fmu_core.h"
 
@@ -13,6 +13,18 @@
 #include <string.h>
 
 #include <math.h> /* isfinite (a macro, no libm call) */
+
+#if defined(_WIN32)
+#ifndef WIN32_LEAN_AND_MEAN
+#define WIN32_LEAN_AND_MEAN
+#endif
+#ifndef NOMINMAX
+#define NOMINMAX
+#endif
+#include <windows.h> /* SRWLOCK: kernel32, Vista and later */
+#else
+#include <pthread.h> /* in libc on glibc 2.34+, macOS; older glibc has the mutex calls in libc too */
+#endif
 
 #define STATE_MAGIC 0x534F5846u /* "FXOS" */
 #define STATE_FORMAT 1u
@@ -214,6 +226,96 @@ FmuStatus fmu_no_variables_of_type(FmuInstance *I, const char *fn, const char *t
 }
 
 /* ---------------------------------------------------------------------------------------------
+ * the registry of live instances
+ *
+ * So that a call on a freed handle (or on one that never was an instance) is refused without
+ * reading its memory.  Writers, fmu_create and fmu_destroy, hold a lock.  The lookup in every
+ * entry point takes none: it compares the slots of one bucket (a cache line) with relaxed
+ * atomic loads.  That suffices: an instance's slot is written before its handle is returned and
+ * stays until it is freed, and an importer hands a handle to another thread only through some
+ * synchronization of its own (FMI: one instance, one thread at a time).  A lookup racing with
+ * the free of the same instance in another thread is the importer's bug and not caught.  Nor is
+ * a stale handle whose address the allocator has given to a new instance.  More than
+ * FMU_REG_SLOTS live instances in one bucket spill into a list searched under the lock.  The
+ * lookup, fmu_instance, is inline in fmu_core.h.
+ * -------------------------------------------------------------------------------------------*/
+
+#if defined(_WIN32)
+static SRWLOCK reg_lock = SRWLOCK_INIT;
+static void reg_acquire(void) { AcquireSRWLockExclusive(&reg_lock); }
+static void reg_release(void) { ReleaseSRWLockExclusive(&reg_lock); }
+#else
+static pthread_mutex_t reg_lock = PTHREAD_MUTEX_INITIALIZER;
+static void reg_acquire(void) { pthread_mutex_lock(&reg_lock); }
+static void reg_release(void) { pthread_mutex_unlock(&reg_lock); }
+#endif
+
+FmuInstance *fmu_reg_slots[FMU_REG_BUCKETS][FMU_REG_SLOTS];
+size_t fmu_reg_spilled;
+static FmuInstance **reg_spill; /* realloc'ed from the C runtime: it outlives every instance */
+static size_t reg_spill_cap;
+
+FmuInstance *fmu_reg_find_spilled(const void *handle) {
+    bool found = false;
+    size_t i;
+    reg_acquire();
+    for (i = 0; i < fmu_reg_spilled && !found; i++) found = reg_spill[i] == handle;
+    reg_release();
+    return found ? (FmuInstance *)handle : NULL;
+}
+
+static bool reg_add(FmuInstance *I) {
+    FmuInstance **b = fmu_reg_bucket(I);
+    bool ok = true;
+    size_t i;
+    reg_acquire();
+    i = 0;
+    while (i < FMU_REG_SLOTS && b[i]) i++;
+    if (i < FMU_REG_SLOTS) {
+        FMU_STORE_RELAXED(FmuInstance *, b[i], I);
+    } else {
+        if (fmu_reg_spilled == reg_spill_cap) {
+            const size_t cap = reg_spill_cap ? 2 * reg_spill_cap : 16;
+            FmuInstance **grown = (FmuInstance **)realloc(reg_spill, cap * sizeof *grown);
+            if (grown) {
+                reg_spill = grown;
+                reg_spill_cap = cap;
+            }
+        }
+        ok = fmu_reg_spilled < reg_spill_cap;
+        if (ok) {
+            reg_spill[fmu_reg_spilled] = I;
+            FMU_STORE_RELAXED(size_t, fmu_reg_spilled, fmu_reg_spilled + 1);
+        }
+    }
+    reg_release();
+    return ok;
+}
+
+/* Removes a live handle; false if it was not registered (freed already, or never made). */
+static bool reg_remove(const void *handle) {
+    FmuInstance **b = fmu_reg_bucket(handle);
+    bool found = false;
+    size_t i;
+    reg_acquire();
+    for (i = 0; i < FMU_REG_SLOTS && !found; i++) {
+        if (b[i] == handle) {
+            FMU_STORE_RELAXED(FmuInstance *, b[i], NULL);
+            found = true;
+        }
+    }
+    for (i = 0; i < fmu_reg_spilled && !found; i++) {
+        if (reg_spill[i] == handle) {
+            reg_spill[i] = reg_spill[fmu_reg_spilled - 1];
+            FMU_STORE_RELAXED(size_t, fmu_reg_spilled, fmu_reg_spilled - 1);
+            found = true;
+        }
+    }
+    reg_release();
+    return found;
+}
+
+/* ---------------------------------------------------------------------------------------------
  * creation, reset, initialization
  * -------------------------------------------------------------------------------------------*/
 
@@ -280,13 +382,20 @@ FmuInstance *fmu_create(const char *fn, const char *name, const char *token, int
     I->alloc = alloc;
     I->dealloc = dealloc;
     reset_state(I);
+    if (!reg_add(I)) {
+        dealloc(I->name);
+        dealloc(I);
+        fmu_fail(&probe, "%s: out of memory", fn);
+        return NULL;
+    }
     fmu_debug(I, "%s: instance of %s (FMI %d) created", fn, MODEL_NAME, fmi_version);
     return I;
 }
 
-void fmu_destroy(FmuInstance *I) {
+void fmu_destroy(void *handle) {
+    FmuInstance *I = (FmuInstance *)handle;
     FmuDealloc dealloc;
-    if (!I) return;
+    if (!handle || !reg_remove(handle)) return; /* never read a freed instance */
     dealloc = I->dealloc;
     dealloc(I->name);
     dealloc(I);

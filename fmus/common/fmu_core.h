@@ -91,7 +91,49 @@ typedef struct FmuInstance {
 FMU_HIDDEN FmuInstance *fmu_create(const char *fn, const char *name, const char *token,
                                    int fmi_version, FmuEmit emit, FmuGenericFunction logger,
                                    void *env, bool logging_on, FmuAlloc alloc, FmuDealloc dealloc);
-FMU_HIDDEN void fmu_destroy(FmuInstance *inst);
+/* Frees a live instance; a freed handle or one that never was an instance is ignored (freeing
+ * twice is undefined in FMI: here it is harmless). */
+FMU_HIDDEN void fmu_destroy(void *handle);
+
+/* The registry of live instances (see fmu_core.c): slots in buckets by a hash of the address,
+ * written under a lock by fmu_create and fmu_destroy, read without one by fmu_instance. */
+#define FMU_REG_BUCKETS 256 /* 16 kB per loaded FMU binary */
+#define FMU_REG_SLOTS 8     /* one cache line; more live instances in a bucket are spilled */
+FMU_HIDDEN extern FmuInstance *fmu_reg_slots[FMU_REG_BUCKETS][FMU_REG_SLOTS];
+FMU_HIDDEN extern size_t fmu_reg_spilled; /* instances in the spill list */
+FMU_HIDDEN FmuInstance *fmu_reg_find_spilled(const void *handle);
+
+#if defined(__GNUC__) || defined(__clang__)
+#define FMU_LOAD_RELAXED(T, lvalue) __atomic_load_n(&(lvalue), __ATOMIC_RELAXED)
+#define FMU_STORE_RELAXED(T, lvalue, v) __atomic_store_n(&(lvalue), (v), __ATOMIC_RELAXED)
+#else /* MSVC: an aligned, pointer-sized volatile access is single-copy atomic */
+#define FMU_LOAD_RELAXED(T, lvalue) (*(T volatile *)&(lvalue))
+#define FMU_STORE_RELAXED(T, lvalue, v) (*(T volatile *)&(lvalue) = (v))
+#endif
+#if defined(_MSC_VER)
+#define FMU_INLINE static __inline
+#else
+#define FMU_INLINE static inline
+#endif
+
+FMU_INLINE FmuInstance **fmu_reg_bucket(const void *handle) {
+    /* Fibonacci hashing: the top bits of the product mix all bits of the address */
+    const uint64_t h = (uint64_t)(uintptr_t)handle * UINT64_C(0x9E3779B97F4A7C15);
+    return fmu_reg_slots[h >> 56]; /* 2^8 = FMU_REG_BUCKETS */
+}
+
+/* The live instance behind an importer's handle; NULL for NULL, a freed handle or one that never
+ * was an instance.  Reads the registry only, never the handle's memory.  Inline and lock-free:
+ * every entry point calls it (about 30 calls per tick of the clocked system). */
+FMU_INLINE FmuInstance *fmu_instance(const void *handle) {
+    FmuInstance **b;
+    int i;
+    if (!handle) return NULL;
+    b = fmu_reg_bucket(handle);
+    for (i = 0; i < FMU_REG_SLOTS; i++)
+        if (FMU_LOAD_RELAXED(FmuInstance *, b[i]) == handle) return (FmuInstance *)handle;
+    return FMU_LOAD_RELAXED(size_t, fmu_reg_spilled) == 0 ? NULL : fmu_reg_find_spilled(handle);
+}
 
 /* Logging.  Errors are always forwarded; debug messages only with logging on (logEvents). */
 FMU_HIDDEN FmuStatus fmu_fail(FmuInstance *inst, const char *fmt, ...) FMU_PRINTF(2, 3);
