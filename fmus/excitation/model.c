@@ -31,6 +31,37 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     return NULL;
 }
 
+/* kind, n_components and n_speeds are checked by their min/max, the rest by model_validate.
+ * What model_initialize derived must be usable: n_seg indexes seg, the tables hold finite
+ * values (sines and cosines within [-1, 1]), and the block cache belongs to a block. */
+const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
+    const int n = m->n_components;
+    int i, s;
+    if (m->n_seg != 8 * m->n_speeds)
+        return fmu_msgf(msg, "n_seg = %d differs from 8 n_speeds = %d", (int)m->n_seg,
+                        8 * (int)m->n_speeds);
+    for (s = 0; s < m->n_seg; s++)
+        for (i = 0; i < 4; i++)
+            if (!(fabs(m->seg[s][i]) < INFINITY))
+                return fmu_msgf(msg, "profile piece seg[%d][%d] = %g", s, i, m->seg[s][i]);
+    if (!(fabs(m->amplitude) < INFINITY))
+        return fmu_msgf(msg, "amplitude = %g must be finite", m->amplitude);
+    if (m->block != -1 && m->block % BLOCK != 0)
+        return fmu_msgf(msg, "block = %lld is not the first tick of a block",
+                        (long long)m->block);
+    for (i = 0; i < n; i++) {
+        if (!(fabs(m->omega[i]) < INFINITY && fabs(m->phase[i]) < INFINITY))
+            return fmu_msgf(msg, "omega[%d] or phase[%d] is not finite", i, i);
+        if (!(fabs(m->sin_a[i]) <= 1.0 && fabs(m->cos_a[i]) <= 1.0))
+            return fmu_msgf(msg, "sin_a[%d] or cos_a[%d] lies outside [-1, 1]", i, i);
+        for (s = 0; s < BLOCK; s++)
+            if (!(fabs(m->sin_b[s][i]) <= 1.0 && fabs(m->cos_b[s][i]) <= 1.0))
+                return fmu_msgf(msg, "sin_b[%d][%d] or cos_b[%d][%d] lies outside [-1, 1]", s, i,
+                                s, i);
+    }
+    return NULL;
+}
+
 void model_initialize(ModelData *m) {
     const int n = m->n_components;
     const double ratio = m->f_max / m->f_min;
@@ -79,7 +110,8 @@ void model_outputs(ModelData *m, const FmuTime *now) {
         /* sin(w t_k + p) = sin(w t_a + p) cos(w t_j) + cos(w t_a + p) sin(w t_j), k = a + j:
          * two fx_sin/fx_cos per component and block instead of one fx_sin per tick, as
          * accurate (a few ulp of 1; the phase w t_k + p itself is rounded to ~1e-13 rad) */
-        const int64_t a = now->tick / BLOCK * BLOCK;
+        /* floor division: a negative startTime must not index sin_b/cos_b below 0 */
+        const int64_t a = (now->tick >= 0 ? now->tick : now->tick - (BLOCK - 1)) / BLOCK * BLOCK;
         const int j = (int)(now->tick - a);
         double s = 0.0;
         if (a != m->block) {
