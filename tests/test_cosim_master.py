@@ -271,7 +271,7 @@ def test_master_cost_per_tick(tmp_path: Path, fmus: FmuSet) -> None:
 
 
 def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
-    """DESIGN.md Sec. 7: flexobs.cosim is generic; it never imports the model side.  Of
+    """ARCHITECTURE Sec. 7: flexobs.cosim is generic; it never imports the model side.  Of
     flexobs it may use the typed errors and the C toolchain, which knows no models either."""
     import ast
     import sys

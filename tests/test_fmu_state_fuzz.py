@@ -228,8 +228,8 @@ class Raw:
         return self.real.value if st == OK else None
 
     def tick(self, first: bool = False, t: float | None = None) -> int:
-        """One tick from time t (default: the FMU's own time) as DESIGN Sec. 4 has it; the first
-        failing status, else OK."""
+        """One tick from time t (default: the FMU's own time) as ARCHITECTURE Sec. 4 has it;
+        the first failing status, else OK."""
         f, inst, ni, no = self.f, self.instance, len(self.inputs), len(self.outputs)
         t = self.time() if t is None else t
         if t is None:

@@ -1,4 +1,4 @@
-/* DisturbanceObserver: z(k+1) = A z + B e, d_hat = C z (paper Sec. 5.2; DESIGN Sec. 3).
+/* DisturbanceObserver: z(k+1) = A z + B e, d_hat = C z (paper Sec. 5.2; ARCHITECTURE Sec. 3).
  * Strictly proper: d_hat(k) never sees e(k). Mirrors flexobs.reference.DisturbanceObserver. */
 #include "fmu_model.h"
 

@@ -1,4 +1,4 @@
-/* Excitation: Iref2(k) as a pure function of the tick (paper Sec. 6; DESIGN Sec. 3).
+/* Excitation: Iref2(k) as a pure function of the tick (paper Sec. 6; ARCHITECTURE Sec. 3).
  * Mirrors flexobs.reference.Excitation operation for operation. */
 #include "fmu_model.h"
 

@@ -1,4 +1,4 @@
-/* Observer: the discrete link-velocity observer of DESIGN Sec. 3 (paper Eqs. (19), (27)).
+/* Observer: the discrete link-velocity observer of ARCHITECTURE Sec. 3 (paper Eqs. (19), (27)).
  * Mirrors flexobs.reference.Observer. It knows its equations, not FMI. */
 #include "fmu_model.h"
 

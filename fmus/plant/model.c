@@ -1,4 +1,4 @@
-/* Plant: the simulated two-axis elastic-joint robot (paper Eqs. (1)-(3); DESIGN Sec. 3).
+/* Plant: the simulated two-axis elastic-joint robot (paper Eqs. (1)-(3); ARCHITECTURE Sec. 3).
  * Mirrors flexobs.reference.Plant operation for operation. It knows its equations, not FMI. */
 #include "fmu_model.h"
 

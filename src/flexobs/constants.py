@@ -1,4 +1,4 @@
-"""The time base of the paper's controller, defined once (paper Sec. 2, DESIGN Sec. 3).
+"""The time base of the paper's controller, defined once (paper Sec. 2, ARCHITECTURE Sec. 3).
 
 Everything else imports these or reads them from an FMU's description; the FMUs' own
 description.toml files carry the same numbers, and a test checks that they agree.

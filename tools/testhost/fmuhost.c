@@ -3,7 +3,7 @@
  *
  * Loads one FMU shared library (dlopen / LoadLibrary), instantiates it, sets parameters, runs N
  * ticks of sample time Ts with inputs read from a file and prints, per tick, the requested
- * Float64 outputs as the 16 hex digits of their IEEE-754 bits.  The tick follows DESIGN Sec. 4
+ * Float64 outputs as the 16 hex digits of their IEEE-754 bits.  The tick follows ARCHITECTURE Sec. 4
  * (tests/fmu_driver.py): FMI 2: set inputs, get outputs, doStep(k*Ts, Ts); FMI 3: (k > 0:
  * enterEventMode), setClock(tick), set inputs, get outputs, updateDiscreteStates,
  * enterStepMode, doStep(k*Ts, Ts).  All doubles cross the command line as hex bits, so no

@@ -1,4 +1,4 @@
-"""The ``flexobs`` command line. It alone parses arguments and prints (DESIGN Sec. 7)."""
+"""The ``flexobs`` command line. It alone parses arguments and prints (ARCHITECTURE Sec. 7)."""
 
 from __future__ import annotations
 

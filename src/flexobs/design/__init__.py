@@ -1,4 +1,4 @@
-"""Observer and disturbance-observer design (paper Sec. 3, 5.2, 6.1; DESIGN Sec. 3).
+"""Observer and disturbance-observer design (paper Sec. 3, 5.2, 6.1; ARCHITECTURE Sec. 3).
 
 ``design_observer`` turns a variant name and a parameter set into everything an observer FMU
 needs: the delayed-ZOH model, the gain L, the Coulomb compensation and, for ``+do``, the
@@ -28,7 +28,7 @@ __all__ = ["ObserverDesign", "design_observer", "DisturbanceObserverDesign"]
 @dataclass(frozen=True)
 class ObserverDesign:
     """A designed observer: x(k+1) = Phi x + G1 u(k-1) + G2 u(k-2)
-    + Gd (d_hat - comp Cw atan(x_i)) + Gp tau_pred + L e (DESIGN Sec. 3)."""
+    + Gd (d_hat - comp Cw atan(x_i)) + Gp tau_pred + L e (ARCHITECTURE Sec. 3)."""
 
     variant: Variant
     params: PlantParams

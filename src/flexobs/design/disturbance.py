@@ -1,8 +1,9 @@
 """Disturbance observer: pole placement with cancellation of the inner observer's poles (Sec. 5.2).
 
 The DO's output d_hat [A] enters the observer's input through Gamma_d, so the loop it closes is
-d_hat -> e = -Pv(z) d_hat with Pv(z) = C (zI - F)^-1 Gamma_d, F = Phi - L C (DESIGN Sec. 3). With
-Pv = N/D (D = det(zI - F), the inner observer's poles) the Diophantine equation
+d_hat -> e = -Pv(z) d_hat with Pv(z) = C (zI - F)^-1 Gamma_d, F = Phi - L C
+(ARCHITECTURE Sec. 3). With Pv = N/D (D = det(zI - F), the inner observer's poles) the
+Diophantine equation
 
     (z - 1) R'(z) + N(z) S'(z) = Am(z),  Am = (z - p)^m D(z),  p = exp(-2 pi f_do Ts)
 

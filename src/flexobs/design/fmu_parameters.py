@@ -1,4 +1,5 @@
-"""A design as flat scalar parameters of the Observer and DisturbanceObserver FMUs (DESIGN Sec. 4).
+"""A design as flat scalar parameters of the Observer and DisturbanceObserver FMUs
+(ARCHITECTURE Sec. 4).
 
 SSP 1.0 .ssv files and FMI 2 have no arrays, so matrices become 1-based scalar names
 (``Phi[i,j]``, ``L[i]``, ...) sized for the largest model; entries beyond the order are zero.

@@ -1,4 +1,4 @@
-"""Steady-state Kalman gains in predictor form (paper Sec. 3 and 6.1; DESIGN Sec. 3).
+"""Steady-state Kalman gains in predictor form (paper Sec. 3 and 6.1; ARCHITECTURE Sec. 3).
 
 P solves the DARE P = Phi (P - P C^T (C P C^T + R)^-1 C P) Phi^T + Q with Q = G G^T; the filter
 gain is K = P C^T (C P C^T + R)^-1 and the observer uses L = Phi K, so the Kalman observer has
@@ -22,7 +22,7 @@ __all__ = ["KALMAN_G_PRESETS", "measurement_variance", "kalman_gain", "kalman_g"
 
 
 def measurement_variance(encoder_bits: int = 20, noise_std: float = 0.0) -> float:
-    """R = q^2/12 + sigma^2 [rad^2], q = 2 pi / 2^bits (DESIGN Sec. 3); R <= 0 is refused."""
+    """R = q^2/12 + sigma^2 [rad^2], q = 2 pi / 2^bits (ARCHITECTURE Sec. 3); R <= 0 is refused."""
     if encoder_bits < 0 or int(encoder_bits) != encoder_bits:
         raise DesignError(f"encoder bits must be a non-negative integer, got {encoder_bits}")
     if not (math.isfinite(noise_std) and noise_std >= 0):

@@ -1,4 +1,4 @@
-"""Luenberger gains by the paper's pole rule (Sec. 6.1, Tables 5 and 8; DESIGN Sec. 3).
+"""Luenberger gains by the paper's pole rule (Sec. 6.1, Tables 5 and 8; ARCHITECTURE Sec. 3).
 
 For each of the first floor(n/2) listed frequencies fn a complex pair
 -zeta wn +- j wn sqrt(1 - zeta^2) and, for odd n, one real pole -5 zeta wn from the last listed

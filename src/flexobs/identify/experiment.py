@@ -13,7 +13,7 @@ Gravity is ON: the paper's simulation scenario has none, but its robot does, and
 Sec. 5.3 exists to remove it. The default link-2 gravity g_sin22 = 25 N m, g_cos22 = 5 N m is
 illustrative (not Comau's data), an option of the config.
 
-Only axis 2 can run: the plant brakes axis 3's motor (DESIGN Sec. 3).
+Only axis 2 can run: the plant brakes axis 3's motor (ARCHITECTURE Sec. 3).
 
 This module also reads and writes the plain CSV logs (one header row of column names, one row
 per tick) that ``flexobs identify`` consumes.
@@ -87,7 +87,7 @@ class FrictionExperimentConfig:
     def __post_init__(self) -> None:
         if self.axis != 2:
             raise ParameterError(
-                f"axis {self.axis} is not supported: the plant brakes axis 3's motor (DESIGN "
+                f"axis {self.axis} is not supported: the plant brakes axis 3's motor (ARCHITECTURE "
                 "Sec. 3), so only --axis 2 can run the friction experiment"
             )
         speeds = tuple(float(s) for s in self.speeds)

@@ -45,7 +45,7 @@ viscous friction seen at the motor, beta_l22/Ntr^2, is part of the viscous estim
 on the nominal set); the 650 us current-to-motor delay is not compensated (it matters to the
 inertia estimate only; the others come from slow or constant-velocity motion).
 
-Pure numerics (DESIGN Sec. 7): no files, no printing; bad data raise ``IdentificationError``
+Pure numerics (ARCHITECTURE Sec. 7): no files, no printing; bad data raise ``IdentificationError``
 (an ``InputError``), bad settings ``ParameterError``.
 """
 

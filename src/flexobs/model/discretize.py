@@ -1,4 +1,5 @@
-"""Zero-order-hold discretisation with the fractional transport delay (paper Sec. 2, DESIGN Sec. 3).
+"""Zero-order-hold discretisation with the fractional transport delay (paper Sec. 2,
+ARCHITECTURE Sec. 3).
 
 The command u(k) issued at t_k reaches the motor at t_k + delay. With Ts <= delay < 2 Ts, write
 delay = Ts + tau (650 us = 400 us + 250 us): inside [t_k, t_k+1] the first tau still sees u(k-2),

@@ -11,7 +11,7 @@ physics (axis 2 moving, the axis-3 motor braked, q3m = 0):
 Only the viscous part of the motor friction is in the models (Sec. 5); tau_ext, the torque on link
 2 not otherwise modelled, enters through B1 = -M^-1 e1. The input is u = Iref2 [A], the output
 y = q2m [rad]. Magnitudes agree with the appendix except its B1 = 1/M(2,2) for the 6-state model,
-which contradicts its own A (DESIGN.md Sec. 3).
+which contradicts its own A (ARCHITECTURE Sec. 3).
 """
 
 from __future__ import annotations

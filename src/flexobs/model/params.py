@@ -9,7 +9,8 @@ inertia matrix ``M22 M23 M33`` [kg m^2] of links 2-3 at the pose q0, motor inert
 g_sin22*sin(q2) + g_cos22*cos(q2) [N m].
 
 The values are illustrative, not Comau's data: the paper publishes only the friction (Table 2).
-``NOMINAL`` is the set of DESIGN.md; ``IDENTIFIED`` differs from it by realistic identification
+``NOMINAL`` is the default set (docs/ARCHITECTURE.md Sec. 3); ``IDENTIFIED`` differs from it
+by realistic identification
 errors (a few percent on inertias, 5-12 % on stiffness and damping, friction from the paper's
 "method 1/2" spread) and plays the real robot in later experiments.
 """
@@ -114,7 +115,7 @@ class PlantParams:
 
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in fields(PlantParams))
 
-#: DESIGN.md's default set; friction from the paper's Table 2 (averages); gravity off as in the
+#: The default set; friction from the paper's Table 2 (averages); gravity off as in the
 #: paper's simulation scenario (Sec. 6).
 NOMINAL = PlantParams(
     M22=3.9675,

@@ -1,4 +1,4 @@
-"""The numpy reference: the semantic truth every FMU must reproduce (DESIGN Sec. 3).
+"""The numpy reference: the semantic truth every FMU must reproduce (ARCHITECTURE Sec. 3).
 
 Four systems in the Drake manner — each declares its ports and a periodic update at the tick
 t_k = k Ts, and its state lives apart from it in a small state object:

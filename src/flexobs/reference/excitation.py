@@ -1,5 +1,5 @@
 """The Excitation: Iref2(k), the paper's seeded multisine + white noise (Sec. 6) or a slow
-back-and-forth profile with stops, where friction matters most (DESIGN Sec. 3)."""
+back-and-forth profile with stops, where friction matters most (ARCHITECTURE Sec. 3)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from flexobs.reference.profile import sample_profile, stroke_pieces
 
 @dataclass(frozen=True)
 class ExcitationConfig:
-    """Parameters of the Excitation FMU (DESIGN Sec. 3 defaults).
+    """Parameters of the Excitation FMU (ARCHITECTURE Sec. 3 defaults).
 
     ``multisine``: ``n_components`` log-spaced sines in [f_min, f_max] Hz with seeded phases,
     equal amplitudes scaled to ``rms`` A (the theoretical rms, sqrt(n/2) times the amplitude),

@@ -24,7 +24,7 @@ class ObserverState:
 
 
 class Observer:
-    """The discrete observer of DESIGN Sec. 3 with ports Iref2, q2m, tau_pred, d_hat.
+    """The discrete observer of ARCHITECTURE Sec. 3 with ports Iref2, q2m, tau_pred, d_hat.
 
     The arithmetic runs in plain floats in the Observer FMU's order of operations (sequential
     row sums), so that reference and FMU agree to the bit and the observer's gain cannot

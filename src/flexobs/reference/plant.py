@@ -26,7 +26,7 @@ class PlantState:
 
 
 class Plant:
-    """The simulated robot: Eqs. (1)-(3) for axes 2-3 with motor 3 braked (DESIGN Sec. 3).
+    """The simulated robot: Eqs. (1)-(3) for axes 2-3 with motor 3 braked (ARCHITECTURE Sec. 3).
 
     Motor friction F = beta_c22 atan(dq2m) + beta_m22 dq2m acts without delay; the command
     reaches the motor after ``delay`` (a multiple of h); the link-2 load torque is gravity

@@ -1,4 +1,4 @@
-"""Runs of the flexobs SSP through the co-simulation master (DESIGN Sec. 5).
+"""Runs of the flexobs SSP through the co-simulation master (ARCHITECTURE Sec. 5).
 
 ``flexobs.cosim`` is generic; this module knows the product: which .ssv files select an
 observer variant, a plant parameter set and an excitation, which signals to record, and the

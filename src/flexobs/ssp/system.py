@@ -1,4 +1,4 @@
-"""The flexobs SSP system: SystemStructure.ssd and its parameter sets (DESIGN Sec. 5).
+"""The flexobs SSP system: SystemStructure.ssd and its parameter sets (ARCHITECTURE Sec. 5).
 
 A flat SSP 1.0 system of four components — Excitation, Plant, Observer, DisturbanceObserver —
 so that libcosim/ecos and OMSimulator read it too. Parameter bindings sit at component level

@@ -101,7 +101,7 @@ def fig_frequency_response(out: Path) -> tuple[Path, str]:
     z, p = _zeros_poles_hz(6, NOMINAL)
     note = (
         f"6-state model (nominal set): zeros at {', '.join(f'{v:g}' for v in z)} Hz, poles at "
-        f"{', '.join(f'{v:g}' for v in p)} Hz (DESIGN: zero 17.8, pole 22.0, zero 29.9, "
+        f"{', '.join(f'{v:g}' for v in p)} Hz (expected: zero 17.8, pole 22.0, zero 29.9, "
         "pole 40.6 Hz); the 4-, 5- and 7-state models have the single-resonance shape of Fig. 3."
     )
     return png, note
