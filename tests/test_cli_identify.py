@@ -170,7 +170,7 @@ def test_error_unknown_term(log_csv, capsys):
 
 def test_error_missing_column(log_csv, capsys):
     argv = ["identify", log_csv, "--time", "time", "--position", "q2", "--torque", "tau_f"]
-    assert_one_line_error(*run(argv, capsys), "missing column(s) q2")
+    assert_one_line_error(*run(argv, capsys), "missing column(s) 'q2'")
 
 
 def test_error_non_numeric_column(tmp_path, capsys):

@@ -34,12 +34,16 @@ def test_reads_columns_on_the_tick_grid(tmp_path: Path) -> None:
         ("time,a\n0,1\n", r"missing column\(s\) 'Iref2' \(columns: time, a\)"),
         ("Iref2\n1\n", r"missing column\(s\) 'time'"),
         ("time,Iref2\n0,1\n0.0004,abc\n", r"line 3, column 'Iref2': 'abc' is not a number"),
-        ("time,Iref2\n0,1\n0.0004,nan\n", r"line 3, column 'Iref2': nan \(NaN/inf not allowed\)"),
+        ("time,Iref2\n0,1\n0.0004,nan\n", r"line 3, column 'Iref2': nan is not finite \(NaN/inf"),
         ("time,Iref2\n0,1\n0.0004\n", r"line 3: 1 cells, the header has 2"),
         ("time,Iref2\n0,1\n0.0006,2\n", r"line 3: time = 0.0006 s is not on the tick grid"),
         ("time,Iref2\n0.0004,1\n", r"line 2: time = 0.0004 s is not on the tick grid"),
         ("time,Iref2\n", r"has a header but no data"),
         ("", r"is empty"),
+        # issue 14: a duplicate column was silently taken (its first copy)
+        ("time,Iref2,Iref2\n0,1,2\n", r"column\(s\) 'Iref2' appear twice"),
+        # line numbers as an editor shows them, blank lines counted
+        ("time,Iref2\n\n0,1\n\n0.0004,x\n", r"line 5, column 'Iref2': 'x' is not a number"),
     ],
 )
 def test_refuses_bad_logs(tmp_path: Path, text: str, message: str) -> None:

@@ -289,6 +289,8 @@ def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module == "flexobs":
+                names = [f"flexobs.{a.name}" for a in node.names]  # from flexobs import x
             elif isinstance(node, ast.ImportFrom) and node.level == 0:
                 names = [node.module or ""]
             elif isinstance(node, ast.ImportFrom):

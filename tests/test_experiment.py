@@ -140,12 +140,13 @@ def _write(tmp_path, text: str):
     "text, message",
     [
         ("", "empty"),
-        ("time,q2m\n0,1\n", "missing column.*Iref2.*the header has time, q2m"),
-        ("time,q2m,Iref2\n0,1,2\n0.1,x,2\n", r"line 3, column q2m: 'x' is not a number"),
-        ("time,q2m,Iref2\n0,1,2\n0.1,nan,2\n", "line 3, column q2m: value nan is not finite"),
-        ("time,q2m,Iref2\n0,1,inf\n", "column Iref2: value inf is not finite"),
-        ("time,q2m,Iref2\n0,1\n", r"line 2, column Iref2: '' is not a number"),
-        ("time,q2m,Iref2\n\n0,1,2\n\n0.1,2,\n", r"line 5, column Iref2"),
+        ("time,q2m\n0,1\n", r"missing column\(s\) 'Iref2' \(columns: time, q2m\)"),
+        ("time,q2m,Iref2\n0,1,2\n0.1,x,2\n", r"line 3, column 'q2m': 'x' is not a number"),
+        ("time,q2m,Iref2\n0,1,2\n0.1,nan,2\n", r"line 3, column 'q2m': nan is not finite"),
+        ("time,q2m,Iref2\n0,1,inf\n", r"column 'Iref2': inf is not finite \(NaN/inf not allowed\)"),
+        ("time,q2m,Iref2\n0,1\n", r"line 2: 2 cells, the header has 3"),
+        ("time,q2m,Iref2\n\n0,1,2\n\n0.1,2,\n", r"line 5, column 'Iref2': '' is not a number"),
+        ("time,q2m,Iref2,q2m\n0,1,2,3\n", r"column\(s\) 'q2m' appear twice"),
     ],
 )
 def test_csv_errors(tmp_path, text, message):

@@ -50,10 +50,14 @@ def read_csv_columns(
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path} is not a UTF-8 text file") from None
-    rows = [r for r in rows if any(cell.strip() for cell in r)]
-    if not rows:
+    # (line number as an editor shows it, cells) of the non-blank lines
+    lines = [(i + 1, r) for i, r in enumerate(rows) if any(cell.strip() for cell in r)]
+    if not lines:
         raise InputError(f"{path} is empty")
-    header = [h.strip() for h in rows[0]]
+    header = [h.strip() for h in lines[0][1]]
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise InputError(f"{path}: column(s) {', '.join(map(repr, twice))} appear twice")
     wanted = list(columns)
     if time_column is not None and time_column not in wanted:
         wanted.insert(0, time_column)
@@ -63,11 +67,11 @@ def read_csv_columns(
             f"{path}: missing column(s) {', '.join(map(repr, missing))} (columns: "
             f"{', '.join(header)})"
         )
-    if len(rows) < 2:
+    if len(lines) < 2:
         raise InputError(f"{path} has a header but no data")
     index = {c: header.index(c) for c in wanted}
-    data = {c: np.empty(len(rows) - 1) for c in wanted}
-    for r, row in enumerate(rows[1:], start=2):  # r: line number as an editor shows it
+    data = {c: np.empty(len(lines) - 1) for c in wanted}
+    for i, (r, row) in enumerate(lines[1:]):
         if len(row) != len(header):
             raise InputError(f"{path}, line {r}: {len(row)} cells, the header has {len(header)}")
         for c, j in index.items():
@@ -79,14 +83,16 @@ def read_csv_columns(
                     f"{path}, line {r}, column {c!r}: {cell!r} is not a number"
                 ) from None
             if not math.isfinite(x):
-                raise InputError(f"{path}, line {r}, column {c!r}: {cell} (NaN/inf not allowed)")
-            data[c][r - 2] = x
+                raise InputError(
+                    f"{path}, line {r}, column {c!r}: {cell} is not finite (NaN/inf not allowed)"
+                )
+            data[c][i] = x
     if tick is not None and time_column is not None:
-        _check_grid(path, data[time_column], tick, time_column)
+        _check_grid(path, data[time_column], tick, time_column, [r for r, _ in lines[1:]])
     return data
 
 
-def _check_grid(path: Path, t: np.ndarray, tick: float, name: str) -> None:
+def _check_grid(path: Path, t: np.ndarray, tick: float, name: str, line: list[int]) -> None:
     if not (math.isfinite(tick) and tick > 0):
         raise InputError(f"tick {tick!r} must be positive")
     k = np.arange(t.size)
@@ -95,7 +101,7 @@ def _check_grid(path: Path, t: np.ndarray, tick: float, name: str) -> None:
     if bad.size:
         i = int(bad[0])
         raise InputError(
-            f"{path}, line {i + 2}: {name} = {float(t[i])!r} s is not on the tick grid "
+            f"{path}, line {line[i]}: {name} = {float(t[i])!r} s is not on the tick grid "
             f"(expected {i} * {tick} = {i * tick!r} s; the log must start at 0 with one row "
             f"per tick)"
         )

@@ -57,17 +57,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flexobs import toolchain
 from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
 from flexobs.errors import FMUError
-from flexobs.toolchain import (
-    COMPILE_FLAGS,
-    cache_dir,
-    cache_load,
-    cache_store,
-    find_compiler,
-    private_dir,
-)
 
 if TYPE_CHECKING:
     from flexobs.cosim.fmu import Transfer
@@ -240,33 +233,37 @@ def build_native(directory: str | os.PathLike[str] | None = None, *, force: bool
     folder, :func:`flexobs.toolchain.cache_dir`) unless an identical build is there; returns the
     shared library's path."""
     try:
-        compiler = find_compiler()
+        compiler = toolchain.find_compiler()
     except FMUError as e:
         raise FMUError(f"native engine: {e}, or use engine='python'") from None
     cc = compiler.path
     headers = _headers_dir()
     digest = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(COMPILE_FLAGS).encode(), compiler.version.encode()):
+    for part in (
+        SOURCE.read_bytes(),
+        " ".join(toolchain.COMPILE_FLAGS).encode(),
+        compiler.version.encode(),
+    ):
         digest.update(part)
         digest.update(b"\0")
     for h in _HEADERS:
         digest.update((headers / h).read_bytes())
     ext = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
-    out_dir = Path(directory) if directory is not None else cache_dir() / "native"
+    out_dir = Path(directory) if directory is not None else toolchain.cache_dir() / "native"
     lib = out_dir / f"flexobs_native-{digest.hexdigest()[:20]}{ext}"
     try:
-        private_dir(out_dir)
+        toolchain.private_dir(out_dir)
     except FMUError as e:
         raise FMUError(f"native engine: {e}") from None
     # the library is loaded into this process: only an intact build of ours is reused
-    if not force and cache_load(lib) is not None:
+    if not force and toolchain.cache_load(lib) is not None:
         return lib
     try:
         fd, tmp = tempfile.mkstemp(prefix=".flexobs_native-", suffix=ext, dir=out_dir)
         os.close(fd)
     except OSError as e:
         raise FMUError(f"native engine: cannot write to {out_dir}: {e}") from None
-    cmd = [cc, *COMPILE_FLAGS, f"-I{headers}", str(SOURCE), "-o", tmp]
+    cmd = [cc, *toolchain.COMPILE_FLAGS, f"-I{headers}", str(SOURCE), "-o", tmp]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if r.returncode != 0:
@@ -274,7 +271,7 @@ def build_native(directory: str | os.PathLike[str] | None = None, *, force: bool
                 f"native engine: compiling {SOURCE.name} failed (exit status {r.returncode}):\n"
                 f"{(r.stderr or r.stdout).strip()}"
             )
-        cache_store(lib, Path(tmp).read_bytes())  # atomic, with the digest of its bytes
+        toolchain.cache_store(lib, Path(tmp).read_bytes())  # atomic, with the digest of its bytes
     except (OSError, subprocess.SubprocessError) as e:
         raise FMUError(f"native engine: running {cc} failed: {e}") from None
     finally:

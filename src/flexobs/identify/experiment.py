@@ -21,7 +21,6 @@ per tick) that ``flexobs identify`` consumes.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from flexobs.constants import TS
-from flexobs.cosim.csvlog import write_csv_columns
-from flexobs.errors import InputError, ParameterError
+from flexobs.cosim.csvlog import read_csv_columns, write_csv_columns
+from flexobs.errors import ParameterError
 from flexobs.model.params import NOMINAL, PlantParams
 from flexobs.reference import Plant, run_position_loop
 from flexobs.reference.profile import Piece, sample_profile, stroke_pieces
@@ -201,38 +200,6 @@ def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
 
 def read_csv(path: str | Path, names: Sequence[str]) -> dict[str, np.ndarray]:
     """Read the named columns of a CSV log with one header row; every value must be a finite
-    number (an empty cell, text, NaN or inf is an ``InputError`` naming the row and column).
-    """
-    try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"{path} is not a readable CSV file: {exc}") from None
-    # (line number, cells) of the non-blank lines; line numbers are 1-based, as editors show
-    lines = [(i + 1, r) for i, r in enumerate(rows) if r and any(cell.strip() for cell in r)]
-    if not lines:
-        raise InputError(f"{path} is empty (expected a header row of column names)")
-    header = [h.strip() for h in lines[0][1]]
-    missing = [n for n in names if n not in header]
-    if missing:
-        raise InputError(
-            f"{path}: missing column(s) {', '.join(missing)}; the header has "
-            f"{', '.join(header) or '(nothing)'}"
-        )
-    index = {n: header.index(n) for n in names}
-    out = {n: np.empty(len(lines) - 1) for n in names}
-    for i, (line, row) in enumerate(lines[1:]):
-        for n, j in index.items():
-            cell = row[j].strip() if j < len(row) else ""
-            try:
-                v = float(cell)
-            except ValueError:
-                raise InputError(
-                    f"{path}: line {line}, column {n}: {cell!r} is not a number"
-                ) from None
-            if not math.isfinite(v):
-                raise InputError(f"{path}: line {line}, column {n}: value {cell} is not finite")
-            out[n][i] = v
-    return out
+    number (an empty cell, text, NaN or inf is an ``InputError`` naming the line and column).
+    The one CSV reader of flexobs: :func:`flexobs.cosim.csvlog.read_csv_columns`."""
+    return read_csv_columns(path, names, time_column=None)
