@@ -47,6 +47,7 @@ import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 from flexobs.constants import TS  # noqa: E402
 
@@ -195,55 +196,82 @@ def bound_ssp(ssp: Path, out: Path, **kw: object) -> Path:
     )
 
 
-def libcosim(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
-    from support.importers import ImporterUnavailable, load_libcosimpy
+def _timed_runs(
+    row: Row,
+    reps: int,
+    start: Callable[[], Any],
+    run: Callable[[Any], None],
+    close: Callable[[Any], None],
+) -> None:
+    """``reps`` runs of a third-party importer: e2e from ``start`` (loading, instantiating) to
+    the end of ``close``; loop and cpu of ``run`` alone."""
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        sim = start()
+        try:
+            t1, c1 = time.perf_counter(), time.process_time()
+            run(sim)
+            t2, c2 = time.perf_counter(), time.process_time()
+        finally:
+            close(sim)
+        add(row, {"loop": t2 - t1, "cpu": c2 - c1, "e2e": time.perf_counter() - t0})
+
+
+def _importer(row: Row, loader: str) -> Any:
+    """The importer module from ``support.importers.<loader>``, or None with the row skipped."""
+    import support.importers as imp
 
     try:
-        execution = load_libcosimpy()
-    except ImporterUnavailable as e:
+        return getattr(imp, loader)()
+    except imp.ImporterUnavailable as e:
         row.skipped = str(e)
+        return None
+
+
+def libcosim(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
+    execution = _importer(row, "load_libcosimpy")
+    if execution is None:
         return
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     bound = bound_ssp(ssp, tmp / "libcosim.ssp")
     n = int(round(stop / TS))
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        ex = execution.CosimExecution.from_ssp_file(str(bound), step_size=400_000)
-        t1, c1 = time.perf_counter(), time.process_time()
+
+    def run(ex: Any) -> None:
         if not ex.step(n):
             raise RuntimeError("libcosim: step failed")
-        t2, c2 = time.perf_counter(), time.process_time()
-        del ex
-        add(row, {"loop": t2 - t1, "cpu": c2 - c1, "e2e": time.perf_counter() - t0})
+
+    _timed_runs(
+        row,
+        reps,
+        lambda: execution.CosimExecution.from_ssp_file(str(bound), step_size=400_000),
+        run,
+        lambda ex: None,  # freed when the last reference goes
+    )
     row.note = "libcosimpy: Jacobi, the SSD's bindings applied; no observer attached"
 
 
 def ecos(row: Row, ssp: Path, stop: float, reps: int, tmp: Path) -> None:
-    from support.importers import ImporterUnavailable, load_ecospy
-
-    try:
-        ecospy = load_ecospy()
-    except ImporterUnavailable as e:
-        row.skipped = str(e)
+    ecospy = _importer(row, "load_ecospy")
+    if ecospy is None:
         return
     ecospy.EcosLib.set_log_level("warn")
     bound = bound_ssp(ssp, tmp / "ecos.ssp", set_name="flexobs")
     n = int(round(stop / TS))
-    for _ in range(reps):
-        t0 = time.perf_counter()
+
+    def start() -> Any:
         sim = ecospy.EcosSimulation(step_size=TS, ssp_path=str(bound))
-        try:
-            if not sim.init(parameter_set="flexobs"):
-                raise RuntimeError(f"ecos: init failed: {ecospy.EcosLib.get_last_error()}")
-            t1, c1 = time.perf_counter(), time.process_time()
-            sim.step(n)
-            t2, c2 = time.perf_counter(), time.process_time()
-            sim.terminate()
-        finally:
+        if not sim.init(parameter_set="flexobs"):
             sim.free()
-        add(row, {"loop": t2 - t1, "cpu": c2 - c1, "e2e": time.perf_counter() - t0})
+            raise RuntimeError(f"ecos: init failed: {ecospy.EcosLib.get_last_error()}")
+        return sim
+
+    def close(sim: Any) -> None:
+        sim.terminate()
+        sim.free()
+
+    _timed_runs(row, reps, start, lambda sim: sim.step(n), close)
     row.note = "ecospy: Jacobi, all bound sets applied (one set name); records nothing"
 
 
