@@ -30,9 +30,7 @@ def shipped_folder(name: str) -> Path:
         root = importlib.resources.files(f"flexobs.data.{name}")
     except ModuleNotFoundError:
         raise FlexobsError(f"flexobs is installed without its {name}/ folder") from None
-    # A namespace package may span several folders (MultiplexedPath); ours is one.
-    candidates = [Path(str(p)) for p in getattr(root, "_paths", [root])]
-    for path in candidates:
-        if path.is_dir():
-            return path
-    raise FlexobsError(f"flexobs's {name}/ folder is not a directory on disk: {root}")
+    path = Path(str(root))
+    if not path.is_dir():
+        raise FlexobsError(f"flexobs's {name}/ folder is not a directory on disk: {root}")
+    return path
