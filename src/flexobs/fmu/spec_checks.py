@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from flexobs.errors import FMUError
+from flexobs.errors import FMUError, unknown_name
 
 __all__ = ["IDENT", "Errors", "check_identifier", "check_keys"]
 
@@ -40,7 +40,7 @@ def check_keys(errors: Errors, where: str, table: Mapping[str, Any], allowed: se
     """Reports the keys of ``table`` outside ``allowed`` (a misspelt key would be ignored)."""
     for key in table:
         if key not in allowed:
-            errors.add(where, f"unknown key {key!r} (allowed: {', '.join(sorted(allowed))})")
+            errors.add(where, unknown_name("key", key, sorted(allowed)))
 
 
 def check_identifier(errors: Errors, where: str, name: Any) -> bool:
