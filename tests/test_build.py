@@ -238,6 +238,7 @@ sample_time = 0.0004
 name = "u"
 causality = "input"
 start = 0.0
+unti = "A"
 
 [[variable]]
 name = "y"
@@ -261,6 +262,7 @@ start = 1.0
     assert "'y'" in text and "must declare depends_on" in text
     assert "is a output, not input" in text
     assert "'P[i,j]'" in text and "shape" in text
+    assert "unknown key 'unti' (did you mean 'unit'?)" in text
 
 
 def test_family_names_and_starts() -> None:
