@@ -140,7 +140,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--experiments",
         type=Path,
-        help="folder of simulation.toml and robot.toml (default: the experiments shipped with flexobs)",
+        help="folder of simulation.toml and robot.toml (default: the shipped experiments)",
     )
     _add_cluster_options(p)
     p.set_defaults(func=cmd_report)
