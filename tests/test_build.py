@@ -167,9 +167,16 @@ def test_declared_structure(
 ) -> None:
     md = unzipped[version].md
     deps = {o.variable.name: sorted(d.name for d in o.dependencies) for o in md.outputs}
+    # FMI 3: a clocked output also depends on its clock (FMI 3.0.2 Sec. 2.4.8)
+    clocked = {o.variable.name for o in md.outputs if getattr(o.variable, "clocks", None)}
+    deps = {n: [d for d in ds if d != "tick"] for n, ds in deps.items()}
+    assert all(
+        "tick" in (d.name for d in o.dependencies) for o in md.outputs if o.variable.name in clocked
+    )
     assert deps["y"] == ["hold", "u"]
     assert deps["count"] == [] and deps["zk"] == []
     assert deps["w[2]"] == ["u"] and deps["z_out"] == ["offset"]
+    assert (version == 3) == bool(clocked) and "z_out" not in clocked
     variables = {v.name: v for v in md.modelVariables}
     assert float(variables["K[2,1]"].start) == 0.25
     assert variables["u"].variability == "discrete"

@@ -53,6 +53,31 @@ def test_fmpy_validates(built_fmus, name, version):
     assert validate_fmu(str(built_fmus[name][version])) == []
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_clocked_outputs_list_their_clock(built_fmus, name):
+    """FMI 3.0.2 Sec. 2.4.8 (ModelStructure): "all dependencies must be listed, also the
+    dependencies of clocked variables on their clocks": every clocked output of the FMI 3 FMU
+    depends on the input Clock `tick` (and on the inputs its description names), and the
+    master, which orders the tick by data inputs, sees the same dependencies as before."""
+    from fmpy import read_model_description
+
+    from flexobs.cosim.description import read_fmu_description
+
+    md = read_model_description(str(built_fmus[name][3]))
+    described = read_fmu_description(built_fmus[name][3], name)
+    clocked = 0
+    for unknown in md.outputs:
+        v = unknown.variable
+        if not v.clocks:
+            continue
+        clocked += 1
+        assert [c.name for c in v.clocks] == ["tick"] and v.clocks[0].type == "Clock"
+        names = [d.name for d in unknown.dependencies]
+        assert "tick" in names, v.name
+        assert described.output_dependencies[v.name] == tuple(n for n in names if n != "tick")
+    assert clocked > 0
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("kind", ["multisine", "slow"])
 def test_excitation_equals_reference(fmu, version, kind):

@@ -200,8 +200,12 @@ def _digest(
         if unknown.dependencies is None:
             deps[out.name] = None  # attribute absent: depends on all knowns (FMI 2/3)
         else:
-            # only inputs matter for the ordering: states and parameters are known at t_k
-            deps[out.name] = tuple(d.name for d in unknown.dependencies if d.causality == "input")
+            # only data inputs matter for the ordering: states and parameters are known at t_k,
+            # and an input Clock (FMI 3 lists it for clocked outputs) is activated by the master
+            # before any input is set, so it orders nothing
+            deps[out.name] = tuple(
+                d.name for d in unknown.dependencies if d.causality == "input" and d.type != "Clock"
+            )
     for v in variables.values():
         if v.causality == "output" and v.name not in deps:
             deps[v.name] = None

@@ -192,7 +192,9 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         ET.SubElement(variables, v.type, attrs)
     structure = ET.SubElement(root, "ModelStructure")
     for v in spec.outputs:
-        deps = (by_name[d].vr for d in v.depends_on or ())
+        deps = [by_name[d].vr for d in v.depends_on or ()]
+        if v.clocked:  # FMI 3.0 Sec. 2.4.8: also the dependencies of clocked variables on clocks
+            deps.append(VR_TICK)
         _unknown(structure, "Output", "valueReference", v.vr, deps)
     for v in spec.outputs:
         if v.clocked:
