@@ -27,6 +27,23 @@ from flexobs.errors import FMUError, SSPError
 
 __all__ = ["Variable", "Clock", "FmuDescription", "read_fmu_description", "SSP_TYPE"]
 
+#: (FMI version, integer type) -> the C type's range (FMI 2.0 Sec. 2.1: fmi2Integer is a C int,
+#: 32 bits on every supported platform; FMI 3.0 Sec. 2.2: IntN/UIntN; FMI 3 enumerations are
+#: accessed as Int64)
+INTEGER_RANGES: Mapping[tuple[int, str], tuple[int, int]] = {
+    (2, "Integer"): (-(2**31), 2**31 - 1),
+    (2, "Enumeration"): (-(2**31), 2**31 - 1),
+    (3, "Int8"): (-(2**7), 2**7 - 1),
+    (3, "UInt8"): (0, 2**8 - 1),
+    (3, "Int16"): (-(2**15), 2**15 - 1),
+    (3, "UInt16"): (0, 2**16 - 1),
+    (3, "Int32"): (-(2**31), 2**31 - 1),
+    (3, "UInt32"): (0, 2**32 - 1),
+    (3, "Int64"): (-(2**63), 2**63 - 1),
+    (3, "UInt64"): (0, 2**64 - 1),
+    (3, "Enumeration"): (-(2**63), 2**63 - 1),
+}
+
 #: FMI type name -> SSP 1.0 connector type (ssc:Real, ssc:Integer, ...); None: not connectable.
 SSP_TYPE: Mapping[str, str | None] = {
     # FMI 2.0
@@ -65,6 +82,9 @@ class Variable:
     clocks: tuple[str, ...] = ()  # names of the clocks this variable is clocked by (FMI 3)
     scalar: bool = True
     enumeration_items: Mapping[str, int] = field(default_factory=dict)
+    #: Integer/Enumeration variables: the values it can take, (lo, hi) inclusive -- its FMI
+    #: type's range (FMI 2 Integer: Int32) narrowed by the declared min/max; None otherwise
+    value_range: tuple[int, int] | None = None
 
     @property
     def ssp_type(self) -> str | None:
@@ -176,6 +196,7 @@ def _digest(
             clocks=clocked_by,
             scalar=not v.dimensions,
             enumeration_items=items,
+            value_range=_value_range(v, version, label),
         )
         if v.type == "Clock":
             a = clock_attrs.get(int(v.valueReference), {})
@@ -222,6 +243,30 @@ def _digest(
         log_categories=tuple(c.name for c in md.logCategories),
         can_be_instantiated_only_once_per_process=bool(cs.canBeInstantiatedOnlyOncePerProcess),
     )
+
+
+def _value_range(v: object, version: int, label: str) -> tuple[int, int] | None:
+    """The values an Integer/Enumeration variable can take: its type's range narrowed by its
+    (or its declared type's) min/max."""
+    rng = INTEGER_RANGES.get((version, getattr(v, "type", "")))
+    if rng is None:
+        return None
+    lo, hi = rng
+    dt = getattr(v, "declaredType", None)
+    for attr in ("min", "max"):
+        text = getattr(v, attr, None)
+        if text is None and dt is not None:
+            text = getattr(dt, attr, None)
+        if text is None or text == "":
+            continue
+        try:
+            x = int(str(text))
+        except ValueError:
+            raise FMUError(
+                f"FMU {label}: variable {getattr(v, 'name', '')}: {attr}={text!r} is not an integer"
+            ) from None
+        lo, hi = (max(lo, x), hi) if attr == "min" else (lo, min(hi, x))
+    return lo, hi
 
 
 def _declared_unit(v: object) -> str | None:

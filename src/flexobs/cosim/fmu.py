@@ -300,6 +300,18 @@ class FmuInstance:
                     f"FMU {self.name}: cannot set {a.variable.name} of type {a.variable.type}"
                 )
             groups.setdefault(types[a.variable.type][1], []).append(a)
+        for items in groups.values():  # checked before any set call: ctypes wraps silently
+            for a in items:
+                rng = a.variable.value_range
+                v = a.value
+                if rng is not None and not (
+                    isinstance(v, int) and not isinstance(v, bool) and rng[0] <= v <= rng[1]
+                ):
+                    raise FMUError(
+                        f"FMU {self.name} ({self.description.label}): {a.variable.name} = {v!r} "
+                        f"({a.origin}) is out of range: {a.variable.type}, allowed "
+                        f"{rng[0]}..{rng[1]}"
+                    )
         for items in groups.values():
             t = self.transfer("Set", [a.variable for a in items])
             for i, a in enumerate(items):

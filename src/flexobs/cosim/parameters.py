@@ -422,14 +422,14 @@ def _convert(pv: ParameterValue, var: Variable, ctx: str, full: str) -> Scalar:
     if want == "Real" and pv.type in ("Real", "Integer"):
         return float(pv.value)  # an Integer value into a Real variable is exact
     if want == "Integer" and pv.type == "Integer":
-        return int(pv.value)
+        return _in_range(int(pv.value), var, ctx, full)
     if want == "Boolean" and pv.type == "Boolean":
         return bool(pv.value)
     if want == "String" and pv.type == "String":
         return str(pv.value)
     if want == "Enumeration":
         if pv.type == "Integer":
-            return int(pv.value)
+            return _in_range(int(pv.value), var, ctx, full)
         if pv.type in ("Enumeration", "String"):
             items = var.enumeration_items
             if pv.value not in items:
@@ -437,7 +437,19 @@ def _convert(pv: ParameterValue, var: Variable, ctx: str, full: str) -> Scalar:
                     f"{ctx}: {full}: {pv.value!r} is not an item of its enumeration "
                     f"({', '.join(items)})"
                 )
-            return items[pv.value]
+            return _in_range(items[pv.value], var, ctx, full)
     raise SSPError(
         f"{ctx}: type mismatch: {full} is {var.type} (SSP {want}) but the parameter is {pv.type}"
     )
+
+
+def _in_range(value: int, var: Variable, ctx: str, full: str) -> int:
+    """``value`` if ``var`` can hold it (its FMI type and declared min/max), else SSPError:
+    ctypes would wrap an out-of-range integer silently (2**32 arrives as 0)."""
+    rng = var.value_range
+    if rng is not None and not rng[0] <= value <= rng[1]:
+        raise SSPError(
+            f"{ctx}: {full} = {value} is out of range: {var.type} variable, "
+            f"allowed {rng[0]}..{rng[1]}"
+        )
+    return value

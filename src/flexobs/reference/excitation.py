@@ -52,6 +52,11 @@ class ExcitationConfig:
             raise ParameterError("excitation band needs 0 < f_min < f_max < Nyquist")
         if self.n_components < 1:
             raise ParameterError("the multisine needs at least one component")
+        if not (int(self.seed) == self.seed and 0 <= self.seed <= 2**31 - 1):
+            raise ParameterError(
+                f"excitation seed={self.seed} must be an integer in 0..{2**31 - 1} (the FMU's "
+                f"Int32)"
+            )
         for name in ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

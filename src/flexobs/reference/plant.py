@@ -15,6 +15,9 @@ from flexobs.errors import ParameterError
 from flexobs.model.params import NOMINAL, PlantParams
 from flexobs.reference import fxmath, rng
 
+#: the FMUs' Int32 parameters (seed) hold at most this
+INT32_MAX = 2**31 - 1
+
 
 @dataclass
 class PlantState:
@@ -65,6 +68,8 @@ class Plant:
             )
         if not (0 <= encoder_bits <= 40 and int(encoder_bits) == encoder_bits):
             raise ParameterError(f"encoder_bits={encoder_bits} must be an integer in 0..40")
+        if not (int(seed) == seed and 0 <= seed <= INT32_MAX):
+            raise ParameterError(f"seed={seed} must be an integer in 0..{INT32_MAX} (Int32)")
         if not (math.isfinite(noise_std) and noise_std >= 0):
             raise ParameterError(f"noise_std={noise_std} must be >= 0")
         self.delay_substeps = int(round(d))
