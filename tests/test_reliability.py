@@ -68,3 +68,122 @@ def test_reference_refuses_the_same_integers():
         Plant(encoder_bits=2**32 + 10)
     Plant(seed=2**31 - 1)
     ExcitationConfig(seed=2**31 - 1)
+
+
+# --------------------------------------------------------------------- unpacking an .ssp / .fmu
+
+
+def _copy_zip(src, dst, extra=(), stored=()):
+    """``src``'s members into ``dst`` plus ``extra`` (name, bytes) members; ``stored``: names
+    written without compression (so that their bytes appear verbatim in the file)."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, zin.read(info))
+        for name, data in extra:
+            kind = zipfile.ZIP_STORED if name in stored else zipfile.ZIP_DEFLATED
+            zout.writestr(name, data, compress_type=kind, compresslevel=1)
+    return dst
+
+
+def _size(folder):
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def test_unreferenced_member_is_not_unpacked(ssps, tmp_path):
+    from flexobs.cosim import load_ssp
+
+    big = 30 << 20  # zeros: ~30 KB compressed, beyond the zip-bomb ratio too
+    p = _copy_zip(ssps["fmi3"], tmp_path / "big.ssp", [("resources/zeros.bin", bytes(big))])
+    assert p.stat().st_size < 10 << 20
+    with load_ssp(p) as s:
+        assert _size(s.directory) < 10 << 20
+        assert not (s.directory / "resources" / "zeros.bin").exists()
+        # members the SSD does not name are still there on demand (run-time .ssv files) ...
+        assert s.resource("resources/nominal.ssv") is not None
+        # ... within the same limits
+        with pytest.raises(SSPError, match=r"'resources/zeros.bin' unpacks .* zip bomb"):
+            s.resource("resources/zeros.bin")
+
+
+def test_product_ssp_still_runs_from_referenced_members(ssps):
+    from flexobs.ssp.simulation import simulate_ssp
+
+    r = simulate_ssp(ssps["fmi3"], variant="6L", excitation="slow", stop_time=0.04)
+    assert len(r.signals["time"]) == 100
+
+
+def _binding_ssp(tmp_path, data, stored=False):
+    """A one-component SSP (Gain) whose binding reads resources/a.ssv = ``data``."""
+    import zipfile
+
+    from cosim_fixtures.support import Comp, session_fmus, ssd
+
+    fmus = session_fmus(tmp_path / "fmus")
+    text = ssd(
+        [
+            Comp(
+                "A",
+                "resources/Gain.fmu",
+                bindings='<ssd:ParameterBinding source="resources/a.ssv"/>',
+            )
+        ]
+    )
+    p = tmp_path / "t.ssp"
+    with zipfile.ZipFile(p, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", text)
+        zf.write(fmus.gain, "resources/Gain.fmu")
+        kind = zipfile.ZIP_STORED if stored else zipfile.ZIP_DEFLATED
+        zf.writestr("resources/a.ssv", data, compress_type=kind, compresslevel=1)
+    return p
+
+
+def test_zip_bomb_refused(tmp_path):
+    from flexobs.cosim import load_ssp
+
+    p = _binding_ssp(tmp_path, bytes(20 << 20))
+    with pytest.raises(
+        SSPError, match=r"member 'resources/a.ssv' unpacks .* refused as a zip bomb"
+    ):
+        load_ssp(p)
+
+
+def test_total_unpacked_size_is_capped(tmp_path, monkeypatch):
+    from flexobs.cosim import archive, load_ssp
+
+    p = _binding_ssp(tmp_path, b"<not even xml>")
+    monkeypatch.setattr(archive, "MAX_UNPACKED_BYTES", 10_000)
+    with pytest.raises(SSPError, match=r"unpacking needs \d+ bytes, more than the limit"):
+        load_ssp(p)
+
+
+def test_flipped_byte_is_an_ssp_error_naming_the_member(tmp_path):
+    from cosim_fixtures.support import ssv
+
+    from flexobs.cosim import load_ssp
+
+    data = ssv({"k": 2.0}).encode()
+    p = _binding_ssp(tmp_path, data, stored=True)
+    raw = bytearray(p.read_bytes())
+    i = raw.index(b'name="k"') + 6  # inside the stored member's bytes
+    raw[i] ^= 0x01
+    p.write_bytes(bytes(raw))
+    with pytest.raises(SSPError, match=r"member 'resources/a.ssv' is corrupt: Bad CRC"):
+        load_ssp(p)
+
+
+def test_fmu_unpacking_has_the_same_limits(built_fmus, tmp_path):
+    from flexobs.cosim.description import read_fmu_description
+    from flexobs.cosim.fmu import open_fmu
+
+    src = built_fmus["Plant"][3]
+    d = read_fmu_description(src, "Plant.fmu")
+    bomb = _copy_zip(src, tmp_path / "Plant.fmu", [("resources/zeros.bin", bytes(20 << 20))])
+    with pytest.raises(FMUError, match=r"cannot unpack: .*'resources/zeros.bin'.*zip bomb"):
+        open_fmu("Plant", d, bomb)
+    evil = _copy_zip(src, tmp_path / "Evil.fmu", [("../evil.txt", b"x")])
+    with pytest.raises(FMUError, match=r"cannot unpack: .*points outside"):
+        open_fmu("Plant", d, evil)
+    assert not (tmp_path.parent / "evil.txt").exists()
+    open_fmu("Plant", d, src).free()  # a sound FMU still loads

@@ -34,6 +34,7 @@ from typing import Any
 import fmpy
 from fmpy import fmi2, fmi3
 
+from flexobs.cosim.archive import Unpacker
 from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.parameters import AppliedParameter
 from flexobs.errors import FMUError
@@ -152,7 +153,7 @@ class FmuInstance:
         else:
             self._tmpdir = Path(tempfile.mkdtemp(prefix=f"flexobs-{name}-"))
             try:
-                fmpy.extract(str(fmu_path), str(self._tmpdir))
+                Unpacker(Path(fmu_path), self._tmpdir, description.label, what="FMU").extract()
             except Exception as exc:
                 self._cleanup_dir()
                 raise FMUError(f"FMU {name} ({description.label}): cannot unpack: {exc}") from None

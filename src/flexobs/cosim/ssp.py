@@ -38,6 +38,7 @@ from urllib.parse import unquote, urlparse
 
 from lxml import etree
 
+from flexobs.cosim.archive import Unpacker
 from flexobs.cosim.description import FmuDescription, read_fmu_description
 from flexobs.cosim.parameters import (
     AppliedParameter,
@@ -159,16 +160,24 @@ class SSP:
         #: component -> variable -> value from the SSD's bindings (SSP precedence applied)
         self.parameters = parameters
         self.default_stop_time = default_stop_time
+        #: unpacks further members of the archive on demand (None: an unpacked directory)
+        self._unpacker: Unpacker | None = None
         self._finalizer = (
             weakref.finalize(self, shutil.rmtree, str(directory), True) if owned_dir else None
         )
 
     def resource(self, relative: str) -> Path | None:
-        """The file for an SSD-relative reference (e.g. ``resources/x.ssv``), if it exists."""
+        """The file for a package-relative reference (e.g. ``resources/x.ssv``), if it exists
+        (unpacked from the archive on first use: :func:`load_ssp` unpacks only what the SSD
+        references)."""
         try:
             p = _resolve(self.directory, relative, "resource")
         except SSPError:
             return None
+        if not p.is_file() and self._unpacker is not None:
+            key = p.relative_to(self.directory).as_posix()
+            if self._unpacker.has(key):
+                self._unpacker.extract([key])
         return p if p.is_file() else None
 
     def close(self) -> None:
@@ -194,38 +203,60 @@ def load_ssp(path: str | os.PathLike[str], *, ssd: str = "SystemStructure.ssd") 
     or inconsistent and :class:`flexobs.errors.FMUError` for an unreadable FMU.
     """
     path = Path(path)
+    unpacker: Unpacker | None = None
     if path.is_dir():
         directory, owned = path, False
     elif path.is_file():
         directory, owned = Path(tempfile.mkdtemp(prefix="flexobs-ssp-")), True
         try:
-            _safe_extract(path, directory)
+            unpacker = _unpack_referenced(path, directory, ssd)
         except BaseException:
             shutil.rmtree(directory, ignore_errors=True)
             raise
     else:
         raise SSPError(f"SSP {path} does not exist")
     try:
-        return _load(path, directory, ssd, owned)
+        ssp = _load(path, directory, ssd, owned)
+        ssp._unpacker = unpacker
+        return ssp
     except BaseException:
         if owned:
             shutil.rmtree(directory, ignore_errors=True)
         raise
 
 
-def _safe_extract(archive: Path, directory: Path) -> None:
-    """Unzip refusing members that would land outside ``directory`` (zip-slip)."""
+def _unpack_referenced(archive: Path, directory: Path, ssd: str) -> Unpacker:
+    """Unpack the SSD and the files it references (components' FMUs, parameter sets and
+    mappings with ``sourceBase="SSD"``), within the limits of :mod:`flexobs.cosim.archive`;
+    other members are unpacked only when asked for (:meth:`SSP.resource`)."""
+    unpacker = Unpacker(archive, directory, str(archive), what="SSP archive")
+    ssd_key = _resolve(PurePosixPath("."), ssd, "SSD").as_posix()
+    unpacker.extract([ssd_key])
+    ssd_file = directory / ssd_key
+    if not ssd_file.is_file():
+        return unpacker  # _load says so
     try:
-        zf = zipfile.ZipFile(archive)
-    except zipfile.BadZipFile:
-        raise SSPError(f"{archive} is not an SSP archive (not a zip file)") from None
-    root = directory.resolve()
-    with zf:
-        for info in zf.infolist():
-            target = (directory / info.filename).resolve()
-            if root != target and root not in target.parents:
-                raise SSPError(f"{archive}: member {info.filename!r} points outside the archive")
-        zf.extractall(directory)
+        root = parse_xml(ssd_file.read_bytes(), ssd)
+    except SSPError:
+        return unpacker  # _load says so, with the usual label
+    base = PurePosixPath(ssd_key).parent
+    refs = []
+    for el in root.iter():
+        if not isinstance(el.tag, str):
+            continue
+        local = etree.QName(el).localname
+        source = el.get("source")
+        if not source or local not in ("Component", "ParameterBinding", "ParameterMapping"):
+            continue
+        if local != "Component" and el.get("sourceBase", "SSD") == "component":
+            continue  # inside the FMU
+        try:
+            rel = _resolve(base, source, "reference")
+        except SSPError:
+            continue  # _load refuses it with context
+        refs.append(rel.as_posix())
+    unpacker.extract(refs)
+    return unpacker
 
 
 def _resolve(base: Path, uri: str, what: str) -> Path:
