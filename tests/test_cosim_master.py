@@ -272,18 +272,22 @@ def test_master_cost_per_tick(tmp_path: Path, fmus: FmuSet) -> None:
 
 def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
     """ARCHITECTURE Sec. 7: flexobs.cosim is generic; it never imports the model side.  Of
-    flexobs it may use the typed errors and the C toolchain, which knows no models either."""
+    flexobs it may use the typed errors, the C toolchain and the memory check, which know no
+    models either."""
     import ast
     import sys
 
     import flexobs.cosim
+    import flexobs.memory
     import flexobs.toolchain
 
+    shared = ("flexobs.cosim", "flexobs.errors", "flexobs.toolchain", "flexobs.memory")
     rules = [
-        (path, {"fmpy", "numpy", "lxml"}, ("flexobs.cosim", "flexobs.errors", "flexobs.toolchain"))
+        (path, {"fmpy", "numpy", "lxml"}, shared)
         for path in Path(flexobs.cosim.__file__).parent.glob("*.py")
     ]
     rules.append((Path(flexobs.toolchain.__file__), set(), ("flexobs.errors",)))
+    rules.append((Path(flexobs.memory.__file__), set(), ("flexobs.errors",)))
     for path, third_party, flexobs_modules in rules:
         allowed = third_party | set(sys.stdlib_module_names)
         for node in ast.walk(ast.parse(path.read_text())):

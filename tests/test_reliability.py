@@ -187,3 +187,114 @@ def test_fmu_unpacking_has_the_same_limits(built_fmus, tmp_path):
         open_fmu("Plant", d, evil)
     assert not (tmp_path.parent / "evil.txt").exists()
     open_fmu("Plant", d, src).free()  # a sound FMU still loads
+
+
+# ------------------------------------------------------------------ stop times beyond memory
+
+
+@pytest.fixture
+def no_fmu_calls(monkeypatch):
+    """Any FMU being opened fails the test: refusals must come first."""
+    from flexobs.cosim import fmu as cosim_fmu
+
+    def no_fmu(*a, **k):
+        raise AssertionError("an FMU was opened")
+
+    monkeypatch.setattr(cosim_fmu.Fmi3Instance, "__init__", no_fmu)
+    monkeypatch.setattr(cosim_fmu.Fmi2Instance, "__init__", no_fmu)
+
+
+@pytest.fixture
+def sixteen_gib(monkeypatch):
+    """available memory fixed at 16 GiB, so that the 1e5 s case does not depend on the host."""
+    from flexobs import memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 16 << 30)
+
+
+@pytest.mark.parametrize("stop", [1e9, 1e5])
+def test_simulate_ssp_refuses_a_run_beyond_memory(ssps, stop, no_fmu_calls, sixteen_gib):
+    import time
+
+    from flexobs.errors import ResourceError
+    from flexobs.ssp.simulation import simulate_ssp
+
+    t0 = time.perf_counter()
+    with pytest.raises(
+        ResourceError, match=r"needs about [\d.]+ [GTP]iB of memory, but only 16 GiB"
+    ):
+        simulate_ssp(ssps["fmi3"], stop_time=stop, progress=False)
+    assert time.perf_counter() - t0 < 5
+
+
+@pytest.mark.parametrize("flavour", ["fmi3", "fmi2"])
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_master_bounds_its_recording_buffers(ssps, flavour, engine, no_fmu_calls, sixteen_gib):
+    from flexobs.cosim import Master
+    from flexobs.errors import ResourceError
+    from flexobs.ssp.simulation import SIGNALS
+
+    with Master(ssps[flavour], record=list(SIGNALS.values()), progress=False) as m:
+        for stop in (1e9, 1e5):  # 1e5 s: 2.5e8 ticks x 10 columns x 8 B = 18.6 GiB
+            with pytest.raises(ResourceError, match=r"9 recorded signals\) needs about"):
+                m.run(stop, engine=engine)
+    with Master(ssps[flavour], record=["Plant.q2m"], progress=False) as m:
+        with pytest.raises(ResourceError, match=r"1e\+09 s .*1 recorded signals\) needs about"):
+            m.run(1e9, engine=engine)
+
+
+def test_available_memory_is_read_from_proc_meminfo():
+    from pathlib import Path
+
+    from flexobs.memory import available_memory
+
+    have = available_memory()
+    assert have > 0
+    meminfo = Path("/proc/meminfo")
+    if meminfo.exists():
+        kb = next(int(x.split()[1]) for x in meminfo.read_text().splitlines() if "MemAvail" in x)
+        assert abs(have - kb * 1024) < 1 << 30  # it moves while we look
+
+
+@pytest.mark.parametrize("stop", [float("inf"), float("nan"), 0.0, -4.0, 4.00001, 1e5 + 1e-4])
+def test_stop_time_not_a_positive_whole_number_of_ticks(ssps, stop, no_fmu_calls):
+    from flexobs.reference import n_ticks
+    from flexobs.ssp.simulation import simulate_ssp
+
+    with pytest.raises(SSPError, match="not a positive multiple of the tick"):
+        simulate_ssp(ssps["fmi3"], stop_time=stop)
+    with pytest.raises(ParameterError, match="must be a positive multiple of Ts"):
+        n_ticks(stop)
+
+
+@pytest.mark.parametrize("stop", [1e9, 1e5])
+def test_reference_refuses_a_run_beyond_memory(stop, sixteen_gib):
+    from flexobs.errors import ResourceError
+    from flexobs.reference import Excitation, Plant, run_plant
+    from flexobs.reference.table import fit_table
+
+    with pytest.raises(ResourceError, match="a reference run of .* needs about"):
+        run_plant(Plant(), stop_time=stop)
+
+    def design(variant):
+        raise AssertionError("designed before the plant run was refused")
+
+    with pytest.raises(ResourceError, match="needs about"):
+        fit_table(Plant(), Excitation(), stop, design)
+
+
+def test_cli_table_beyond_memory_is_one_line(capsys, sixteen_gib):
+    from flexobs.cli.app import main
+
+    assert main(["table", "--stop-time", "1e9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexobs: error: a reference run of 1e+09 s") and err.count("\n") == 1
+
+
+def test_long_runs_that_fit_still_count_their_ticks(monkeypatch):
+    from flexobs import memory
+    from flexobs.reference import n_ticks
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 1 << 50)
+    assert n_ticks(1e5) == 250_000_000  # a whole number of ticks, however long
+    assert n_ticks(4.0) == 10_000

@@ -30,6 +30,10 @@ class InputError(FlexobsError, ValueError):
     """A malformed user input file (CSV log, JSON matrix, ...)."""
 
 
+class ResourceError(FlexobsError, ValueError):
+    """A run that would need more memory than the machine has (refused before it starts)."""
+
+
 def close_matches(name: str, names: Iterable[str], n: int = 3) -> list[str]:
     """Names that look like ``name`` (case-insensitive), for "did you mean" hints."""
     by_lower: dict[str, str] = {}

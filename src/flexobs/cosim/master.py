@@ -49,6 +49,7 @@ from flexobs.cosim.schedule import Schedule, build_schedule
 from flexobs.cosim.ssp import SSP, Endpoint, load_ssp, read_parameter_source
 from flexobs.cosim.timebase import TimeBase, time_base
 from flexobs.errors import InputError, SSPError
+from flexobs.memory import check_fits
 
 __all__ = ["Master", "RunStats", "ParameterSource", "simulate"]
 
@@ -247,12 +248,18 @@ class Master:
         if profile and not strategy.profiles:
             can = [e for e in ENGINES if get_engine(e).profiles]
             raise InputError(f"profile=True needs engine={' or '.join(map(repr, can))}")
-        strategy.load()  # e.g. compile, before any FMU is instantiated
         if stop_time is None:
             stop_time = self.ssp.default_stop_time
             if stop_time is None:
                 raise SSPError("no stop time given and the SSD has no DefaultExperiment stopTime")
         n = self.time_base.ticks(float(stop_time))
+        # the recording buffers and the time column, 8 bytes per value (before any FMU call)
+        check_fits(
+            8.0 * n * (len(self.record) + 1),
+            f"a run of {stop_time:g} s ({n} ticks, {len(self.record)} recorded signals)",
+            "shorten the stop time or record fewer signals",
+        )
+        strategy.load()  # e.g. compile, before any FMU is instantiated
         for ep, samples in self.input_override.items():
             if samples.size < n:
                 raise InputError(

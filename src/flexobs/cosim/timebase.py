@@ -30,9 +30,12 @@ class TimeBase:
     clocks: Mapping[str, tuple[int, ...]]  # component -> clock value references (may be empty)
 
     def ticks(self, stop_time: float) -> int:
-        """Number of ticks in [0, stop_time); SSPError unless stop_time is k * Ts, k >= 1."""
+        """Number of ticks in [0, stop_time); SSPError unless stop_time is k * Ts, k >= 1 (to
+        1e-6 relative, at most 1e-3 ticks: a long run's stop time must still be a whole tick)."""
         n = stop_time / self.tick if math.isfinite(stop_time) else math.nan
-        if not (math.isfinite(n) and stop_time > 0 and abs(n - round(n)) <= 1e-6 * max(1, n)):
+        if not (
+            math.isfinite(n) and stop_time > 0 and abs(n - round(n)) <= min(1e-6 * max(1, n), 1e-3)
+        ):
             raise SSPError(
                 f"stop time {stop_time!r} s is not a positive multiple of the tick "
                 f"Ts = {self.tick!r} s ({n:.6g} ticks)"

@@ -12,6 +12,7 @@ import numpy as np
 
 from flexobs.constants import FIT_START, TS
 from flexobs.errors import ParameterError
+from flexobs.memory import check_fits
 from flexobs.model.metrics import fit_percent
 from flexobs.model.params import PlantParams
 from flexobs.reference.excitation import Excitation, ExcitationConfig
@@ -51,11 +52,26 @@ class ObserverRun:
         return fit_percent(plant.dq2[k0:], self.dq2_hat[k0:])
 
 
+#: float64 values per tick a reference run holds at its peak: the plant run (state 6, encoder,
+#: friction, current, time), one observer run (x_hat, n <= 12, and 4 signals) and the fit's
+#: temporaries; the excitation's temporaries (~16 per tick) are freed before the plant runs
+VALUES_PER_TICK = 24
+
+
 def n_ticks(stop_time: float) -> int:
-    k = stop_time / TS
-    if not (math.isfinite(stop_time) and stop_time > 0 and abs(k - round(k)) < 1e-9):
+    """Ticks in [0, stop_time): ParameterError unless a positive whole number of ticks, and
+    ResourceError if a reference run that long would not fit in memory."""
+    k = stop_time / TS if math.isfinite(stop_time) else math.nan
+    if not (math.isfinite(k) and stop_time > 0 and abs(k - round(k)) < max(1e-9, 1e-12 * k)):
         raise ParameterError(f"stop time {stop_time} s must be a positive multiple of Ts = {TS}")
-    return int(round(k))
+    n = int(round(k))
+    check_memory(n, f"a reference run of {stop_time:g} s ({n} ticks)")
+    return n
+
+
+def check_memory(n: int, what: str) -> None:
+    """ResourceError unless a run of ``n`` ticks fits in memory (before it allocates)."""
+    check_fits(8.0 * n * VALUES_PER_TICK, what)
 
 
 def run_position_loop(
@@ -107,9 +123,12 @@ def run_plant(
     excitation: Excitation | None = None,
 ) -> PlantRun:
     """Run the plant over ``stop_time`` with Iref2 from ``iref2`` or the ``excitation``."""
-    K = n_ticks(stop_time) if iref2 is None else len(iref2)
     if iref2 is None:
+        K = n_ticks(stop_time)  # checks the memory the run needs
         iref2 = (excitation or Excitation()).current(np.arange(K))
+    else:
+        K = len(iref2)
+        check_memory(K, f"a reference run of {K} ticks")
     iref2 = np.asarray(iref2, dtype=float)
     if not np.all(np.isfinite(iref2)):
         raise ParameterError("Iref2 contains NaN or inf")

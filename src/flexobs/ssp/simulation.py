@@ -18,6 +18,7 @@ import numpy as np
 
 from flexobs.constants import FIT_START, TS
 from flexobs.errors import InputError, SSPError
+from flexobs.memory import check_fits
 from flexobs.model.metrics import fit_percent
 from flexobs.model.params import PlantParams
 from flexobs.model.variants import Variant
@@ -144,7 +145,15 @@ def simulate_ssp(
     same results bit for bit; see ``flexobs.cosim.native``).
     """
     from flexobs.cosim import Master, read_csv_columns
+    from flexobs.cosim.timebase import TimeBase
 
+    # refused before designing or loading anything: a stop time that is not a positive whole
+    # number of ticks (the master's message), or a run whose signals would not fit in memory
+    n_run = TimeBase(tick=TS, clocks={}).ticks(float(stop_time))
+    check_fits(
+        8.0 * n_run * (len(SIGNALS) + 4),  # + time, the fit's temporaries
+        f"a run of {stop_time:g} s ({n_run} ticks, {len(SIGNALS)} recorded signals)",
+    )
     path = Path(ssp)
     members = _ssp_members(path)
     extra: dict[str, Any] = {}
