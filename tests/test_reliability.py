@@ -298,3 +298,12 @@ def test_long_runs_that_fit_still_count_their_ticks(monkeypatch):
     monkeypatch.setattr(memory, "available_memory", lambda: 1 << 50)
     assert n_ticks(1e5) == 250_000_000  # a whole number of ticks, however long
     assert n_ticks(4.0) == 10_000
+
+
+def test_reference_multisine_components_within_the_fmus_range():
+    from flexobs.reference.excitation import ExcitationConfig
+
+    for bad in (0, 257, 2**32 + 40):
+        with pytest.raises(ParameterError, match=r"1\.\.256 components"):
+            ExcitationConfig(n_components=bad)
+    ExcitationConfig(n_components=256)

@@ -50,8 +50,10 @@ class ExcitationConfig:
             raise ParameterError(f"excitation kind {self.kind!r} must be 'multisine' or 'slow'")
         if not (0 < self.f_min < self.f_max < 0.5 / TS):
             raise ParameterError("excitation band needs 0 < f_min < f_max < Nyquist")
-        if self.n_components < 1:
-            raise ParameterError("the multisine needs at least one component")
+        if not (int(self.n_components) == self.n_components and 1 <= self.n_components <= 256):
+            raise ParameterError(
+                f"the multisine needs 1..256 components (the FMU's range), not {self.n_components}"
+            )
         if not (int(self.seed) == self.seed and 0 <= self.seed <= 2**31 - 1):
             raise ParameterError(
                 f"excitation seed={self.seed} must be an integer in 0..{2**31 - 1} (the FMU's "
