@@ -78,6 +78,28 @@ def test_clocked_outputs_list_their_clock(built_fmus, name):
     assert clocked > 0
 
 
+CLOCKED_OUTPUT = {
+    "Excitation": "Iref2",
+    "Plant": "q2m",
+    "Observer": "dq2_hat",
+    "DisturbanceObserver": "d_hat",
+}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_clocked_outputs_readable_in_initialization_mode(fmu, name):
+    """FMI 3.0.2 Sec. 2.2: "clocked variables ... can be read in Initialization Mode
+    irrespective of Clock activation status": fmi3OK with the value of the initial state,
+    which is what the first tick at t = 0 then reports too (no input changed in between)."""
+    out = CLOCKED_OUTPUT[name]
+    d = Driver(fmu(name, 3), outputs=[out])
+    d.fmu.enterInitializationMode(startTime=0.0)
+    (at_init,) = d.get([out])  # fmpy raises on any status but OK
+    d.fmu.exitInitializationMode()
+    assert d.tick() == [at_init]
+    d.free()
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("kind", ["multisine", "slow"])
 def test_excitation_equals_reference(fmu, version, kind):

@@ -514,8 +514,11 @@ static FmuStatus clocked_access(FmuInstance *I, const char *fn, const FmuVariabl
                             "active (in Event Mode between fmi3SetClock and "
                             "fmi3UpdateDiscreteStates); now in %s with the clock inactive",
                             fn, v->name, setting ? "set" : "read", fmu_mode_name(I, mode));
-    } else if ((mode & (FMU_INSTANTIATED | FMU_INIT)) && is_calculated(v)) {
-        return fmu_fail(I, "%s: clocked %s '%s' has no value before the first tick", fn,
+    } else if (mode == FMU_INSTANTIATED && is_calculated(v)) {
+        /* FMI 3.0 Sec. 2.2: Initialization Mode may read clocked variables "irrespective of
+           Clock activation status" (they are computed from the initial state); before it
+           there is no model to compute them from */
+        return fmu_fail(I, "%s: clocked %s '%s' has no value before Initialization Mode", fn,
                         causality_name(v->causality), v->name);
     }
     return FMU_OK;

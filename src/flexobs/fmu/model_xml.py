@@ -198,7 +198,7 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         _unknown(structure, "Output", "valueReference", v.vr, deps)
     for v in spec.outputs:
         if v.clocked:
-            continue  # clocked outputs have no value before the first tick
+            continue  # clocked outputs are no InitialUnknowns (their clock has not ticked)
         deps = (by_name[d].vr for d in v.initial_depends_on or ())
         _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
     return _to_bytes(root)
