@@ -125,22 +125,13 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{id(data)}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def cache_store(entry: Path, data: bytes) -> None:
     """Stores ``data`` as the cache entry ``entry`` with the digest of its content beside it
     (``<entry>.sha256``), both written atomically."""
-    _write_atomic(entry, data)
-    _write_atomic(
-        entry.with_name(entry.name + ".sha256"), hashlib.sha256(data).hexdigest().encode()
-    )
+    from flexobs.outputs import write_atomic
+
+    write_atomic(entry, data)
+    write_atomic(entry.with_name(entry.name + ".sha256"), hashlib.sha256(data).hexdigest().encode())
 
 
 def cache_load(entry: Path) -> bytes | None:

@@ -206,11 +206,11 @@ class ResultsTable:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        from flexobs.outputs import write_atomic
+
         self.path.parent.mkdir(parents=True, exist_ok=True)
         table = pa.Table.from_pylist(list(self.rows.values()), schema=_schema())
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.path)
+        write_atomic(self.path, lambda tmp: pq.write_table(table, tmp), "the results table")
         self._dirty = False
 
 
@@ -274,11 +274,51 @@ def run_sweep(
     ``"native"`` (the compiled loop; equal results, see :func:`execute_run`).
     """
     from flexobs.cosim.engines import ENGINES
-    from flexobs.cosim.progress import Progress
+    from flexobs.outputs import check_output, exclusive_lock
 
     t0 = time.perf_counter()
     ssp_path = resolve_ssp(str(ssp) if ssp is not None else spec.ssp, build_dir)
-    results = Path(out) if out is not None else Path(f"{spec.name}.parquet")
+    results = check_output(
+        Path(out) if out is not None else Path(f"{spec.name}.parquet"), "results table"
+    )
+    if workers < 0:
+        raise InputError(f"workers={workers} must be >= 0")
+    if engine not in ENGINES:
+        raise InputError(f"engine={engine!r} must be one of {', '.join(ENGINES)}")
+    # one writer per table: a second sweep into it would replace this one's rows with its own
+    with exclusive_lock(results, "the results table"):
+        return _sweep_locked(
+            spec,
+            results,
+            ssp,
+            ssp_path,
+            workers,
+            scheduler,
+            retry_failed,
+            progress,
+            on_row,
+            client,
+            engine,
+            t0,
+        )
+
+
+def _sweep_locked(
+    spec: SweepSpec,
+    results: Path,
+    ssp: str | os.PathLike[str] | None,
+    ssp_path: Path,
+    workers: int,
+    scheduler: str | None,
+    retry_failed: bool,
+    progress: bool | None,
+    on_row: Callable[[dict[str, Any]], None] | None,
+    client: Any,
+    engine: str,
+    t0: float,
+) -> SweepOutcome:
+    from flexobs.cosim.progress import Progress
+
     table = ResultsTable(results)
     # an overriding .ssp is part of the runs' identity (their keys)
     runs = spec.runs if ssp is None else [replace(r, ssp=str(ssp)) for r in spec.runs]
@@ -288,10 +328,6 @@ def run_sweep(
         if r.key not in table or (retry_failed and table.rows[r.key]["status"] != "ok")
     ]
     skipped = len(runs) - len(todo)
-    if workers < 0:
-        raise InputError(f"workers={workers} must be >= 0")
-    if engine not in ENGINES:
-        raise InputError(f"engine={engine!r} must be one of {', '.join(ENGINES)}")
     bar = Progress(len(todo), progress, delay=0.5, label=f"sweep {spec.name}")
     done = 0
     last_flush = time.perf_counter()
@@ -317,9 +353,13 @@ def run_sweep(
         elif todo:
             with cluster_client(workers, scheduler) as c:
                 n_workers = _run_dask(todo, ssp_path, record, c, engine)
-    finally:
+    except BaseException:
         bar.close()
-        table.flush()
+        if done:  # keep what finished; a sweep that never started leaves no table behind
+            table.flush()
+        raise
+    bar.close()
+    table.flush()
     rows = [table.rows[r.key] for r in runs]
     return SweepOutcome(
         spec,

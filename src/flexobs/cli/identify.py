@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from flexobs.errors import FlexobsError, InputError, ParameterError
+from flexobs.errors import FlexobsError, ParameterError
 
 __all__ = ["register", "cmd_identify", "cmd_experiment", "format_result", "plot_result", "main"]
 
@@ -135,10 +135,10 @@ def plot_result(result, path: str | Path, title: str = "") -> None:
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
+    from flexobs.cli.sim import save_figure
+
     try:
-        fig.savefig(path, dpi=110)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot write the plot {path}: {exc}") from None
+        save_figure(fig, path, dpi=110)
     finally:
         plt.close(fig)
 

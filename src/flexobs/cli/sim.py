@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from flexobs.cosim.engines import ENGINES
+from flexobs.errors import FlexobsError, InputError
 
 __all__ = ["register"]
 
@@ -53,11 +54,24 @@ def plot_signals(png: str | Path, result, title: str) -> Path:
     for ax in axes:
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(title, fontsize=9)
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    try:
+        return save_figure(fig, png, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def save_figure(fig, path: str | Path, dpi: int) -> Path:
+    """Write a matplotlib figure atomically, in the format its suffix names."""
+    from flexobs.outputs import write_atomic
+
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower() or None
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt), "the plot")
+    except ValueError as exc:
+        if isinstance(exc, FlexobsError):
+            raise
+        raise InputError(f"cannot write the plot {path}: {exc}") from None
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:

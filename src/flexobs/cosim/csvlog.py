@@ -15,13 +15,13 @@ from __future__ import annotations
 import csv
 import math
 import os
-import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from flexobs.errors import InputError
+from flexobs.outputs import write_atomic
 
 __all__ = ["GRID_TOLERANCE", "read_csv_columns", "write_csv_columns"]
 
@@ -120,17 +120,12 @@ def write_csv_columns(path: str | os.PathLike[str], columns: Mapping[str, Sequen
     arrays = [np.asarray(columns[n], dtype=float) for n in names]
     if not arrays or any(a.shape != arrays[0].shape or a.ndim != 1 for a in arrays):
         raise InputError("CSV columns must be 1-D arrays of equal length")
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
-    try:
+
+    def write(tmp: Path) -> None:
         with tmp.open("x", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(names)
             for row in zip(*arrays, strict=True):
                 w.writerow([repr(float(v)) for v in row])
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+
+    return write_atomic(path, write)

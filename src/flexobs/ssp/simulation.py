@@ -215,9 +215,15 @@ def simulate_ssp(
 
 
 def write_signals_csv(path: str | os.PathLike[str], signals: dict[str, np.ndarray]) -> Path:
+    """Write the run's signals as a CSV log (one column per signal), atomically."""
+    from flexobs.outputs import write_atomic
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     cols = list(signals)
     data = np.column_stack([signals[c] for c in cols])
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
-    return path
+    return write_atomic(
+        path,
+        lambda tmp: np.savetxt(
+            tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g"
+        ),
+    )

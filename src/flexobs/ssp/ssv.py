@@ -14,6 +14,7 @@ from lxml import etree
 from flexobs.cosim.parameters import parse_ssv_bytes
 from flexobs.cosim.xsd import NS
 from flexobs.errors import SSPError
+from flexobs.outputs import write_atomic
 
 __all__ = ["read_ssv", "write_ssv"]
 
@@ -36,11 +37,9 @@ def write_ssv(path: str | Path, values: Mapping[str, Value], name: str) -> Path:
             etree.SubElement(el, f"{{{ssv}}}Integer", value=str(v))
         else:
             etree.SubElement(el, f"{{{ssv}}}Real", value=repr(float(v)))
+    data = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    etree.ElementTree(root).write(
-        str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True
-    )
-    return path
+    return write_atomic(path, data)
 
 
 def read_ssv(path: str | Path | bytes) -> dict[str, Value]:

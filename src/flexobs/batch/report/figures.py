@@ -35,10 +35,13 @@ def _plt():
 
 def _save(fig: Any, png: Path) -> Path:
     """Lays out, writes and closes a figure; the PNG's path."""
+    from flexobs.outputs import write_atomic
+
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    _plt().close(fig)
-    return png
+    try:
+        return write_atomic(png, lambda tmp: fig.savefig(tmp, dpi=100, format="png"), "figure")
+    finally:
+        _plt().close(fig)
 
 
 def _time_axes(ax: Any) -> None:

@@ -43,6 +43,7 @@ from flexobs.batch.report.tables import (
     table7_markdown,
 )
 from flexobs.errors import InputError
+from flexobs.outputs import write_atomic
 
 __all__ = ["ReportResult", "make_report"]
 
@@ -146,7 +147,7 @@ def make_report(
     }
     md = _markdown(specs, outcomes, figures, findings, out, quick, time.perf_counter() - t0)
     path = out / "report.md"
-    path.write_text(md)
+    write_atomic(path, md.encode())
     return ReportResult(
         path, [p for p, _, _ in figures], outcomes, findings, time.perf_counter() - t0
     )

@@ -1,0 +1,172 @@
+"""flexobs.outputs: output paths checked before a run, files written atomically, one writer per
+results table; and the writers that use them (issue 14)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from flexobs.errors import InputError
+
+
+def _leftovers(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+def test_an_interrupted_signals_csv_keeps_the_old_file(tmp_path, monkeypatch):
+    from flexobs.ssp import simulation
+
+    out = tmp_path / "run.csv"
+    out.write_text("time,dq2\n0.0,1.0\n")
+
+    def half_then_interrupt(fname, *a, **k):
+        with open(fname, "w") as fh:
+            fh.write("time,dq2\n0.0,")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savetxt", half_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        simulation.write_signals_csv(out, {"time": np.zeros(3), "dq2": np.ones(3)})
+    assert out.read_text() == "time,dq2\n0.0,1.0\n" and _leftovers(tmp_path) == []
+
+
+def test_write_ssv_is_atomic(tmp_path, monkeypatch):
+    from flexobs.ssp.ssv import read_ssv, write_ssv
+
+    path = write_ssv(tmp_path / "a.ssv", {"x": 1.5}, "a")
+    before = path.read_bytes()
+    monkeypatch.setattr("os.replace", lambda *a: (_ for _ in ()).throw(OSError(28, "No space")))
+    with pytest.raises(InputError, match="cannot write .*a.ssv: No space"):
+        write_ssv(path, {"x": 2.5}, "a")
+    assert path.read_bytes() == before and read_ssv(path) == {"x": 1.5}
+    assert _leftovers(tmp_path) == []
+
+
+def test_results_table_flush_is_atomic(tmp_path, monkeypatch):
+    import pyarrow.parquet as pq
+
+    from flexobs.batch.runner import ResultsTable
+
+    t = ResultsTable(tmp_path / "r.parquet")
+    t.add({"key": "a", "status": "ok"})
+    t.flush()
+
+    def broken(table, where, *a, **k):
+        with open(where, "wb") as fh:
+            fh.write(b"PAR1")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pq, "write_table", broken)
+    t.add({"key": "b", "status": "ok"})
+    with pytest.raises(InputError, match="No space"):
+        t.flush()
+    assert list(ResultsTable(tmp_path / "r.parquet").rows) == ["a"]
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "target, kw, message",
+    [
+        ("{tmp}", {}, "is a folder"),
+        ("{tmp}/file.txt/x.csv", {}, "is not a folder"),
+        ("/proc/x", {}, "cannot write"),
+        ("/dev/full", {}, "not a regular file"),
+        ("{tmp}/x.xyz", {"plot": True}, "unknown image format 'xyz'"),
+        ("{tmp}/x", {"plot": True}, "no image format"),
+        ("{tmp}/file.txt", {"folder": True}, "is a file, not a folder"),
+        ("/proc/x/y", {"folder": True}, "cannot create"),
+    ],
+)
+def test_check_output_refuses(tmp_path, target, kw, message):
+    from flexobs.outputs import check_output
+
+    (tmp_path / "file.txt").write_text("keep")
+    with pytest.raises(InputError, match=message):
+        check_output(target.format(tmp=tmp_path), "--out", **kw)
+
+
+def test_check_output_accepts_and_creates_the_parent(tmp_path):
+    from flexobs.outputs import check_output
+
+    assert check_output(tmp_path / "a" / "b.png", plot=True) == tmp_path / "a" / "b.png"
+    assert (tmp_path / "a").is_dir() and not (tmp_path / "a" / "b.png").exists()
+    assert check_output(tmp_path / "c", folder=True).is_dir()
+
+
+def test_a_second_sweep_into_the_same_table_is_refused_not_merged_away(tmp_path):
+    """Two processes: the first holds the table's lock; the second sweep refuses (one line)
+    instead of replacing the first's rows with its own."""
+    from flexobs.batch.runner import run_sweep
+    from flexobs.batch.spec import parse_spec
+
+    table = tmp_path / "t.parquet"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(
+                f"""
+                import sys, time
+                from flexobs.outputs import exclusive_lock
+                with exclusive_lock({str(table)!r}):
+                    print("locked", flush=True)
+                    sys.stdin.readline()
+                """
+            ),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        fake = tmp_path / "fake.ssp"
+        fake.write_bytes(b"")
+        spec = parse_spec(
+            {"experiment": {"name": "t", "ssp": str(fake)}, "defaults": {"variant": "4L"}},
+            origin="t",
+        )
+        with pytest.raises(
+            InputError, match=rf"being written by another writer \(pid {holder.pid}"
+        ):
+            run_sweep(spec, table, workers=0)
+        assert not table.exists()
+    finally:
+        holder.communicate("\n", timeout=30)
+    assert holder.returncode == 0 and not (tmp_path / "t.parquet.lock").exists()
+    # released: the next writer gets the lock
+    from flexobs.outputs import exclusive_lock
+
+    with exclusive_lock(table) as lock:
+        assert lock.read_text().strip().isdigit()
+
+
+def test_lock_threads_in_one_process(tmp_path):
+    import threading
+
+    from flexobs.outputs import exclusive_lock
+
+    errors = []
+    inside = threading.Event()
+    release = threading.Event()
+
+    def first():
+        with exclusive_lock(tmp_path / "x"):
+            inside.set()
+            release.wait(10)
+
+    t = threading.Thread(target=first)
+    t.start()
+    inside.wait(10)
+    try:
+        with exclusive_lock(tmp_path / "x"):
+            pass
+    except InputError as exc:
+        errors.append(str(exc))
+    release.set()
+    t.join()
+    assert len(errors) == 1 and "another writer" in errors[0]
