@@ -247,3 +247,49 @@ def test_a_planted_ssp_in_the_worker_cache_is_not_run(tmp_path, monkeypatch):
     assert _materialise(blob) == path
     assert open(path, "rb").read() == data
     assert (tmp_path / "sweep").stat().st_mode & 0o777 == 0o700
+
+
+def test_spec_nan_non_utf8_and_bad_scheduler_are_input_errors(tmp_path):
+    nan = tmp_path / "nan.toml"
+    nan.write_text('[experiment]\nname = "n"\n[defaults]\nstop_time = nan\nvariant = "4L"\n')
+    with pytest.raises(InputError, match="stop_time: nan must be positive and finite"):
+        load_spec(nan)
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b"# \xe9\n[experiment]\n")
+    with pytest.raises(InputError, match="not a UTF-8 text file"):
+        load_spec(latin)
+    from flexobs.batch.runner import cluster_client
+
+    with pytest.raises(InputError, match="cannot reach the dask scheduler at notanaddress"):
+        with cluster_client(scheduler="notanaddress"):
+            pass
+
+
+def test_sweep_exit_status_tells_errors_from_refusals(ssps, tmp_path, capsys):
+    from flexobs.cli import batch as cli_batch
+
+    parser = argparse.ArgumentParser()
+    cli_batch.register(parser.add_subparsers())
+    fake = tmp_path / "fake.ssp"
+    fake.write_bytes(b"not a zip")
+    for name, ssp, variant, status in (
+        ("refused", ssps["fmi3"], "5L+do", 0),  # an infeasible design: an answer
+        ("errors", fake, "4L", 1),  # every run failed with an error
+    ):
+        spec = tmp_path / f"{name}.toml"
+        spec.write_text(
+            f'[experiment]\nname = "{name}"\nssp = "{ssp}"\n'
+            f'[defaults]\nstop_time = 0.4\nvariant = "{variant}"\n'
+        )
+        out = tmp_path / f"{name}.parquet"
+        args = parser.parse_args(["sweep", str(spec), "--workers", "0", "--out", str(out)])
+        assert args.func(args) == status
+        captured = capsys.readouterr()
+        assert "1 runs, 0 ok, 1 failed" in captured.out
+        if status:
+            assert captured.err == (
+                f"flexobs: error: 1 of 1 runs failed with an error (not refused by design); "
+                f"their reasons are in {out}\n"
+            )
+        else:
+            assert captured.err == ""

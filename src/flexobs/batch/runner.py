@@ -235,6 +235,21 @@ class SweepOutcome:
     def failed(self) -> list[dict[str, Any]]:
         return [r for r in self.rows if r["status"] != "ok"]
 
+    @property
+    def errored(self) -> list[dict[str, Any]]:
+        """The failed runs that are errors, not refusals (see :func:`refused`)."""
+        return [r for r in self.failed if not refused(r)]
+
+
+#: a failed run whose error is one of these was refused by the library (an infeasible design,
+#: e.g. the 5- and 7-state DO, or an unphysical parameter): an answer, not an error
+REFUSALS = ("DesignError", "ParameterError")
+
+
+def refused(row: Mapping[str, Any]) -> bool:
+    """Whether a failed row is a refusal by design rather than an error."""
+    return row["status"] != "ok" and row["error_type"] in REFUSALS
+
 
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
     """A flavour name (``fmi3``/``fmi2``: DIR/flexobs-<flavour>.ssp) or a path to an .ssp."""
@@ -422,7 +437,7 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
     else:
         try:
             client = Client(scheduler, timeout=10)
-        except OSError as exc:
+        except (OSError, ValueError, TypeError) as exc:
             raise InputError(f"cannot reach the dask scheduler at {scheduler}: {exc}") from None
     try:
         yield client

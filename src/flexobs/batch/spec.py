@@ -152,6 +152,11 @@ def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+def _describe(obj: Any) -> str:
+    """A run's raw table for messages: like its key, but any value (NaN, a TOML date) prints."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
 def _hash(obj: Any, n: int = 16) -> str:
     return hashlib.sha256(_canonical(obj).encode()).hexdigest()[:n]
 
@@ -351,7 +356,9 @@ def _read_toml(path: Path) -> dict[str, Any]:
     except ModuleNotFoundError:  # Python 3.10
         import tomli as tomllib  # type: ignore[no-redef]
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file (a sweep spec is TOML)") from None
     except OSError as exc:
         raise InputError(f"cannot read the sweep spec {path}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
@@ -531,7 +538,7 @@ def parse_spec(data: Mapping[str, Any], *, origin: str = "spec", quick: bool = F
         _check_keys(case, RUN_KEYS, f"{origin}: [[cases]] {ci + 1}")
         for combo in itertools.product(*(grid[a] for a in axes)):
             raw = {**defaults, **case, **dict(zip(axes, combo, strict=True))}
-            where = f"{origin}: run {len(runs) + 1} ({_canonical(raw)})"
+            where = f"{origin}: run {len(runs) + 1} ({_describe(raw)})"
             r = _normalise_run(raw, where)
             kg = r["kalman_g"]
             G = None

@@ -1,12 +1,14 @@
 """``flexobs sweep`` and ``flexobs report``: batch runs over processes and the paper report.
 
 ``flexobs.cli`` calls ``register(subparsers)``; the handlers return the exit status and raise
-``FlexobsError`` subclasses, which the main CLI prints as one line with exit status 2.
+``FlexobsError`` subclasses, which the main CLI prints as one line with exit status 2; a sweep
+whose runs failed with errors (not refusals by design) exits with status 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from flexobs.cosim.engines import ENGINES
@@ -69,6 +71,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         spec, args.out, ssp=args.ssp, retry_failed=args.retry_failed, **_cluster_options(args)
     )
     print(format_outcome(outcome))
+    errored = len(outcome.errored)
+    if errored:  # refusals by design (infeasible designs) are answers; errors are not
+        print(
+            f"flexobs: error: {errored} of {len(outcome.rows)} runs failed with an error "
+            f"(not refused by design); their reasons are in {outcome.results}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -143,4 +153,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder of simulation.toml and robot.toml (default: the repository's experiments/)",
     )
     _add_cluster_options(p)
-    p.set_defaults(func=cmd_report)
+    p.set_defaults(func=cmd_report, outputs={"out": "folder"})
