@@ -290,4 +290,4 @@ def test_usage_errors_are_one_line(argv, match, capsys):
     assert exc.value.code == 2
     out, err = capsys.readouterr()
     assert out == "" and len(err.splitlines()) == 1 and match in err
-    assert err.startswith("flexobs " + argv[0] + ": error: ")
+    assert err.startswith("flexobs: error: ") and f"(see flexobs {argv[0]} --help)" in err

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flexobs.cli import types
 from flexobs.constants import FIT_START
 from flexobs.errors import FlexobsError, InputError
 
@@ -210,20 +211,27 @@ def _add_design_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--poles-hz", type=float, nargs="+", help="Luenberger pole frequencies [Hz]")
     p.add_argument("--kalman-g", help="JSON file with the matrix G of Q = G G^T (n rows)")
-    p.add_argument("--encoder-bits", type=int, default=20, help="Kalman R: encoder resolution")
+    p.add_argument(
+        "--encoder-bits", type=types.encoder_bits, default=20, help="Kalman R: encoder resolution"
+    )
     p.add_argument("--noise-std", type=float, default=0.0, help="Kalman R: encoder noise [rad]")
     p.add_argument("--do-order", type=int, default=1, choices=(1, 2), help="DO pole multiplicity")
 
 
 def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--excitation", choices=("multisine", "slow"), default="multisine")
-    p.add_argument("--stop-time", type=float, default=4.0, help="simulated time [s]")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--plant-encoder-bits", type=int, default=20, help="plant encoder (0 = ideal)")
+    p.add_argument("--stop-time", type=types.finite_float, default=4.0, help="simulated time [s]")
+    p.add_argument("--seed", type=types.seed, default=0)
+    p.add_argument(
+        "--plant-encoder-bits",
+        type=types.encoder_bits,
+        default=20,
+        help="plant encoder (0 = ideal)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = types.Parser(
         prog="flexobs", description="Link-velocity observers for flexible-joint robots."
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -236,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print compact JSON")
     p.add_argument("--ssv", metavar="DIR", help="write <variant>.Observer/.DisturbanceObserver.ssv")
     _add_design_options(p)
-    p.set_defaults(func=_cmd_design)
+    p.set_defaults(func=_cmd_design, outputs={"ssv": "folder"})
 
     for name, func, help_ in (
         ("table", _cmd_table, "the Table 7 analogue (fit %% per observer and compensation)"),
@@ -250,6 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             p.add_argument("--out-dir", default="out", help="where the CSV and PNG go")
             p.add_argument("--build-dir", default="build", help="where the FMUs and SSPs go")
+            p.set_defaults(outputs={"out_dir": "folder", "build_dir": "folder"})
         p.set_defaults(func=func)
 
     from flexobs.cli import batch as cli_batch
@@ -262,16 +271,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def one_line(exc: BaseException) -> str:
+    """An error's message as one line: a multi-line message (an FMU's error with its log, a
+    list of description problems) keeps its first line and its last detail."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    if len(lines) == 1:
+        return lines[0]
+    return f"{lines[0].rstrip(':')}: {lines[-1]}" + (
+        f" (+{len(lines) - 2} more lines)" if len(lines) > 2 else ""
+    )
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check every output path the command will write, before it runs (``set_defaults(
+    outputs={dest: "file" | "plot" | "folder"})``): one line and exit status 2, not a traceback
+    after the run."""
+    from flexobs.outputs import check_output
+
+    for dest, kind in getattr(args, "outputs", {}).items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            flag = "--" + dest.replace("_", "-")
+            check_output(value, flag, folder=kind == "folder", plot=kind == "plot")
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Run the parsed command: its exit status; a FlexobsError is one line on stderr and exit
+    status 2, an interrupt (Ctrl-C) one line and exit status 130."""
     try:
+        check_outputs(args)
         return int(args.func(args) or 0)
     except FlexobsError as exc:
-        print(f"flexobs: error: {exc}", file=sys.stderr)
+        print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("flexobs: error: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # pragma: no cover
         return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print("flexobs: error: interrupted", file=sys.stderr)
+        return 130
+    return run_command(args)
 
 
 if __name__ == "__main__":

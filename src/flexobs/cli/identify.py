@@ -13,9 +13,9 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
-from flexobs.errors import FlexobsError, ParameterError
+from flexobs.cli import types
+from flexobs.errors import ParameterError
 
 __all__ = ["register", "cmd_identify", "cmd_experiment", "format_result", "plot_result", "main"]
 
@@ -212,17 +212,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------- parser
 
 
-def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Make the sub-parser report a usage error as one line (and exit status 2), like every
-    other error of these commands, instead of argparse's usage block."""
-
-    def error(message: str) -> NoReturn:
-        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
-
-    parser.error = error  # type: ignore[method-assign]
-    return parser
-
-
 def register(subparsers) -> None:
     """Add the ``identify`` and ``experiment`` sub-parsers (each with ``func=handler``)."""
     from flexobs.identify.terms import DEFAULT_CUTOFF_HZ, MAX_CONDITION, METHODS, TERMS
@@ -285,8 +274,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="plot the friction curve and the fit")
-    p.set_defaults(func=cmd_identify)
-    _one_line_errors(p)
+    p.set_defaults(func=cmd_identify, outputs={"plot": "plot"})
 
     e = subparsers.add_parser(
         "experiment",
@@ -308,7 +296,7 @@ def register(subparsers) -> None:
         help="link speeds [rad/s] (default 0.04 0.1 0.2 0.4 0.8: motor 4.8 to 96 rad/s)",
     )
     e.add_argument("--params", default="nominal", help="nominal | identified | FILE.json/.ssv")
-    e.add_argument("--seed", type=int, default=0, help="encoder-noise seed")
+    e.add_argument("--seed", type=types.seed, default=0, help="encoder-noise seed")
     e.add_argument(
         "--g-sin22", type=float, help="link-2 gravity sine coefficient [N m] (default 25)"
     )
@@ -321,28 +309,24 @@ def register(subparsers) -> None:
     e.add_argument("--hold", type=float, help="longest constant-speed time [s] (default 1)")
     e.add_argument("--accel", type=float, help="ramp acceleration [rad/s^2 link] (default 4)")
     e.add_argument("--dwell", type=float, help="rest after each stroke [s] (default 0.25)")
-    e.add_argument("--encoder-bits", type=int, default=20, help="0 = ideal encoder")
+    e.add_argument("--encoder-bits", type=types.encoder_bits, default=20, help="0 = ideal encoder")
     e.add_argument("--noise-std", type=float, help="encoder noise [rad] (default 0)")
     e.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     e.add_argument("--out", required=True, metavar="LOG.csv")
-    e.set_defaults(func=cmd_experiment)
-    _one_line_errors(e)
+    e.set_defaults(func=cmd_experiment, outputs={"out": "file"})
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="flexobs", description="friction identification")
+    parser = types.Parser(prog="flexobs", description="friction identification")
     register(parser.add_subparsers(dest="command", required=True))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone entry point; errors as in ``flexobs.cli``: one line, exit status 2."""
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except FlexobsError as exc:
-        print(f"flexobs: error: {exc}", file=sys.stderr)
-        return 2
+    from flexobs.cli.app import run_command
+
+    return run_command(build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

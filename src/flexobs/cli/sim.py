@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from flexobs.cli import types
 from flexobs.cosim.engines import ENGINES
 from flexobs.errors import FlexobsError, InputError
 
@@ -77,8 +78,8 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
 
-    if args.input and args.excitation:
-        raise SystemExit("flexobs simulate: --input and --excitation exclude each other")
+    if args.input and args.seed is not None:
+        raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
     r = simulate_ssp(
         args.ssp,
         variant=args.variant,
@@ -117,16 +118,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="binaries for this platform only, with the system compiler (no zig cross builds)",
     )
-    p.set_defaults(func=_cmd_build)
+    p.set_defaults(func=_cmd_build, outputs={"out": "folder"})
 
     p = sub.add_parser("simulate", help="co-simulate an .ssp with our master on fmpy")
     p.add_argument("ssp", help="e.g. build/flexobs-fmi3.ssp")
     p.add_argument("--variant", default="6L+coulomb+do", help="observer variant, e.g. 6L+do")
     p.add_argument("--params", default="nominal", help="nominal | identified | PLANT.ssv")
-    p.add_argument("--stop-time", type=float, default=4.0)
-    p.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
-    p.add_argument("--excitation", choices=("multisine", "slow"))
-    p.add_argument("--seed", type=int, help="excitation seed")
+    p.add_argument("--stop-time", type=types.finite_float, default=4.0)
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
+    source.add_argument("--excitation", choices=("multisine", "slow"))
+    p.add_argument("--seed", type=types.seed, help="excitation seed (not with --input)")
     p.add_argument(
         "--engine",
         choices=ENGINES,
@@ -136,4 +138,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", help="write the signals to this CSV")
     p.add_argument("--plot", help="write a PNG of dq2 vs dq2_hat, friction and current")
-    p.set_defaults(func=_cmd_simulate)
+    p.set_defaults(func=_cmd_simulate, outputs={"out": "file", "plot": "plot"})

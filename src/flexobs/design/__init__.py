@@ -14,7 +14,7 @@ import numpy as np
 
 from flexobs.constants import DELAY, TS
 from flexobs.design.disturbance import DisturbanceObserverDesign, design_disturbance_observer
-from flexobs.design.kalman import kalman_g, kalman_gain, measurement_variance
+from flexobs.design.kalman import KALMAN_G_HINT, kalman_g, kalman_gain, measurement_variance
 from flexobs.design.luenberger import POLE_PRESETS, luenberger_gain, pole_targets
 from flexobs.errors import DesignError
 from flexobs.model.discretize import DiscreteModel, discretize
@@ -96,7 +96,7 @@ def design_observer(
             if v.n == 4:
                 raise DesignError(
                     "the paper has no 4-state Kalman filter: give the matrix G of Q = G G^T "
-                    "explicitly (--kalman-g)"
+                    f"explicitly {KALMAN_G_HINT}"
                 )
             kalman_G = kalman_g(v.n, params.Ntr2, preset)
         G = np.asarray(kalman_G, dtype=float)

@@ -82,9 +82,15 @@ def _preset_g(n: int, Ntr: float) -> np.ndarray:
         )
     raise DesignError(
         f"there is no Kalman preset for the {n}-state model (the paper has no 4-state Kalman "
-        "filter): give the matrix G of Q = G G^T explicitly (--kalman-g)"
+        f"filter): give the matrix G of Q = G G^T explicitly {KALMAN_G_HINT}"
     )
 
+
+#: where a user gives G when there is no preset (the commands that have the option)
+KALMAN_G_HINT = (
+    "(`flexobs design`/`table` --kalman-g G.json, or kalman_g in a sweep spec; "
+    "`flexobs simulate` runs only the preset filters 5K, 6K, 7K)"
+)
 
 #: Preset names; "simulation" = Table 6 spirit, "identified" = Table 9 spirit (the 6-state
 #: filter with more uncertainty on the link-3 velocity, the interaction with axis 3).

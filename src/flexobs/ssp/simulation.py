@@ -7,6 +7,7 @@ fit. A variant whose parameter sets are not in the .ssp is designed on the fly.
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -175,7 +176,7 @@ def simulate_ssp(
         raise InputError("give input_csv or input_iref2, not both")
     if input_iref2 is not None:
         samples = np.asarray(input_iref2, dtype=float)
-        n = int(round(stop_time / TS))
+        n = _input_ticks(stop_time, "input_iref2")
         if samples.ndim != 1 or samples.size < n:
             raise InputError(
                 f"input_iref2: {samples.size} samples cover less than the stop time "
@@ -183,8 +184,8 @@ def simulate_ssp(
             )
         override["Excitation.Iref2"] = samples[:n]
     if input_csv is not None:
+        n = _input_ticks(stop_time, str(input_csv))
         cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS)
-        n = int(round(stop_time / TS))
         if cols["Iref2"].size < n:
             raise InputError(
                 f"{input_csv}: {cols['Iref2'].size} samples cover less than the stop time "
@@ -212,6 +213,23 @@ def simulate_ssp(
     return SimulationResult(
         signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
     )
+
+
+def _input_ticks(stop_time: float, source: str) -> int:
+    """The number of ticks a recorded input drives up to ``stop_time``, at least one."""
+    try:
+        t = float(stop_time)
+    except (TypeError, ValueError):
+        t = math.nan
+    if not math.isfinite(t):
+        raise InputError(f"stop time {stop_time!r} s must be a finite number")
+    n = int(round(t / TS))
+    if n < 1:
+        raise InputError(
+            f"{source}: stop time {stop_time:g} s is shorter than one tick ({TS * 1e6:g} us): "
+            "the input drives no tick"
+        )
+    return n
 
 
 def write_signals_csv(path: str | os.PathLike[str], signals: dict[str, np.ndarray]) -> Path:

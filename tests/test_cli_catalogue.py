@@ -1,0 +1,330 @@
+"""The CLI's contract, case by case (issue 14): invalid input is exit status 2 and at most one
+line on stderr (``flexobs: error: ...``), never a traceback, and no partial output file; a
+sweep whose runs errored is exit status 1; an interrupt is exit status 130. In process through
+``flexobs.cli.main`` where a crash cannot happen, in a subprocess where it is the point."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from flexobs.cli import main
+
+STOP = "0.4"
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, ssps):
+    d = tmp_path_factory.mktemp("catalogue")
+    (d / "file.txt").write_text("a file\n")
+    (d / "log.csv").write_text("time,Iref2\n" + "".join(f"{k * 4e-4!r},0.1\n" for k in range(2000)))
+    (d / "text.csv").write_text("time,Iref2\n0.0,abc\n")
+    (d / "nocol.csv").write_text("time,x\n0.0,1.0\n")
+    (d / "offgrid.csv").write_text("time,Iref2\n0.0,1.0\n0.5,1.0\n")
+    (d / "bad.ssv").write_text("<ParameterSet")
+    (d / "bad.toml").write_text("[experiment\n")
+    (d / "latin1.toml").write_bytes(b"# \xe9t\xe9\n[experiment]\n")
+    (d / "g.json").write_text("[1, 2")
+    spec = f'[experiment]\nname = "cat"\nssp = "{ssps["fmi3"]}"\n[defaults]\n'
+    (d / "nan.toml").write_text(spec + 'stop_time = nan\nvariant = "4L"\n')
+    (d / "ok.toml").write_text(spec + f'stop_time = {STOP}\nvariant = "4L"\n')
+    (d / "unknown.toml").write_text(spec + 'stop_time = 0.4\nvariant = "4L"\nbogus = 1\n')
+    (d / "refused.toml").write_text(spec + 'stop_time = 0.4\nvariant = "5L+do"\n')
+    (d / "fake.ssp").write_bytes(b"not a zip")
+    (d / "errors.toml").write_text(
+        f'[experiment]\nname = "err"\nssp = "{d / "fake.ssp"}"\n[defaults]\nstop_time = 0.4\n'
+        'variant = "4L"\n'
+    )
+    (d / "dir").mkdir()
+    return d
+
+
+def _fill(argv, d, ssps):
+    return [a.format(d=d, ssp=ssps["fmi3"]) for a in argv]
+
+
+SIM = ["simulate", "{ssp}", "--stop-time", STOP]
+
+# (id, argv, exit status, a word stderr must hold, output path that must not exist afterwards)
+CASES = [
+    # output paths, checked before the run
+    ("out-is-dir", [*SIM, "--out", "{d}/dir"], 2, "is a folder", None),
+    ("out-under-file", [*SIM, "--out", "{d}/file.txt/x.csv"], 2, "not a folder", None),
+    ("out-proc", [*SIM, "--out", "/proc/x"], 2, "cannot write", "/proc/x"),
+    ("out-dev-full", [*SIM, "--out", "/dev/full"], 2, "not a regular file", None),
+    ("plot-unknown-format", [*SIM, "--plot", "{d}/x.xyz"], 2, "image format", "{d}/x.xyz"),
+    ("plot-is-dir", [*SIM, "--plot", "{d}/dir"], 2, "is a folder", None),
+    (
+        "ssv-is-file",
+        ["design", "--model", "4", "--observer", "luenberger", "--ssv", "{d}/file.txt"],
+        2,
+        "not a folder",
+        None,
+    ),
+    ("build-out-file", ["build", "--out", "{d}/file.txt"], 2, "not a folder", None),
+    ("demo-out-dir-file", ["demo", "--out-dir", "{d}/file.txt"], 2, "not a folder", None),
+    (
+        "sweep-out-dir",
+        ["sweep", "{d}/ok.toml", "--workers", "0", "--out", "{d}/dir"],
+        2,
+        "is a folder",
+        None,
+    ),
+    ("report-out-file", ["report", "--out", "{d}/file.txt"], 2, "not a folder", None),
+    ("experiment-out-dir", ["experiment", "friction", "--out", "{d}/dir"], 2, "is a folder", None),
+    (
+        "identify-plot-format",
+        [
+            "identify",
+            "{d}/log.csv",
+            "--time",
+            "time",
+            "--position",
+            "Iref2",
+            "--torque",
+            "Iref2",
+            "--plot",
+            "{d}/f.xyz",
+        ],
+        2,
+        "image format",
+        "{d}/f.xyz",
+    ),
+    # tracebacks before
+    (
+        "input-stop-nan",
+        [*SIM[:2], "--input", "{d}/log.csv", "--stop-time", "nan"],
+        2,
+        "finite",
+        None,
+    ),
+    (
+        "input-stop-inf",
+        [*SIM[:2], "--input", "{d}/log.csv", "--stop-time", "inf"],
+        2,
+        "finite",
+        None,
+    ),
+    (
+        "spec-stop-nan",
+        ["sweep", "{d}/nan.toml", "--workers", "0", "--out", "{d}/nan.parquet"],
+        2,
+        "finite",
+        "{d}/nan.parquet",
+    ),
+    ("spec-not-utf8", ["sweep", "{d}/latin1.toml", "--workers", "0"], 2, "UTF-8", None),
+    (
+        "scheduler-bad",
+        ["sweep", "{d}/ok.toml", "--scheduler", "notanaddress", "--out", "{d}/s.parquet"],
+        2,
+        "scheduler",
+        "{d}/s.parquet",
+    ),
+    # contract details
+    (
+        "input-and-excitation",
+        [*SIM, "--input", "{d}/log.csv", "--excitation", "slow"],
+        2,
+        "not allowed",
+        None,
+    ),
+    (
+        "input-below-one-tick",
+        [*SIM[:2], "--input", "{d}/log.csv", "--stop-time", "0.0001"],
+        2,
+        "one tick",
+        None,
+    ),
+    ("kalman-4K-advice", [*SIM, "--variant", "4K"], 2, "flexobs design", None),
+    ("input-and-seed", [*SIM, "--input", "{d}/log.csv", "--seed", "3"], 2, "--seed", None),
+    ("seed-negative-simulate", [*SIM, "--seed", "-1"], 2, "0..2147483647", None),
+    ("seed-negative-table", ["table", "--seed", "-1"], 2, "0..2147483647", None),
+    (
+        "seed-negative-experiment",
+        ["experiment", "friction", "--seed", "-1", "--out", "{d}/e.csv"],
+        2,
+        "0..2147483647",
+        "{d}/e.csv",
+    ),
+    ("seed-too-big", ["demo", "--seed", str(2**31)], 2, "0..2147483647", None),
+    (
+        "encoder-bits-design",
+        ["design", "--model", "6", "--observer", "kalman", "--encoder-bits", "1000"],
+        2,
+        "0..40",
+        None,
+    ),
+    ("encoder-bits-plant", ["table", "--plant-encoder-bits", "41"], 2, "0..40", None),
+    (
+        "encoder-bits-experiment",
+        ["experiment", "friction", "--encoder-bits", "1000", "--out", "{d}/e.csv"],
+        2,
+        "0..40",
+        "{d}/e.csv",
+    ),
+    (
+        "sweep-errors-exit-1",
+        ["sweep", "{d}/errors.toml", "--workers", "0", "--out", "{d}/err.parquet"],
+        1,
+        "1 of 1 runs failed",
+        None,
+    ),
+    (
+        "sweep-refusals-exit-0",
+        ["sweep", "{d}/refused.toml", "--workers", "0", "--out", "{d}/ref.parquet"],
+        0,
+        "",
+        None,
+    ),
+    # already worked
+    ("bad-variant", [*SIM, "--variant", "9Z"], 2, "variant", None),
+    ("missing-ssp", ["simulate", "{d}/missing.ssp"], 2, "missing.ssp", None),
+    ("not-an-ssp", ["simulate", "{d}/fake.ssp", "--out", "{d}/o.csv"], 2, "zip", "{d}/o.csv"),
+    ("missing-plant-ssv", [*SIM, "--params", "{d}/missing.ssv"], 2, "missing.ssv", None),
+    (
+        "malformed-ssv",
+        [*SIM, "--params", "{d}/bad.ssv", "--out", "{d}/o.csv"],
+        2,
+        "bad.ssv",
+        "{d}/o.csv",
+    ),
+    ("missing-input", [*SIM, "--input", "{d}/missing.csv"], 2, "missing.csv", None),
+    ("input-not-numeric", [*SIM, "--input", "{d}/text.csv"], 2, "not a number", None),
+    ("input-no-column", [*SIM, "--input", "{d}/nocol.csv"], 2, "missing column", None),
+    ("input-off-grid", [*SIM, "--input", "{d}/offgrid.csv"], 2, "tick grid", None),
+    ("missing-spec", ["sweep", "{d}/missing.toml"], 2, "cannot read", None),
+    ("malformed-toml", ["sweep", "{d}/bad.toml"], 2, "TOML", None),
+    ("spec-unknown-key", ["sweep", "{d}/unknown.toml", "--workers", "0"], 2, "bogus", None),
+    ("unknown-option", [*SIM, "--bogus"], 2, "unrecognized", None),
+    ("unknown-command", ["bogus"], 2, "invalid choice", None),
+    ("no-command", [], 2, "required", None),
+    ("design-bad-model", ["design", "--model", "9", "--observer", "kalman"], 2, "invalid", None),
+    (
+        "design-bad-g",
+        ["design", "--model", "4", "--observer", "kalman", "--kalman-g", "{d}/g.json"],
+        2,
+        "g.json",
+        None,
+    ),
+    (
+        "design-infeasible",
+        [
+            "design",
+            "--model",
+            "5",
+            "--observer",
+            "luenberger",
+            "--disturbance-observer",
+            "--ssv",
+            "{d}/ssv",
+        ],
+        2,
+        "zero",
+        None,
+    ),
+    (
+        "missing-log",
+        ["identify", "{d}/missing.csv", "--time", "t", "--position", "p", "--torque", "x"],
+        2,
+        "missing.csv",
+        None,
+    ),
+    ("workers-negative", ["sweep", "{d}/ok.toml", "--workers", "-1"], 2, "--workers", None),
+    ("bad-engine", [*SIM, "--engine", "bogus"], 2, "invalid choice", None),
+    ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
+    ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),
+]
+
+
+@pytest.mark.parametrize(
+    "argv, status, needle, absent", [c[1:] for c in CASES], ids=[c[0] for c in CASES]
+)
+def test_cli_case(argv, status, needle, absent, files, ssps, capsys):
+    argv = _fill(argv, files, ssps)
+    before = {p.name for p in files.iterdir()}
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert code == status, err
+    assert len(lines) <= 1 and "Traceback" not in err, err
+    assert needle in err
+    if status == 2:
+        assert lines and lines[0].startswith("flexobs: error: ")
+    if absent is not None:
+        assert not os.path.exists(absent.format(d=files))
+    # no temporary or half-written file left beside the inputs
+    new = {p.name for p in files.iterdir()} - before
+    assert not [n for n in new if n.startswith(".") or n.endswith(".tmp")], new
+    assert (files / "file.txt").read_text() == "a file\n"
+
+
+def test_an_fmu_error_is_one_line(monkeypatch, capsys, ssps):
+    from flexobs.errors import FMUError
+    from flexobs.ssp import simulation
+
+    def fail(*a, **k):
+        raise FMUError(
+            "FMU Plant (flexobs): fmi3DoStep returned Error at tick 3 (t = 0.0012 s)\n"
+            "  FMU log:\n    Plant: state not finite\n    Plant: giving up"
+        )
+
+    monkeypatch.setattr(simulation, "simulate_ssp", fail)
+    assert main(["simulate", str(ssps["fmi3"])]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("flexobs: error: FMU Plant (flexobs): fmi3DoStep returned Error")
+    assert "giving up" in line
+
+
+def test_interrupt_in_process_is_130_and_one_line(monkeypatch, capsys, ssps):
+    from flexobs.ssp import simulation
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(simulation, "simulate_ssp", interrupted)
+    assert main(["simulate", str(ssps["fmi3"])]) == 130
+    assert capsys.readouterr().err == "flexobs: error: interrupted\n"
+
+
+def test_ctrl_c_during_a_run_is_130_one_line_and_no_output(tmp_path, ssps):
+    out = tmp_path / "run.csv"
+    out.write_text("old\n")
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "flexobs.cli",
+            "simulate",
+            str(ssps["fmi3"]),
+            "--stop-time",
+            "600",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert err == "flexobs: error: interrupted\n"
+    assert out.read_text() == "old\n" and [f.name for f in tmp_path.iterdir()] == ["run.csv"]
+
+
+def test_sweep_refusals_are_recorded_and_not_errors(files, ssps):
+    from flexobs.batch.runner import ResultsTable
+
+    rows = list(ResultsTable(files / "ref.parquet").rows.values())
+    assert [r["error_type"] for r in rows] == ["DesignError"]
+    assert json.dumps(rows[0]["status"]) == '"failed"'
