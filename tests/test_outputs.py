@@ -170,3 +170,21 @@ def test_lock_threads_in_one_process(tmp_path):
     release.set()
     t.join()
     assert len(errors) == 1 and "another writer" in errors[0]
+
+
+def test_a_failed_ssp_packaging_keeps_the_old_archive(tmp_path):
+    from flexobs.ssp.system import COMPONENT_NAMES, package_ssp
+
+    fmus = tmp_path / "fmus"
+    fmus.mkdir()
+    for n in COMPONENT_NAMES:
+        (fmus / f"{n}.fmu").write_bytes(b"fmu")
+    folder = tmp_path / "ssp"
+    folder.mkdir()  # no SystemStructure.ssd: the zip fails after it was opened
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "x.ssp").write_bytes(b"old")
+    with pytest.raises(InputError, match="SystemStructure.ssd"):
+        package_ssp(out / "x.ssp", fmus, folder)
+    assert (out / "x.ssp").read_bytes() == b"old" and _leftovers(out) == []
+    assert sorted(p.name for p in out.iterdir()) == ["x.ssp"]

@@ -97,7 +97,10 @@ def write_atomic(
         os.replace(tmp, path)
     except OSError as exc:
         name = f"{what} {path}" if what else str(path)
-        raise InputError(f"cannot write {name}: {_reason(exc)}") from None
+        reason = _reason(exc)
+        if exc.filename is not None and os.fspath(exc.filename) not in (str(tmp), str(path)):
+            reason += f": {exc.filename}"  # a file the writer read, e.g. a zip member
+        raise InputError(f"cannot write {name}: {reason}") from None
     finally:
         try:
             tmp.unlink(missing_ok=True)

@@ -314,8 +314,9 @@ def _token(spec: ModelSpec) -> str:
 
 
 def _write_zip(path: Path, root: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    from flexobs.outputs import write_atomic
+
+    def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             for file in sorted(p for p in root.rglob("*") if p.is_file()):
                 info = zipfile.ZipInfo(file.relative_to(root).as_posix(), _ZIP_DATE)
@@ -323,9 +324,8 @@ def _write_zip(path: Path, root: Path) -> None:
                 info.external_attr = 0o755 if file.suffix in (".so", ".dylib", ".dll") else 0o644
                 info.external_attr <<= 16
                 zf.writestr(info, file.read_bytes())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    write_atomic(path, write)
 
 
 @dataclass

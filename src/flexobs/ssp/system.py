@@ -262,16 +262,17 @@ def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Pat
     missing = [n for n in COMPONENT_NAMES if not (fmu_dir / f"{n}.fmu").is_file()]
     if missing:
         raise DesignError(f"cannot package {ssp_path.name}: missing FMU(s) {missing} in {fmu_dir}")
-    ssp_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = ssp_path.with_suffix(".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(ssp_folder / "SystemStructure.ssd", "SystemStructure.ssd")
-        for f in sorted(ssp_folder.glob("*.ssv")):
-            z.write(f, f"resources/{f.name}")
-        for n in COMPONENT_NAMES:
-            z.write(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu")
-    tmp.replace(ssp_path)
-    return ssp_path
+    from flexobs.outputs import write_atomic
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.write(ssp_folder / "SystemStructure.ssd", "SystemStructure.ssd")
+            for f in sorted(ssp_folder.glob("*.ssv")):
+                z.write(f, f"resources/{f.name}")
+            for n in COMPONENT_NAMES:
+                z.write(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu")
+
+    return write_atomic(ssp_path, write)
 
 
 if __name__ == "__main__":  # python -m flexobs.ssp.system ssp
