@@ -29,6 +29,10 @@ def test_measurement_variance():
     assert measurement_variance(20, 1e-5) == pytest.approx(q * q / 12 + 1e-10)
     with pytest.raises(DesignError, match="R"):
         measurement_variance(0, 0.0)
+    # 1000 bits is not "an ideal encoder": the plant's range is the rule
+    for bits in (41, 1000, -1, 2.5):
+        with pytest.raises(DesignError, match=r"integer in 0\.\.40"):
+            measurement_variance(bits, 1e-5)
 
 
 def test_four_state_kalman_needs_explicit_g():

@@ -9,7 +9,8 @@ __all__ = ["Parser", "SEED_MAX", "ENCODER_BITS_MAX", "seed", "encoder_bits", "fi
 
 #: seeds are integers in 0..2**31-1 in every command (the FMUs' seed parameter is an Int32)
 SEED_MAX = 2**31 - 1
-#: the plant quantises to 2**bits counts per turn for bits in 0..40 (0 = ideal encoder)
+#: the plant quantises to 2**bits counts per turn for bits in 0..40 (0 = ideal encoder); the
+#: design's rule (flexobs.design.kalman), restated here so that --help imports no numpy
 ENCODER_BITS_MAX = 40
 
 

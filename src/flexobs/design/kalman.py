@@ -21,10 +21,17 @@ from flexobs.model.discretize import DiscreteModel
 __all__ = ["KALMAN_G_PRESETS", "measurement_variance", "kalman_gain", "kalman_g"]
 
 
+#: the plant's encoder resolutions (fmus/plant/description.toml: encoder_bits in 0..40)
+ENCODER_BITS_MAX = 40
+
+
 def measurement_variance(encoder_bits: int = 20, noise_std: float = 0.0) -> float:
     """R = q^2/12 + sigma^2 [rad^2], q = 2 pi / 2^bits (ARCHITECTURE Sec. 3); R <= 0 is refused."""
-    if encoder_bits < 0 or int(encoder_bits) != encoder_bits:
-        raise DesignError(f"encoder bits must be a non-negative integer, got {encoder_bits}")
+    if not (0 <= encoder_bits <= ENCODER_BITS_MAX and int(encoder_bits) == encoder_bits):
+        raise DesignError(
+            f"encoder bits must be an integer in 0..{ENCODER_BITS_MAX} (the plant's range), "
+            f"got {encoder_bits}"
+        )
     if not (math.isfinite(noise_std) and noise_std >= 0):
         raise DesignError(f"encoder noise sigma={noise_std} must be >= 0")
     q = 2 * math.pi / 2**encoder_bits if encoder_bits > 0 else 0.0
