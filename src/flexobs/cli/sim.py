@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from flexobs.cli import types
 from flexobs.cosim.engines import ENGINES
+from flexobs.errors import FlexobsError, InputError
 
 __all__ = ["register"]
 
@@ -53,18 +55,31 @@ def plot_signals(png: str | Path, result, title: str) -> Path:
     for ax in axes:
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(title, fontsize=9)
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    try:
+        return save_figure(fig, png, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def save_figure(fig, path: str | Path, dpi: int) -> Path:
+    """Write a matplotlib figure atomically, in the format its suffix names."""
+    from flexobs.outputs import write_atomic
+
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower() or None
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt), "the plot")
+    except ValueError as exc:
+        if isinstance(exc, FlexobsError):
+            raise
+        raise InputError(f"cannot write the plot {path}: {exc}") from None
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
 
-    if args.input and args.excitation:
-        raise SystemExit("flexobs simulate: --input and --excitation exclude each other")
+    if args.input and args.seed is not None:
+        raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
     r = simulate_ssp(
         args.ssp,
         variant=args.variant,
@@ -103,16 +118,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="binaries for this platform only, with the system compiler (no zig cross builds)",
     )
-    p.set_defaults(func=_cmd_build)
+    p.set_defaults(func=_cmd_build, outputs={"out": "folder"})
 
     p = sub.add_parser("simulate", help="co-simulate an .ssp with our master on fmpy")
     p.add_argument("ssp", help="e.g. build/flexobs-fmi3.ssp")
     p.add_argument("--variant", default="6L+coulomb+do", help="observer variant, e.g. 6L+do")
     p.add_argument("--params", default="nominal", help="nominal | identified | PLANT.ssv")
-    p.add_argument("--stop-time", type=float, default=4.0)
-    p.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
-    p.add_argument("--excitation", choices=("multisine", "slow"))
-    p.add_argument("--seed", type=int, help="excitation seed")
+    p.add_argument("--stop-time", type=types.finite_float, default=4.0)
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
+    source.add_argument("--excitation", choices=("multisine", "slow"))
+    p.add_argument("--seed", type=types.seed, help="excitation seed (not with --input)")
     p.add_argument(
         "--engine",
         choices=ENGINES,
@@ -122,4 +138,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", help="write the signals to this CSV")
     p.add_argument("--plot", help="write a PNG of dq2 vs dq2_hat, friction and current")
-    p.set_defaults(func=_cmd_simulate)
+    p.set_defaults(func=_cmd_simulate, outputs={"out": "file", "plot": "plot"})

@@ -21,10 +21,17 @@ from flexobs.model.discretize import DiscreteModel
 __all__ = ["KALMAN_G_PRESETS", "measurement_variance", "kalman_gain", "kalman_g"]
 
 
+#: the plant's encoder resolutions (fmus/plant/description.toml: encoder_bits in 0..40)
+ENCODER_BITS_MAX = 40
+
+
 def measurement_variance(encoder_bits: int = 20, noise_std: float = 0.0) -> float:
     """R = q^2/12 + sigma^2 [rad^2], q = 2 pi / 2^bits (ARCHITECTURE Sec. 3); R <= 0 is refused."""
-    if encoder_bits < 0 or int(encoder_bits) != encoder_bits:
-        raise DesignError(f"encoder bits must be a non-negative integer, got {encoder_bits}")
+    if not (0 <= encoder_bits <= ENCODER_BITS_MAX and int(encoder_bits) == encoder_bits):
+        raise DesignError(
+            f"encoder bits must be an integer in 0..{ENCODER_BITS_MAX} (the plant's range), "
+            f"got {encoder_bits}"
+        )
     if not (math.isfinite(noise_std) and noise_std >= 0):
         raise DesignError(f"encoder noise sigma={noise_std} must be >= 0")
     q = 2 * math.pi / 2**encoder_bits if encoder_bits > 0 else 0.0
@@ -82,9 +89,15 @@ def _preset_g(n: int, Ntr: float) -> np.ndarray:
         )
     raise DesignError(
         f"there is no Kalman preset for the {n}-state model (the paper has no 4-state Kalman "
-        "filter): give the matrix G of Q = G G^T explicitly (--kalman-g)"
+        f"filter): give the matrix G of Q = G G^T explicitly {KALMAN_G_HINT}"
     )
 
+
+#: where a user gives G when there is no preset (the commands that have the option)
+KALMAN_G_HINT = (
+    "(`flexobs design`/`table` --kalman-g G.json, or kalman_g in a sweep spec; "
+    "`flexobs simulate` runs only the preset filters 5K, 6K, 7K)"
+)
 
 #: Preset names; "simulation" = Table 6 spirit, "identified" = Table 9 spirit (the 6-state
 #: filter with more uncertainty on the link-3 velocity, the interaction with axis 3).
