@@ -295,7 +295,8 @@ def test_cosim_imports_only_fmpy_numpy_lxml_and_the_standard_library() -> None:
     ]
     rules.append((Path(flexobs.toolchain.__file__), set(), ("flexobs.errors", "flexobs.outputs")))
     rules.append((Path(flexobs.memory.__file__), set(), ("flexobs.errors",)))
-    rules.append((Path(flexobs.outputs.__file__), set(), ("flexobs.errors",)))
+    # matplotlib: imported only to check a --plot suffix, never on the master's path
+    rules.append((Path(flexobs.outputs.__file__), {"matplotlib"}, ("flexobs.errors",)))
     for path, third_party, flexobs_modules in rules:
         allowed = third_party | set(sys.stdlib_module_names)
         for node in ast.walk(ast.parse(path.read_text())):
