@@ -23,12 +23,26 @@ def test_an_interrupted_signals_csv_keeps_the_old_file(tmp_path, monkeypatch):
     out = tmp_path / "run.csv"
     out.write_text("time,dq2\n0.0,1.0\n")
 
-    def half_then_interrupt(fname, *a, **k):
-        with open(fname, "w") as fh:
-            fh.write("time,dq2\n0.0,")
-        raise KeyboardInterrupt
+    import csv
 
-    monkeypatch.setattr(np, "savetxt", half_then_interrupt)
+    real_writer = csv.writer
+
+    def half_then_interrupt(fh, *a, **k):  # the header, half a row, then Ctrl-C
+        inner = real_writer(fh, *a, **k)
+
+        class Writer:
+            rows = 0
+
+            def writerow(self, row):
+                Writer.rows += 1
+                if Writer.rows == 2:
+                    fh.write("0.0,")
+                    raise KeyboardInterrupt
+                inner.writerow(row)
+
+        return Writer()
+
+    monkeypatch.setattr(csv, "writer", half_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         simulation.write_signals_csv(out, {"time": np.zeros(3), "dq2": np.ones(3)})
     assert out.read_text() == "time,dq2\n0.0,1.0\n" and _leftovers(tmp_path) == []

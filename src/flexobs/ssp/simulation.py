@@ -242,15 +242,9 @@ def _input_ticks(stop_time: float, source: str) -> int:
 
 
 def write_signals_csv(path: str | os.PathLike[str], signals: dict[str, np.ndarray]) -> Path:
-    """Write the run's signals as a CSV log (one column per signal), atomically."""
-    from flexobs.outputs import write_atomic
+    """Write the run's signals as a CSV log (one column per signal), atomically, with the one
+    CSV writer (:func:`flexobs.cosim.csvlog.write_csv_columns`: exact shortest round-trip
+    values), so that ``--input`` and ``flexobs identify`` read it back to the bit."""
+    from flexobs.cosim.csvlog import write_csv_columns
 
-    path = Path(path)
-    cols = list(signals)
-    data = np.column_stack([signals[c] for c in cols])
-    return write_atomic(
-        path,
-        lambda tmp: np.savetxt(
-            tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g"
-        ),
-    )
+    return write_csv_columns(path, signals)
