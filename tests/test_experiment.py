@@ -157,5 +157,8 @@ def test_csv_errors(tmp_path, text, message):
 def test_csv_missing_file(tmp_path):
     with pytest.raises(InputError, match="cannot read"):
         read_csv(tmp_path / "nope.csv", ["time"])
+    (tmp_path / "a-file").write_text("")
     with pytest.raises(InputError, match="cannot write"):
-        write_csv(tmp_path / "no" / "dir.csv", {"time": np.zeros(3)})
+        write_csv(tmp_path / "a-file" / "log.csv", {"time": np.zeros(3)})
+    # a missing folder is made, as for every output of flexobs (flexobs.outputs.write_atomic)
+    assert write_csv(tmp_path / "new" / "log.csv", {"time": np.zeros(3)}).is_file()

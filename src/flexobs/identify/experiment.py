@@ -189,13 +189,11 @@ def run_friction_experiment(
 # ------------------------------------------------------------------------------- CSV logs
 
 
-def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
-    """Write equal-length columns as a plain CSV: a header row, then one row per sample.
-
-    Values are written with 17 significant digits, so a float64 round-trips exactly; the file
-    is replaced atomically (:func:`flexobs.cosim.csvlog.write_csv_columns`).
-    """
-    write_csv_columns(path, columns)
+def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> Path:
+    """Write equal-length columns as a plain CSV (a header row, then one row per sample); the
+    path. Values round-trip exactly and the file is replaced atomically: the one CSV writer,
+    :func:`flexobs.cosim.csvlog.write_csv_columns`."""
+    return write_csv_columns(path, columns)
 
 
 def read_csv(path: str | Path, names: Sequence[str]) -> dict[str, np.ndarray]:
