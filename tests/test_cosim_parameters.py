@@ -154,6 +154,23 @@ def test_source_base_component_reads_inside_the_fmu(tmp_path: Path, fmus: FmuSet
     assert applied(p) == {"k": 4.0}
 
 
+def test_source_base_component_member_is_bounded(tmp_path: Path, fmus: FmuSet) -> None:
+    """An .ssv read straight from inside an FMU passes the unpacking limits: a zip bomb there
+    is one SSPError, not 30 MB parsed (issue 14, item 7)."""
+    fmu = tmp_path / "GainWithDefaults.fmu"
+    fmu.write_bytes(fmus.gain.read_bytes())
+    with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("resources/defaults.ssv", ssv({"k": 4.0}) + " " * (30 << 20))
+    p = system(
+        tmp_path,
+        fmus,
+        fmu=fmu,
+        a_bindings='<ssd:ParameterBinding source="resources/defaults.ssv" sourceBase="component"/>',
+    )
+    with pytest.raises(SSPError, match=r"resources/defaults.ssv.*zip bomb"):
+        applied(p)
+
+
 def test_run_time_overrides(tmp_path: Path, fmus: FmuSet) -> None:
     """extra_parameters: an .ssv inside the SSP, a file, a dict; in order, above everything."""
     outside = tmp_path / "outside.ssv"

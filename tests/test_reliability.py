@@ -189,6 +189,32 @@ def test_fmu_unpacking_has_the_same_limits(built_fmus, tmp_path):
     open_fmu("Plant", d, src).free()  # a sound FMU still loads
 
 
+def test_model_description_read_from_the_archive_is_bounded(built_fmus, tmp_path, monkeypatch):
+    """fmpy reads modelDescription.xml straight out of the FMU archive, outside the unpacking
+    limits: a bomb there (or one beyond the size cap) is refused before fmpy reads it."""
+    import zipfile
+
+    from flexobs.cosim import archive
+    from flexobs.cosim.description import read_fmu_description
+
+    src = built_fmus["Plant"][3]
+    bomb = tmp_path / "Plant.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":  # the XML, then 30 MB of blanks
+                data = data + b" " * (30 << 20)
+            zout.writestr(info.filename, data)
+    with pytest.raises(SSPError, match=r"modelDescription.xml.*zip bomb"):
+        read_fmu_description(bomb, "Plant.fmu")
+    monkeypatch.setattr(archive, "MAX_DESCRIPTION_BYTES", 1000)
+    monkeypatch.setattr("flexobs.cosim.description.MAX_DESCRIPTION_BYTES", 1000)
+    with pytest.raises(SSPError, match=r"declares \d+ bytes, more than the limit of 1000"):
+        read_fmu_description(src, "Plant.fmu")
+    monkeypatch.undo()
+    assert read_fmu_description(src, "Plant.fmu").model_name == "Plant"
+
+
 # ------------------------------------------------------------------ stop times beyond memory
 
 

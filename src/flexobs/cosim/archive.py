@@ -19,13 +19,23 @@ from pathlib import Path, PurePosixPath
 
 from flexobs.errors import SSPError
 
-__all__ = ["MAX_UNPACKED_BYTES", "MAX_RATIO", "RATIO_MIN_BYTES", "Unpacker", "member_key"]
+__all__ = [
+    "MAX_UNPACKED_BYTES",
+    "MAX_RATIO",
+    "RATIO_MIN_BYTES",
+    "MAX_DESCRIPTION_BYTES",
+    "Unpacker",
+    "member_key",
+    "check_member",
+]
 
 #: total uncompressed bytes one archive may unpack (a product FMU is ~1 MB, an .ssp ~4 MB)
 MAX_UNPACKED_BYTES = 1 << 30
 #: a member larger than RATIO_MIN_BYTES may not be compressed more than MAX_RATIO : 1
 MAX_RATIO = 200
 RATIO_MIN_BYTES = 10 << 20
+#: a modelDescription.xml read straight from its FMU (ours are ~0.1 MB; Reference-FMUs' < 1 MB)
+MAX_DESCRIPTION_BYTES = 64 << 20
 
 _CHUNK = 1 << 20
 
@@ -89,12 +99,7 @@ class Unpacker:
         return member_key(name) in self.members
 
     def _check(self, info: zipfile.ZipInfo) -> None:
-        size, packed = info.file_size, max(info.compress_size, 1)
-        if size > RATIO_MIN_BYTES and size / packed > MAX_RATIO:
-            raise SSPError(
-                f"{self.label}: member {info.filename!r} unpacks {packed} bytes to {size} "
-                f"(ratio {size / packed:.0f} > {MAX_RATIO}): refused as a zip bomb"
-            )
+        _check_ratio(info, self.label)
 
     def _extract(self, zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
         target = self.directory / info.filename
@@ -118,3 +123,31 @@ class Unpacker:
             raise
         finally:
             self.unpacked += written
+
+
+def check_member(archive: Path, name: str, label: str, limit: int) -> None:
+    """Before a member is read straight out of ``archive`` (fmpy reads modelDescription.xml
+    so): it declares at most ``limit`` bytes and passes the zip-bomb rule. A reader cannot get
+    more than the declared size from zipfile, so this bounds what it holds."""
+    try:
+        with zipfile.ZipFile(archive) as zf:
+            info = zf.getinfo(name)
+    except KeyError:
+        return  # the reader reports the missing member in its own words
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SSPError(f"{label} is not a valid zip archive: {exc}") from None
+    if info.file_size > limit:
+        raise SSPError(
+            f"{label}: member {name!r} declares {info.file_size} bytes, more than the limit of "
+            f"{limit} bytes"
+        )
+    _check_ratio(info, label)
+
+
+def _check_ratio(info: zipfile.ZipInfo, label: str) -> None:
+    size, packed = info.file_size, max(info.compress_size, 1)
+    if size > RATIO_MIN_BYTES and size / packed > MAX_RATIO:
+        raise SSPError(
+            f"{label}: member {info.filename!r} unpacks {packed} bytes to {size} "
+            f"(ratio {size / packed:.0f} > {MAX_RATIO}): refused as a zip bomb"
+        )

@@ -23,6 +23,7 @@ from pathlib import Path
 from fmpy.model_description import ModelDescription, ValidationError, read_model_description
 from lxml import etree
 
+from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES, check_member
 from flexobs.errors import FMUError, SSPError
 
 __all__ = ["Variable", "Clock", "FmuDescription", "read_fmu_description", "SSP_TYPE"]
@@ -155,6 +156,8 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
     fmu = Path(fmu)
     if not fmu.exists():
         raise SSPError(f"FMU {label} does not exist")
+    if not fmu.is_dir():  # fmpy reads the member straight from the archive: bound it first
+        check_member(fmu, "modelDescription.xml", f"FMU {label}", MAX_DESCRIPTION_BYTES)
     try:
         md = read_model_description(str(fmu), validate=True)
     except ValidationError as exc:

@@ -31,6 +31,7 @@ import shutil
 import tempfile
 import weakref
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -38,7 +39,7 @@ from urllib.parse import unquote, urlparse
 
 from lxml import etree
 
-from flexobs.cosim.archive import Unpacker
+from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES, Unpacker, check_member
 from flexobs.cosim.description import FmuDescription, read_fmu_description
 from flexobs.cosim.parameters import (
     AppliedParameter,
@@ -459,10 +460,16 @@ def _read_ref(
         try:
             if fmu_path.is_dir():
                 return (fmu_path / rel).read_bytes(), f"{fmu_path.name}/{rel}"
+            # read straight from the FMU: bounded like every member we unpack
+            check_member(fmu_path, rel, f"{ctx}: FMU {fmu_path.name}", MAX_DESCRIPTION_BYTES)
             with zipfile.ZipFile(fmu_path) as zf:
                 return zf.read(rel), f"{fmu_path.name}/{rel}"
         except (KeyError, OSError):
             raise SSPError(f"{ctx}: {uri!r} is not inside the FMU {fmu_path.name}") from None
+        except (zipfile.BadZipFile, zlib.error) as exc:
+            raise SSPError(
+                f"{ctx}: {uri!r} inside the FMU {fmu_path.name} is corrupt: {exc}"
+            ) from None
     p = _resolve(base, uri, f"{ctx}: source")
     if not p.is_file():
         raise SSPError(f"{ctx}: {uri!r} is missing from the SSP")
