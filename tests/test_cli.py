@@ -167,3 +167,21 @@ def test_help_imports_no_heavy_library(sub):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[-1] == "imported: ", r.stdout
+
+
+@pytest.mark.parametrize("pythonfmu_ran", [False, True])
+def test_the_executable_exits_with_the_commands_status(pythonfmu_ran):
+    """flexobs.cli.run (the console script): the command's status and its one error line reach
+    the caller, also where a pythonfmu FMU ran in the process and the interpreter's shutdown is
+    skipped (pythonfmu crashes there now and then, after the results are written)."""
+    code = (
+        "import sys\n"
+        + ("sys.modules['pythonfmu'] = type(sys)('pythonfmu')\n" if pythonfmu_ran else "")
+        + "sys.argv = ['flexobs', 'design', '--model', '5', '--observer', 'luenberger', "
+        "'--disturbance-observer']\n"
+        "from flexobs.cli import run\n"
+        "run()\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "infeasible" in r.stderr

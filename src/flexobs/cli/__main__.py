@@ -1,5 +1,3 @@
-import sys
+from flexobs.cli import run
 
-from flexobs.cli import main
-
-sys.exit(main())
+run()
