@@ -288,8 +288,60 @@ def test_sweep_exit_status_tells_errors_from_refusals(ssps, tmp_path, capsys):
         assert "1 runs, 0 ok, 1 failed" in captured.out
         if status:
             assert captured.err == (
-                f"flexobs: error: 1 of 1 runs failed with an error (not refused by design); "
-                f"their reasons are in {out}\n"
+                f"flexobs: error: errors: 1 of 1 runs failed with an error (not refused by "
+                f"design); their reasons are in {out}\n"
             )
         else:
             assert captured.err == ""
+
+
+def test_report_exits_1_when_a_run_errored(monkeypatch, tmp_path, capsys):
+    """`flexobs report` follows `flexobs sweep`: errored runs (not refusals) give exit 1."""
+    from types import SimpleNamespace
+
+    import flexobs.batch.report as report
+    from flexobs.cli import batch as cli_batch
+
+    def outcome(name, errored):
+        rows = [
+            {
+                "status": "failed",
+                "error": "boom",
+                "error_type": "FMUError",
+                "variant": "4L",
+                "fit": None,
+            }
+        ] * errored + [{"status": "ok", "fit": 90.0, "variant": "4L"}]
+        return SimpleNamespace(
+            spec=SimpleNamespace(name=name, quick=True),
+            rows=rows,
+            failed=rows[:errored],
+            errored=rows[:errored],
+            executed=len(rows),
+            skipped=0,
+            workers=0,
+            scheduler=None,
+            wall_seconds=1.0,
+            results=tmp_path / f"{name}.parquet",
+        )
+
+    parser = argparse.ArgumentParser()
+    cli_batch.register(parser.add_subparsers())
+    for errored, status in ((0, 0), (2, 1)):
+        result = SimpleNamespace(
+            outcomes={"simulation": outcome("simulation", 0), "robot": outcome("robot", errored)},
+            markdown=tmp_path / "report.md",
+            figures=[],
+            seconds=1.0,
+        )
+        monkeypatch.setattr(report, "make_report", lambda *a, r=result, **k: r)
+        args = parser.parse_args(["report", "--out", str(tmp_path / "r"), "--workers", "0"])
+        assert args.func(args) == status
+        err = capsys.readouterr().err
+        if status:
+            assert err == (
+                f"flexobs: error: robot: 2 of 3 runs failed with an error (not refused by design); "
+                f"their reasons are in {tmp_path / 'robot.parquet'}\n"
+            )
+        else:
+            assert err == ""

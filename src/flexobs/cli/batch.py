@@ -2,7 +2,7 @@
 
 ``flexobs.cli`` calls ``register(subparsers)``; the handlers return the exit status and raise
 ``FlexobsError`` subclasses, which the main CLI prints as one line with exit status 2; a sweep
-whose runs failed with errors (not refusals by design) exits with status 1.
+or report whose runs failed with errors (not refusals by design) exits with status 1.
 """
 
 from __future__ import annotations
@@ -71,15 +71,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         spec, args.out, ssp=args.ssp, retry_failed=args.retry_failed, **_cluster_options(args)
     )
     print(format_outcome(outcome))
-    errored = len(outcome.errored)
-    if errored:  # refusals by design (infeasible designs) are answers; errors are not
-        print(
-            f"flexobs: error: {errored} of {len(outcome.rows)} runs failed with an error "
-            f"(not refused by design); their reasons are in {outcome.results}",
-            file=sys.stderr,
-        )
-        return 1
-    return 0
+    return _errored_status([outcome])
+
+
+def _errored_status(outcomes) -> int:
+    """1 (with one stderr line per sweep) when a run failed with an error, else 0.
+
+    Refusals by design (infeasible designs that a spec expects) are answers; errors are not.
+    """
+    status = 0
+    for outcome in outcomes:
+        errored = len(outcome.errored)
+        if errored:
+            print(
+                f"flexobs: error: {outcome.spec.name}: {errored} of {len(outcome.rows)} runs "
+                f"failed with an error (not refused by design); their reasons are in "
+                f"{outcome.results}",
+                file=sys.stderr,
+            )
+            status = 1
+    return status
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -96,7 +107,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     for outcome in result.outcomes.values():
         print(format_outcome(outcome))
     print(f"wrote {result.markdown} ({len(result.figures)} figures, {result.seconds:.1f} s)")
-    return 0
+    return _errored_status(result.outcomes.values())
 
 
 def _add_cluster_options(p: argparse.ArgumentParser) -> None:
