@@ -223,6 +223,38 @@ def test_rebuild_only_when_inputs_change(built: dict[int, Path], tmp_path: Path)
     assert forced.is_file()
 
 
+def test_interrupted_build_keeps_the_old_fmu(tmp_path: Path, monkeypatch) -> None:
+    """A build stopped while packaging (Ctrl-C, disk full) leaves the previous FMU and its stamp
+    intact and no temporary file; a damaged stamp makes the next build rebuild (issue 14, 4)."""
+    model = tmp_path / "counter"
+    shutil.copytree(FIXTURE, model)
+    out = tmp_path / "out"
+    first = build_fmus(out, [model], fmi_versions=(3,))["Counter"][3]
+    old, stamp = first.read_bytes(), first.with_name(first.name + ".sha256")
+    old_stamp = stamp.read_bytes()
+    with open(model / "model.c", "a") as f:
+        f.write("\n/* edited */\n")
+    real = zipfile.ZipFile.writestr
+
+    def interrupted(self, info, data, *a, **k):
+        real(self, info, data[: len(data) // 2], *a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build_fmus(out, [model], fmi_versions=(3,))
+    monkeypatch.undo()
+    assert first.read_bytes() == old and stamp.read_bytes() == old_stamp
+    assert sorted(p.name for p in first.parent.iterdir()) == [first.name, stamp.name]
+    rebuilt = build_fmus(out, [model], fmi_versions=(3,))["Counter"][3]
+    assert rebuilt.read_bytes() != old
+    mtime = rebuilt.stat().st_mtime_ns
+    assert build_fmus(out, [model], fmi_versions=(3,))["Counter"][3].stat().st_mtime_ns == mtime
+    stamp.write_text(stamp.read_text()[:10])  # half a stamp: never taken for a match
+    again = build_fmus(out, [model], fmi_versions=(3,))["Counter"][3]
+    assert again.stat().st_mtime_ns != mtime
+
+
 def test_compiler_error_is_reported(tmp_path: Path) -> None:
     model = tmp_path / "broken"
     shutil.copytree(FIXTURE, model)

@@ -51,6 +51,7 @@ from flexobs.errors import FMUError
 from flexobs.fmu.codegen_c import c_header, c_table, make_token
 from flexobs.fmu.model_xml import build_description_xml, model_description_xml
 from flexobs.fmu.spec import ModelSpec, load_model
+from flexobs.outputs import write_atomic
 from flexobs.toolchain import (
     COMPILE_FLAGS,
     cache_dir,
@@ -314,8 +315,6 @@ def _token(spec: ModelSpec) -> str:
 
 
 def _write_zip(path: Path, root: Path) -> None:
-    from flexobs.outputs import write_atomic
-
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             for file in sorted(p for p in root.rglob("*") if p.is_file()):
@@ -493,7 +492,7 @@ def _package(plan: _Plan) -> Path:
             dest.write_bytes(universal_macho([p.read_bytes() for p in parts]))
     plan.fmu_path.parent.mkdir(parents=True, exist_ok=True)
     _write_zip(plan.fmu_path, plan.root)
-    plan.hash_path.write_text(plan.fingerprint + "\n")
+    write_atomic(plan.hash_path, (plan.fingerprint + "\n").encode())
     return plan.fmu_path
 
 

@@ -24,6 +24,7 @@ from flexobs.errors import FMUError
 from flexobs.fmu.build import fmus_root
 from flexobs.fmu.model_xml import default_experiment, fmi2_model_structure
 from flexobs.fmu.spec import ModelSpec, load_model
+from flexobs.outputs import write_atomic
 
 __all__ = ["build_pythonfmus", "SLAVES", "fix_model_description"]
 
@@ -134,16 +135,19 @@ def build_pythonfmus(
             built = Path(tmp) / f"{spec.name}.fmu"
             if r.returncode != 0 or not built.is_file():
                 raise FMUError(f"pythonfmu could not build {spec.name}: {r.stderr.strip()[-500:]}")
-            with (
-                zipfile.ZipFile(built) as zin,
-                zipfile.ZipFile(target.with_suffix(".tmp"), "w", zipfile.ZIP_DEFLATED) as zout,
-            ):
-                for item in zin.infolist():
-                    data = zin.read(item.filename)
-                    if item.filename == "modelDescription.xml":
-                        data = fix_model_description(data, spec)
-                    zout.writestr(item, data)
-        target.with_suffix(".tmp").replace(target)
-        stamp.write_text(digest)
+
+            def repack(part: Path, built: Path = built, spec: ModelSpec = spec) -> None:
+                with (
+                    zipfile.ZipFile(built) as zin,
+                    zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout,
+                ):
+                    for item in zin.infolist():
+                        data = zin.read(item.filename)
+                        if item.filename == "modelDescription.xml":
+                            data = fix_model_description(data, spec)
+                        zout.writestr(item, data)
+
+            write_atomic(target, repack)  # never half an FMU, also when two builds race
+        write_atomic(stamp, digest.encode())
         result[SLAVES[comp]] = target
     return result
