@@ -3,6 +3,7 @@ results table; and the writers that use them (issue 14)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -202,3 +203,34 @@ def test_a_failed_ssp_packaging_keeps_the_old_archive(tmp_path):
         package_ssp(out / "x.ssp", fmus, folder)
     assert (out / "x.ssp").read_bytes() == b"old" and _leftovers(out) == []
     assert sorted(p.name for p in out.iterdir()) == ["x.ssp"]
+
+
+def test_windows_lock_branch_refuses_a_second_holder(tmp_path, monkeypatch):
+    """On Windows the lock is msvcrt.locking(fd, LK_NBLCK, 1), which raises OSError when another
+    handle holds the byte (Python docs, msvcrt); emulated here by a fake msvcrt that keeps the
+    locked files: the second holder must get the one-line refusal, and the file stays (Windows
+    cannot remove an open file)."""
+    import sys
+    import types
+
+    from flexobs import outputs
+
+    held: set[tuple[int, int]] = set()
+
+    def locking(fd: int, mode: int, nbytes: int) -> None:
+        assert mode == fake.LK_NBLCK and nbytes == 1
+        st = os.fstat(fd)
+        if (st.st_dev, st.st_ino) in held:
+            raise OSError(36, "Resource deadlock avoided")
+        held.add((st.st_dev, st.st_ino))
+
+    fake = types.SimpleNamespace(LK_NBLCK=2, locking=locking)
+    monkeypatch.setitem(sys.modules, "msvcrt", fake)
+    monkeypatch.setattr(outputs, "_WINDOWS", True)
+    table = tmp_path / "t.parquet"
+    with outputs.exclusive_lock(table, "results table") as lock:
+        with pytest.raises(InputError, match=r"results table .* is being written by another"):
+            with outputs.exclusive_lock(table, "results table"):
+                pass
+    monkeypatch.undo()
+    assert lock.exists()  # not unlinked on Windows

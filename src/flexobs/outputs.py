@@ -148,7 +148,7 @@ def exclusive_lock(target: str | os.PathLike[str], what: str = "") -> Iterator[P
         os.write(fd, f"{os.getpid()}\n".encode())
         yield lock
     finally:
-        if os.name != "nt":
+        if not _WINDOWS:  # Windows cannot remove a file that is open
             try:
                 lock.unlink()
             except OSError:
@@ -156,8 +156,12 @@ def exclusive_lock(target: str | os.PathLike[str], what: str = "") -> Iterator[P
         os.close(fd)  # releases the lock
 
 
+#: msvcrt locks on Windows, flock elsewhere (a module constant so that tests can take both paths).
+_WINDOWS = os.name == "nt"
+
+
 def _try_lock(fd: int) -> bool:
-    if os.name == "nt":  # pragma: no cover - Windows
+    if _WINDOWS:
         import msvcrt
 
         try:
