@@ -1,5 +1,6 @@
 """The Excitation: Iref2(k), the paper's seeded multisine + white noise (Sec. 6) or a slow
-back-and-forth profile with stops, where friction matters most (ARCHITECTURE Sec. 3)."""
+back-and-forth profile with stops, where friction matters most (ARCHITECTURE Sec. 3); as an
+option, Iref3(k) driving axis 3 through a slow seeded sweep (the two-axis scenario, issue 18)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.model.params import NOMINAL
 from flexobs.reference import fxmath, rng
+from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
 from flexobs.reference.profile import sample_profile, stroke_pieces
 
 
@@ -78,10 +80,14 @@ MULTISINE_BLOCK = 16
 
 
 class Excitation:
-    """Iref2(k) as a pure function of the tick (no state but a cache)."""
+    """Iref2(k) as a pure function of the tick (no state but a cache); with ``axis3`` also
+    Iref3(k) of the axis-3 sweep (else Iref3 = 0: the one-axis scenario)."""
 
-    def __init__(self, config: ExcitationConfig | None = None) -> None:
+    def __init__(
+        self, config: ExcitationConfig | None = None, axis3: Axis3SweepConfig | None = None
+    ) -> None:
         self.config = c = config or ExcitationConfig()
+        self.axis3 = Axis3Sweep(axis3) if axis3 is not None else None
         n = c.n_components
         i = np.arange(n)
         ratio = c.f_max / c.f_min
@@ -147,6 +153,12 @@ class Excitation:
         ):
             s = s + (sa * cb + ca * sb)
         return self.amplitude * s + noise
+
+    def current3(self, k: np.ndarray | int) -> np.ndarray:
+        """Iref3 at ticks ``k`` [A]: the axis-3 sweep's feed-forward, or 0 without it."""
+        if self.axis3 is None:
+            return np.zeros(np.atleast_1d(np.asarray(k)).shape)
+        return self.axis3.current(k)
 
     def profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Link speed [rad/s] and acceleration [rad/s^2] of the slow profile at times t."""

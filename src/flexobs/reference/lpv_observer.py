@@ -1,0 +1,130 @@
+"""The LPV observer (issue 18; the paper's future work 1, "updating the matrices every 10 ms"):
+the Observer of ARCHITECTURE Sec. 3 whose Phi, Gamma1, Gamma2, Gamma_d, Gamma_p and L switch,
+every ``SCHEDULE_TICKS`` ticks, to those designed for the current link-3 angle.
+
+Schedule at tick k (k a multiple of 25, 10 ms; before the tick's update, with the tick's
+inputs): q3 = q3m(k) / Ntr3, then each entry of the packed table (``pack_order``) is interpolated
+over the q3 grid of ``ScheduleGrid`` (linear, or nearest-neighbour) in the order of operations
+below, which a C twin repeats to the bit; outside the grid the end point's design holds. The
+designs themselves come from ``flexobs.design.lpv`` (offline, in Python).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from flexobs.errors import ParameterError
+from flexobs.reference.observer import Observer, ObserverState
+
+if TYPE_CHECKING:  # scipy-free at run time, like observer.py
+    from flexobs.design.lpv import LPVDesign
+
+__all__ = ["SCHEDULE_TICKS", "ScheduleGrid", "LPVObserver", "INTERPOLATIONS", "pack_order"]
+
+#: 10 ms of 400 us ticks: the schedule clock's period in ticks
+SCHEDULE_TICKS = 25
+
+INTERPOLATIONS = ("linear", "nearest")
+
+
+def pack_order(n: int) -> list[str]:
+    """Names of the packed entries of one grid point: Phi row by row, then Gamma1, Gamma2,
+    Gamma_d, Gamma_p and L (1-based, the Observer FMU's names)."""
+    names = [f"Phi[{i + 1},{j + 1}]" for i in range(n) for j in range(n)]
+    for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L"):
+        names += [f"{b}[{i + 1}]" for i in range(n)]
+    return names
+
+
+@dataclass(frozen=True)
+class ScheduleGrid:
+    """Equally spaced link-3 angles q3_min + i step, i = 0..count-1 [rad] (relative to q0)."""
+
+    q3_min: float
+    step: float
+    count: int
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.q3_min) and math.isfinite(self.step) and self.step > 0):
+            raise ParameterError(f"schedule grid needs a finite q3_min and step > 0, got {self}")
+        if not (int(self.count) == self.count and self.count >= 2):
+            raise ParameterError(f"schedule grid needs at least 2 points, got {self.count}")
+
+    @classmethod
+    def symmetric(cls, span: float, step: float) -> ScheduleGrid:
+        """The grid -span..+span [rad] (span a whole number of steps)."""
+        m = span / step
+        if not (math.isfinite(m) and m >= 1 and abs(m - round(m)) < 1e-9):
+            raise ParameterError(f"grid span {span} rad must be a whole number >= 1 of steps")
+        return cls(-round(m) * step, step, 2 * round(m) + 1)
+
+    @property
+    def points(self) -> list[float]:
+        return [self.q3_min + i * self.step for i in range(self.count)]
+
+    def locate(self, q3: float, method: str) -> tuple[int, float]:
+        """(i, w): the value at q3 is row i + w (row i+1 - row i); w = 0 for nearest."""
+        if not math.isfinite(q3):
+            raise ParameterError(f"scheduling angle q3 = {q3} is not finite")
+        pos = (q3 - self.q3_min) / self.step
+        last = self.count - 1
+        if pos < 0.0:
+            pos = 0.0
+        if pos > last:
+            pos = float(last)
+        if method == "nearest":
+            return int(math.floor(pos + 0.5)), 0.0
+        i = int(math.floor(pos))
+        if i > last - 1:
+            i = last - 1
+        return i, pos - i
+
+    def interpolate(self, table: Sequence[Sequence[float]], q3: float, method: str) -> list[float]:
+        """The packed entries at q3 from ``table[i]`` (one row per grid point)."""
+        i, w = self.locate(q3, method)
+        a = table[i]
+        if method == "nearest":
+            return list(a)
+        b = table[i + 1]
+        return [ai + w * (bi - ai) for ai, bi in zip(a, b, strict=True)]
+
+
+class LPVObserver(Observer):
+    """Observer with a schedule: ``schedule(q3m)`` at k % 25 == 0, before ``update``."""
+
+    def __init__(self, lpv: LPVDesign, method: str = "linear") -> None:
+        if method not in INTERPOLATIONS:
+            raise ParameterError(f"interpolation {method!r} must be one of {INTERPOLATIONS}")
+        super().__init__(lpv.designs[0])
+        self.lpv, self.method = lpv, method
+        self.grid = lpv.grid
+        self.Ntr3 = lpv.Ntr3
+        self.table = [[float(v) for v in row] for row in lpv.table]
+        self.q3 = math.nan  # the angle of the last schedule
+
+    def entries_at(self, q3: float) -> list[float]:
+        """The packed matrices at q3 (the tables; a subclass may re-design exactly)."""
+        return self.grid.interpolate(self.table, q3, self.method)
+
+    def schedule(self, q3m: float) -> None:
+        """Switch Phi, Gamma1, Gamma2, Gamma_d, Gamma_p and L to the design at q3m/Ntr3."""
+        self.q3 = q3 = q3m / self.Ntr3
+        v = self.entries_at(q3)
+        n = self.n
+        self.Phi = [v[i * n : (i + 1) * n] for i in range(n)]
+        o = n * n
+        self.G1, self.G2, self.Gd, self.Gp, self.L = (
+            v[o + b * n : o + (b + 1) * n] for b in range(5)
+        )
+
+    def step(
+        self, state: ObserverState, k: int, iref2: float, q2m: float, q3m: float, d_hat: float = 0.0
+    ) -> float:
+        """One tick: the schedule when k is a multiple of SCHEDULE_TICKS, then the update;
+        returns e(k)."""
+        if k % SCHEDULE_TICKS == 0:
+            self.schedule(q3m)
+        return self.update(state, iref2, q2m, 0.0, d_hat)
