@@ -15,6 +15,20 @@ def multisine_run():
 
 
 @pytest.fixture(scope="session")
+def two_axis_run():
+    """(excitation, run): 2 s of the two-axis scenario (multisine on axis 2, the axis-3 sweep,
+    seed 0), shared by the two-axis plant and LPV tests."""
+    from flexobs.reference import Excitation, ExcitationConfig
+    from flexobs.reference.axis3_sweep import Axis3SweepConfig
+    from flexobs.reference.two_axis_plant import TwoAxisPlant
+    from flexobs.reference.two_axis_runs import run_two_axis_plant
+
+    ex = Excitation(ExcitationConfig(seed=0), axis3=Axis3SweepConfig(seed=0))
+    plant = TwoAxisPlant(NOMINAL, axis3_moving=True)
+    return ex, run_two_axis_plant(plant, stop_time=2.0, excitation=ex)
+
+
+@pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
     """The four product FMUs, FMI 3 and FMI 2, built once per test session."""
     from flexobs.fmu.build import build_fmus

@@ -69,7 +69,8 @@ class TwoLinkArm:
     def __post_init__(self) -> None:
         _check_finite(self, ("m2", "l2", "m3"), ("lc2", "I2", "lc3", "I3", "g"))
         # det M(q3) = alpha delta - delta^2 - beta^2 cos^2: positive for every q3 iff at cos = 1
-        if not self.alpha * self.delta - self.delta**2 - self.beta**2 > 0.0:
+        det_min = self.alpha * self.delta - self.delta**2 - self.beta**2
+        if not det_min > 1e-9 * self.alpha * self.delta:  # relative: rounding is not inertia
             raise ParameterError(
                 "the arm's inertia matrix M(q3) is singular for some q3 "
                 "(I2 + m2 lc2^2 and I3 must not both be 0)"

@@ -1,0 +1,73 @@
+"""The reference LPV observer on its 10-ms schedule and the two-axis runs (issue 18)."""
+
+import numpy as np
+import pytest
+
+from flexobs.design import design_observer
+from flexobs.design.lpv import design_lpv
+from flexobs.errors import ParameterError
+from flexobs.model.params import NOMINAL
+from flexobs.reference import Observer, run_observer
+from flexobs.reference.lpv_observer import SCHEDULE_TICKS, LPVObserver
+from flexobs.reference.two_axis_runs import run_lpv_observer
+
+VARIANTS = ("4L+coulomb", "6L+coulomb", "6K+coulomb")
+
+
+@pytest.fixture(scope="module")
+def lpvs():
+    return {v: design_lpv(v, NOMINAL) for v in VARIANTS}
+
+
+def test_schedule_every_25_ticks_before_the_update(lpvs, two_axis_run):
+    _, run = two_axis_run
+    obs = LPVObserver(lpvs["6L+coulomb"])
+    s = obs.initial_state()
+    seen = []
+    for k in range(3 * SCHEDULE_TICKS + 1):
+        before = obs.q3
+        obs.step(s, k, float(run.Iref2[k]), float(run.q2m[k]), float(run.q3m[k]))
+        seen.append((k, before, obs.q3))
+    ntr3 = lpvs["6L+coulomb"].Ntr3
+    for k, before, after in seen:
+        if k % SCHEDULE_TICKS == 0:  # the tick's own q3m, before its update
+            assert after == run.q3m[k] / ntr3
+        else:
+            assert after == before
+
+
+def test_lpv_observer_on_a_grid_angle_is_that_grid_design_bit_for_bit(lpvs, multisine_run):
+    """Nearest-neighbour at q3m = 0 runs the centre row: the Observer of that design."""
+    lpv = lpvs["6K+coulomb"]
+    pr = multisine_run
+    got = run_lpv_observer(LPVObserver(lpv, "nearest"), pr.Iref2, pr.q2m, np.zeros(len(pr.t)))
+    want = run_observer(lpv.designs[lpv.grid.count // 2], pr.Iref2, pr.q2m)
+    np.testing.assert_array_equal(got.x_hat, want.x_hat)
+    # and the centre design is the fixed q0 design up to M22's last bit (3.9675 + 4e-16)
+    fixed = run_observer(design_observer("6K+coulomb", NOMINAL), pr.Iref2, pr.q2m)
+    assert abs(got.fit(pr) - fixed.fit(pr)) < 1e-6
+
+
+def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run):
+    """Measured on these 2 s (seed 0): 4L 95.14 -> 95.41, 6L 95.15 -> 96.71, 6K 59.71 -> 64.88 %;
+    with the schedule fed the wrong side of the sweep (-q3m) the LPV design is worse than fixed."""
+    _, run = two_axis_run
+    gain = {"4L+coulomb": 0.15, "6L+coulomb": 1.0, "6K+coulomb": 3.0}
+    for v in VARIANTS:
+        fixed = run_observer(design_observer(v, NOMINAL), run.Iref2, run.q2m).fit(run)
+        lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
+        assert lpv > fixed + gain[v], (v, fixed, lpv)
+        if v == "6L+coulomb":
+            wrong = LPVObserver(lpvs[v])
+            assert run_lpv_observer(wrong, run.Iref2, run.q2m, -run.q3m).fit(run) < fixed
+
+
+def test_bad_lpv_observer_inputs_are_refused(lpvs):
+    with pytest.raises(ParameterError, match="interpolation"):
+        LPVObserver(lpvs["4L+coulomb"], "cubic")
+    obs = LPVObserver(lpvs["4L+coulomb"])
+    with pytest.raises(ParameterError, match="not finite"):
+        obs.schedule(float("nan"))
+    with pytest.raises(ParameterError, match="same length"):
+        run_lpv_observer(obs, np.zeros(3), np.zeros(3), np.zeros(2))
+    assert isinstance(obs, Observer)
