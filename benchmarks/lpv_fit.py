@@ -3,10 +3,13 @@
 Scenario: 4 s, nominal parameters and arm, 20-bit encoders; axis 2 gets the default multisine
 (seed s), axis 3 the seeded sweep (seed s, +-60 deg, 1-s strokes, open-loop feed-forward).
 Columns: "one-axis" the variant's fit on today's scenario (axis 3 braked, the same multisine);
-"fixed" the design at q0 on the two-axis run; "lpv lin" / "lpv near" the LPV observer with
-linearly interpolated / nearest-neighbour tables (5-deg grid over +-70 deg, scheduled every 25
-ticks from q3m); "exact" the LPV observer re-designed exactly at each schedule (what an
-interpolation can at best reach). Fits after FIT_START, in %.
+on the two-axis run: "fixed" today's observer designed at q0; "fixed+q3m" the same design with
+the 6-state model's link-3 spring anchored at the measured motor 3 (flexobs.design.lpv
+anchor_inputs; no change for 4L); "lpv M" the LPV observer scheduled on M(q3) only (spring on a
+braked motor 3); "lpv lin" / "lpv near" the LPV observer with the anchor, linearly interpolated /
+nearest-neighbour tables (5-deg grid over +-70 deg, scheduled every 25 ticks from q3m); "exact"
+that observer re-designed exactly at each schedule (what an interpolation can at best reach).
+Fits after FIT_START, in %.
 
 Run from the repository: ``python benchmarks/lpv_fit.py [--seeds 0 1 2] [--stop-time 4]``.
 """
@@ -41,7 +44,7 @@ class ExactLPVObserver(LPVObserver):
         super().__init__(lpv)
 
     def entries_at(self, q3: float) -> list[float]:
-        return [float(v) for v in pack(self.lpv.exact(q3))]
+        return [float(v) for v in pack(self.lpv.exact(q3), self.lpv.anchor)]
 
 
 def main() -> None:
@@ -51,11 +54,11 @@ def main() -> None:
     ap.add_argument("--no-exact", action="store_true", help="skip the exact re-design column")
     a = ap.parse_args()
     lpvs = {v: design_lpv(v, NOMINAL) for v in VARIANTS}
+    m_only = {v: design_lpv(v, NOMINAL, anchor=False) for v in VARIANTS}
+    anchored = {v: design_lpv(v, NOMINAL, scheduled=False) for v in VARIANTS}
     fixed = {v: design_observer(v, NOMINAL) for v in VARIANTS}
-    print(
-        f"{'variant':12} {'seed':>4} {'one-axis':>9} {'fixed':>9} {'lpv lin':>9} "
-        f"{'lpv near':>9} {'exact':>9}  q3 range [deg]"
-    )
+    heads = ("one-axis", "fixed", "fixed+q3m", "lpv M", "lpv lin", "lpv near", "exact")
+    print(f"{'variant':12} {'seed':>4} " + " ".join(f"{h:>9}" for h in heads) + "  q3 [deg]")
     rows = []
     for seed in a.seeds:
         t0 = time.perf_counter()
@@ -74,7 +77,12 @@ def main() -> None:
                 run_observer(fixed[v], one.Iref2, one.q2m).fit(one),
                 run_observer(fixed[v], two.Iref2, two.q2m).fit(two),
             ]
-            for obs in (LPVObserver(lpvs[v], "linear"), LPVObserver(lpvs[v], "nearest")):
+            for obs in (
+                LPVObserver(anchored[v]),
+                LPVObserver(m_only[v]),
+                LPVObserver(lpvs[v], "linear"),
+                LPVObserver(lpvs[v], "nearest"),
+            ):
                 fits.append(run_lpv_observer(obs, two.Iref2, two.q2m, two.q3m).fit(two))
             if not a.no_exact:
                 obs = ExactLPVObserver(lpvs[v])

@@ -1,5 +1,7 @@
 """The reference LPV observer on its 10-ms schedule and the two-axis runs (issue 18)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -49,10 +51,10 @@ def test_lpv_observer_on_a_grid_angle_is_that_grid_design_bit_for_bit(lpvs, mult
 
 
 def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run):
-    """Measured on these 2 s (seed 0): 4L 95.14 -> 95.41, 6L 95.15 -> 96.71, 6K 59.71 -> 64.88 %;
-    with the schedule fed the wrong side of the sweep (-q3m) the LPV design is worse than fixed."""
+    """Measured on these 2 s (seed 0): 4L 95.14 -> 95.41, 6L 95.15 -> 99.09, 6K 59.71 -> 99.21 %;
+    fed the wrong side of the sweep (-q3m) the LPV design is worse than fixed."""
     _, run = two_axis_run
-    gain = {"4L+coulomb": 0.15, "6L+coulomb": 1.0, "6K+coulomb": 3.0}
+    gain = {"4L+coulomb": 0.15, "6L+coulomb": 3.0, "6K+coulomb": 30.0}
     for v in VARIANTS:
         fixed = run_observer(design_observer(v, NOMINAL), run.Iref2, run.q2m).fit(run)
         lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
@@ -60,6 +62,36 @@ def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run):
         if v == "6L+coulomb":
             wrong = LPVObserver(lpvs[v])
             assert run_lpv_observer(wrong, run.Iref2, run.q2m, -run.q3m).fit(run) < fixed
+
+
+def test_lpv_holds_its_one_axis_fit_within_a_point(lpvs, two_axis_run, multisine_run):
+    """The issue's expectation: on the two-axis run the LPV observer's fit stays within one
+    point of the fixed design's on the one-axis run (the same multisine, axis 3 braked);
+    measured 4L 94.15 -> 95.41, 6L 99.16 -> 99.09, 6K 99.97 -> 99.21 %."""
+    _, run = two_axis_run
+    one = multisine_run
+    for v in VARIANTS:
+        ref = run_observer(design_observer(v, NOMINAL), one.Iref2, one.q2m).fit(one)
+        lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
+        assert lpv > ref - 1.0, (v, ref, lpv)
+
+
+def test_both_parts_of_the_lpv_design_matter(lpvs, two_axis_run):
+    """6K: the schedule on M(q3) alone and the anchor of the link-3 spring at q3m alone each
+    leave most of the loss (measured 64.9 % and 77.0 % against 99.2 % with both)."""
+    _, run = two_axis_run
+    full = lpvs["6K+coulomb"]
+    full_fit = run_lpv_observer(LPVObserver(full), run.Iref2, run.q2m, run.q3m).fit(run)
+    n = full.n
+    braked = full.table.copy()
+    braked[:, n * n + 5 * n :] = 0.0  # Gamma_w, Gamma_v: the spring on a braked motor 3
+    parts = (
+        replace(full, table=braked, anchor=False),
+        design_lpv("6K+coulomb", NOMINAL, scheduled=False),
+    )
+    for lpv in parts:
+        fit = run_lpv_observer(LPVObserver(lpv), run.Iref2, run.q2m, run.q3m).fit(run)
+        assert fit < full_fit - 10.0, (lpv.anchor, lpv.scheduled, fit, full_fit)
 
 
 def test_bad_lpv_observer_inputs_are_refused(lpvs):

@@ -1,6 +1,13 @@
 """The LPV observer (issue 18; the paper's future work 1, "updating the matrices every 10 ms"):
 the Observer of ARCHITECTURE Sec. 3 whose Phi, Gamma1, Gamma2, Gamma_d, Gamma_p and L switch,
-every ``SCHEDULE_TICKS`` ticks, to those designed for the current link-3 angle.
+every ``SCHEDULE_TICKS`` ticks, to those designed for the current link-3 angle, plus the measured
+motor-3 end of the 6-state model's link-3 spring (``flexobs.design.lpv.anchor_inputs``):
+
+    x(k+1) = [the Observer's update] + (Gamma_w thetabar(k) + Gamma_v dtheta(k))
+    theta(k) = q3m(k)/Ntr3,  dtheta(k) = (theta(k) - theta(k-1))/Ts,
+    thetabar(k) = theta(k) + 0.5 (theta(k) - theta(k-1))   (the tick's mean of a ramp)
+
+added last to each row, theta(-1) = 0 (the plant starts at rest at q0).
 
 Schedule at tick k (k a multiple of 25, 10 ms; before the tick's update, with the tick's
 inputs): q3 = q3m(k) / Ntr3, then each entry of the packed table (``pack_order``) is interpolated
@@ -16,13 +23,22 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.reference.observer import Observer, ObserverState
 
 if TYPE_CHECKING:  # scipy-free at run time, like observer.py
     from flexobs.design.lpv import LPVDesign
 
-__all__ = ["SCHEDULE_TICKS", "ScheduleGrid", "LPVObserver", "INTERPOLATIONS", "pack_order"]
+__all__ = [
+    "SCHEDULE_TICKS",
+    "ScheduleGrid",
+    "LPVObserver",
+    "LPVObserverState",
+    "INTERPOLATIONS",
+    "VECTORS",
+    "pack_order",
+]
 
 #: 10 ms of 400 us ticks: the schedule clock's period in ticks
 SCHEDULE_TICKS = 25
@@ -30,11 +46,15 @@ SCHEDULE_TICKS = 25
 INTERPOLATIONS = ("linear", "nearest")
 
 
+#: the packed vectors after Phi, in table order
+VECTORS = ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L", "Gamma_w", "Gamma_v")
+
+
 def pack_order(n: int) -> list[str]:
     """Names of the packed entries of one grid point: Phi row by row, then Gamma1, Gamma2,
-    Gamma_d, Gamma_p and L (1-based, the Observer FMU's names)."""
+    Gamma_d, Gamma_p, L, Gamma_w and Gamma_v (1-based, the Observer FMU's names)."""
     names = [f"Phi[{i + 1},{j + 1}]" for i in range(n) for j in range(n)]
-    for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L"):
+    for b in VECTORS:
         names += [f"{b}[{i + 1}]" for i in range(n)]
     return names
 
@@ -92,6 +112,11 @@ class ScheduleGrid:
         return [ai + w * (bi - ai) for ai, bi in zip(a, b, strict=True)]
 
 
+@dataclass
+class LPVObserverState(ObserverState):
+    theta1: float = 0.0  # theta(k-1) = q3m(k-1)/Ntr3
+
+
 class LPVObserver(Observer):
     """Observer with a schedule: ``schedule(q3m)`` at k % 25 == 0, before ``update``."""
 
@@ -104,6 +129,10 @@ class LPVObserver(Observer):
         self.Ntr3 = lpv.Ntr3
         self.table = [[float(v) for v in row] for row in lpv.table]
         self.q3 = math.nan  # the angle of the last schedule
+        self.Gw, self.Gv = [0.0] * self.n, [0.0] * self.n
+
+    def initial_state(self) -> LPVObserverState:
+        return LPVObserverState([0.0] * self.n)
 
     def entries_at(self, q3: float) -> list[float]:
         """The packed matrices at q3 (the tables; a subclass may re-design exactly)."""
@@ -116,15 +145,30 @@ class LPVObserver(Observer):
         n = self.n
         self.Phi = [v[i * n : (i + 1) * n] for i in range(n)]
         o = n * n
-        self.G1, self.G2, self.Gd, self.Gp, self.L = (
-            v[o + b * n : o + (b + 1) * n] for b in range(5)
+        self.G1, self.G2, self.Gd, self.Gp, self.L, self.Gw, self.Gv = (
+            v[o + b * n : o + (b + 1) * n] for b in range(len(VECTORS))
         )
 
     def step(
-        self, state: ObserverState, k: int, iref2: float, q2m: float, q3m: float, d_hat: float = 0.0
+        self,
+        state: LPVObserverState,
+        k: int,
+        iref2: float,
+        q2m: float,
+        q3m: float,
+        d_hat: float = 0.0,
     ) -> float:
-        """One tick: the schedule when k is a multiple of SCHEDULE_TICKS, then the update;
-        returns e(k)."""
+        """One tick: the schedule when k is a multiple of SCHEDULE_TICKS, then the update with
+        the motor-3 anchor; returns e(k)."""
         if k % SCHEDULE_TICKS == 0:
             self.schedule(q3m)
-        return self.update(state, iref2, q2m, 0.0, d_hat)
+        theta = q3m / self.Ntr3
+        d = theta - state.theta1
+        dtheta, thetabar = d / TS, theta + 0.5 * d
+        e = self.update(state, iref2, q2m, 0.0, d_hat)
+        state.x_hat = [
+            x + (gw * thetabar + gv * dtheta)
+            for x, gw, gv in zip(state.x_hat, self.Gw, self.Gv, strict=True)
+        ]
+        state.theta1 = theta
+        return e
