@@ -18,14 +18,50 @@ errors (a few percent on inertias, 5-12 % on stiffness and damping, friction fro
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
 from flexobs.errors import ParameterError
 
-__all__ = ["PlantParams", "NOMINAL", "IDENTIFIED", "NAMED", "PARAM_NAMES"]
+__all__ = [
+    "PlantParams",
+    "NOMINAL",
+    "IDENTIFIED",
+    "NAMED",
+    "PARAM_NAMES",
+    "coerce_finite_fields",
+    "check_bounds",
+]
+
+
+def coerce_finite_fields(obj: object) -> None:
+    """Turn every field of the frozen dataclass ``obj`` into a float; ParameterError unless
+    each is a finite number."""
+    for f in fields(obj):  # type: ignore[arg-type]
+        v = getattr(obj, f.name)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter {f.name}={v!r} is not a number") from None
+        if not math.isfinite(v):
+            raise ParameterError(f"parameter {f.name}={v} is not finite")
+        object.__setattr__(obj, f.name, v)
+
+
+def check_bounds(
+    obj: object, what: str, nonneg: Iterable[str] = (), positive: Iterable[str] = ()
+) -> None:
+    """ParameterError naming ``what`` unless the named fields are finite and >= 0 / > 0."""
+    for name in nonneg:
+        v = getattr(obj, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise ParameterError(f"{what} parameter {name}={v} must be >= 0")
+    for name in positive:
+        v = getattr(obj, name)
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"{what} parameter {name}={v} must be > 0")
 
 
 @dataclass(frozen=True)
@@ -50,15 +86,7 @@ class PlantParams:
     g_cos22: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                raise ParameterError(f"parameter {f.name}={v!r} is not a number") from None
-            if not math.isfinite(v):
-                raise ParameterError(f"parameter {f.name}={v} is not finite")
-            object.__setattr__(self, f.name, v)
+        coerce_finite_fields(self)
         for name in ("M22", "M33", "Jm2", "Ntr2", "Kt2", "K22", "K33"):
             if getattr(self, name) <= 0.0:
                 raise ParameterError(

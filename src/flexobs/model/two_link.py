@@ -18,12 +18,12 @@ delta]], today's nominal M when M23 = M33 (``NOMINAL``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from flexobs.errors import ParameterError
-from flexobs.model.params import PlantParams
+from flexobs.model.params import PlantParams, check_bounds, coerce_finite_fields
 
 __all__ = [
     "TwoLinkArm",
@@ -32,22 +32,6 @@ __all__ = [
     "NOMINAL_MOTOR3",
     "params_at_q3",
 ]
-
-
-def _check_finite(obj: object, positive: tuple[str, ...], nonneg: tuple[str, ...]) -> None:
-    for f in fields(obj):  # type: ignore[arg-type]
-        v = getattr(obj, f.name)
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            raise ParameterError(f"parameter {f.name}={v!r} is not a number") from None
-        if not math.isfinite(v):
-            raise ParameterError(f"parameter {f.name}={v} is not finite")
-        object.__setattr__(obj, f.name, v)
-        if f.name in positive and v <= 0.0:
-            raise ParameterError(f"parameter {f.name}={v} must be positive")
-        if f.name in nonneg and v < 0.0:
-            raise ParameterError(f"parameter {f.name}={v} must not be negative")
 
 
 @dataclass(frozen=True)
@@ -67,7 +51,8 @@ class TwoLinkArm:
     g: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_finite(self, ("m2", "l2", "m3"), ("lc2", "I2", "lc3", "I3", "g"))
+        coerce_finite_fields(self)
+        check_bounds(self, "arm", ("lc2", "I2", "lc3", "I3", "g"), ("m2", "l2", "m3"))
         # det M(q3) = alpha delta - delta^2 - beta^2 cos^2: positive for every q3 iff at cos = 1
         det_min = self.alpha * self.delta - self.delta**2 - self.beta**2
         if not det_min > 1e-9 * self.alpha * self.delta:  # relative: rounding is not inertia
@@ -162,7 +147,8 @@ class Axis3Motor:
     beta_c33: float
 
     def __post_init__(self) -> None:
-        _check_finite(self, ("Jm3", "Ntr3", "Kt3"), ("beta_m33", "beta_c33"))
+        coerce_finite_fields(self)
+        check_bounds(self, "axis-3 motor", ("beta_m33", "beta_c33"), ("Jm3", "Ntr3", "Kt3"))
 
 
 #: Illustrative arm (not Comau's data) reproducing ``NOMINAL``'s M(q0) = [[3.9675, 0.875],

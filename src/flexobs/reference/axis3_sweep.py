@@ -21,6 +21,7 @@ import numpy as np
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
+from flexobs.model.params import check_bounds
 from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3
 from flexobs.reference import fxmath, rng
 
@@ -44,14 +45,8 @@ class Axis3SweepConfig:
     beta_c_ff: float = NOMINAL_MOTOR3.beta_c33
 
     def __post_init__(self) -> None:
-        for name in ("amplitude", "J_ff", "beta_m_ff", "beta_c_ff"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"axis-3 sweep parameter {name}={v} must be >= 0")
-        for name in ("segment", "Ntr_ff", "Kt_ff"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"axis-3 sweep parameter {name}={v} must be > 0")
+        nonneg = ("amplitude", "J_ff", "beta_m_ff", "beta_c_ff")
+        check_bounds(self, "axis-3 sweep", nonneg, ("segment", "Ntr_ff", "Kt_ff"))
         if self.amplitude >= math.pi / 2:
             raise ParameterError(
                 f"axis-3 sweep amplitude {self.amplitude} rad must stay below 90 deg"

@@ -11,7 +11,7 @@ import numpy as np
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
-from flexobs.model.params import NOMINAL
+from flexobs.model.params import NOMINAL, check_bounds
 from flexobs.reference import fxmath, rng
 from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
 from flexobs.reference.profile import sample_profile, stroke_pieces
@@ -61,14 +61,8 @@ class ExcitationConfig:
                 f"excitation seed={self.seed} must be an integer in 0..{2**31 - 1} (the FMU's "
                 f"Int32)"
             )
-        for name in ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"excitation parameter {name}={v} must be >= 0")
-        for name in ("accel", "Ntr_ff", "Kt_ff"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"excitation parameter {name}={v} must be > 0")
+        nonneg = ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell")
+        check_bounds(self, "excitation", nonneg, ("accel", "Ntr_ff", "Kt_ff"))
         if self.kind == "slow" and (
             not self.speeds or any(not (math.isfinite(s) and s > 0) for s in self.speeds)
         ):
