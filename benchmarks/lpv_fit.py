@@ -9,7 +9,9 @@ anchor_inputs; no change for 4L); "lpv M" the LPV observer scheduled on M(q3) on
 braked motor 3); "lpv lin" / "lpv near" the LPV observer with the anchor, linearly interpolated /
 nearest-neighbour tables (5-deg grid over +-70 deg, scheduled every 25 ticks from q3m); "exact"
 that observer re-designed exactly at each schedule (what an interpolation can at best reach).
-Fits after FIT_START, in %.
+Fits after FIT_START, in %. First it prints the tables' interpolation error: the worst over all
+midpoints between grid points of ||X_interp - X_exact|| / ||X_exact|| per matrix against an exact
+re-design there, and the largest shift of an observer pole (|z|), linear and nearest.
 
 Run from the repository: ``python benchmarks/lpv_fit.py [--seeds 0 1 2] [--stop-time 4]``.
 """
@@ -26,7 +28,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flexobs.design import design_observer  # noqa: E402
-from flexobs.design.lpv import LPVDesign, design_lpv, pack  # noqa: E402
+from flexobs.design.lpv import LPVDesign, design_lpv, interpolation_error, pack  # noqa: E402
 from flexobs.model.params import NOMINAL  # noqa: E402
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant  # noqa: E402
 from flexobs.reference.axis3_sweep import Axis3SweepConfig  # noqa: E402
@@ -57,6 +59,12 @@ def main() -> None:
     m_only = {v: design_lpv(v, NOMINAL, anchor=False) for v in VARIANTS}
     anchored = {v: design_lpv(v, NOMINAL, scheduled=False) for v in VARIANTS}
     fixed = {v: design_observer(v, NOMINAL) for v in VARIANTS}
+    print("interpolation error at the midpoints (5-deg grid)")
+    for v, lpv in lpvs.items():
+        mids = [q + 0.5 * lpv.grid.step for q in lpv.grid.points[:-1]]
+        for method in ("linear", "nearest"):
+            err = interpolation_error(lpv, mids, method)
+            print(f"{v:12} {method:8} " + " ".join(f"{k} {x:.1e}" for k, x in err.items()))
     heads = ("one-axis", "fixed", "fixed+q3m", "lpv M", "lpv lin", "lpv near", "exact")
     print(f"{'variant':12} {'seed':>4} " + " ".join(f"{h:>9}" for h in heads) + "  q3 [deg]")
     rows = []
