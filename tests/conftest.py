@@ -29,6 +29,15 @@ def two_axis_run():
 
 
 @pytest.fixture(scope="session")
+def lpv_designs():
+    """The LPV designs (default grid, nominal parameters) of 4L, 6L and 6K with Coulomb
+    compensation, designed once per session."""
+    from flexobs.design.lpv import design_lpv
+
+    return {v: design_lpv(v, NOMINAL) for v in ("4L+coulomb", "6L+coulomb", "6K+coulomb")}
+
+
+@pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
     """The four product FMUs, FMI 3 and FMI 2, built once per test session."""
     from flexobs.fmu.build import build_fmus

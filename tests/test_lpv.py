@@ -21,13 +21,13 @@ from flexobs.reference.lpv_observer import ScheduleGrid, pack_order
 
 
 @pytest.fixture(scope="module")
-def lpv6l():
-    return design_lpv("6L+coulomb", NOMINAL)
+def lpv6l(lpv_designs):
+    return lpv_designs["6L+coulomb"]
 
 
 @pytest.fixture(scope="module")
-def lpv6k():
-    return design_lpv("6K+coulomb", NOMINAL)
+def lpv6k(lpv_designs):
+    return lpv_designs["6K+coulomb"]
 
 
 def test_grid_rows_are_the_designs_at_the_grid_angles(lpv6l):

@@ -17,8 +17,20 @@ VARIANTS = ("4L+coulomb", "6L+coulomb", "6K+coulomb")
 
 
 @pytest.fixture(scope="module")
-def lpvs():
-    return {v: design_lpv(v, NOMINAL) for v in VARIANTS}
+def lpvs(lpv_designs):
+    return lpv_designs
+
+
+@pytest.fixture(scope="module")
+def fits(lpvs, two_axis_run):
+    """variant -> (fixed design's fit, LPV observer's fit) on the two-axis run."""
+    _, run = two_axis_run
+    out = {}
+    for v in VARIANTS:
+        fixed = run_observer(design_observer(v, NOMINAL), run.Iref2, run.q2m).fit(run)
+        lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
+        out[v] = (fixed, lpv)
+    return out
 
 
 def test_schedule_every_25_ticks_before_the_update(lpvs, two_axis_run):
@@ -50,30 +62,27 @@ def test_lpv_observer_on_a_grid_angle_is_that_grid_design_bit_for_bit(lpvs, mult
     assert abs(got.fit(pr) - fixed.fit(pr)) < 1e-6
 
 
-def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run):
+def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run, fits):
     """Measured on these 2 s (seed 0): 4L 95.14 -> 95.41, 6L 95.15 -> 99.09, 6K 59.71 -> 99.21 %;
     fed the wrong side of the sweep (-q3m) the LPV design is worse than fixed."""
     _, run = two_axis_run
     gain = {"4L+coulomb": 0.15, "6L+coulomb": 3.0, "6K+coulomb": 30.0}
     for v in VARIANTS:
-        fixed = run_observer(design_observer(v, NOMINAL), run.Iref2, run.q2m).fit(run)
-        lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
+        fixed, lpv = fits[v]
         assert lpv > fixed + gain[v], (v, fixed, lpv)
         if v == "6L+coulomb":
             wrong = LPVObserver(lpvs[v])
             assert run_lpv_observer(wrong, run.Iref2, run.q2m, -run.q3m).fit(run) < fixed
 
 
-def test_lpv_holds_its_one_axis_fit_within_a_point(lpvs, two_axis_run, multisine_run):
+def test_lpv_holds_its_one_axis_fit_within_a_point(fits, multisine_run):
     """The issue's expectation: on the two-axis run the LPV observer's fit stays within one
     point of the fixed design's on the one-axis run (the same multisine, axis 3 braked);
     measured 4L 94.15 -> 95.41, 6L 99.16 -> 99.09, 6K 99.97 -> 99.21 %."""
-    _, run = two_axis_run
     one = multisine_run
     for v in VARIANTS:
         ref = run_observer(design_observer(v, NOMINAL), one.Iref2, one.q2m).fit(one)
-        lpv = run_lpv_observer(LPVObserver(lpvs[v]), run.Iref2, run.q2m, run.q3m).fit(run)
-        assert lpv > ref - 1.0, (v, ref, lpv)
+        assert fits[v][1] > ref - 1.0, (v, ref, fits[v][1])
 
 
 def test_both_parts_of_the_lpv_design_matter(lpvs, two_axis_run):
