@@ -3,9 +3,11 @@
  *
  * Fixed communication step Ts: fmi2DoStep(t_k, Ts) runs the discrete update of tick k (with the
  * inputs set at t_k) and then the continuous sub-steps over [t_k, t_k + Ts].  Outputs are
- * recomputed whenever an input changed.  Model Exchange and the asynchronous / derivative parts
- * of Co-Simulation return fmi2Error with a logged reason.  Compile this file (not fmi3_api.c)
- * for the FMI 2.0 binary.
+ * recomputed whenever an input changed.  The asynchronous / derivative parts of Co-Simulation
+ * return fmi2Error with a logged reason.  Compiled with a model_vars.h that defines MODEL_NX,
+ * the same file is the FMI 2.0 Model Exchange front end instead (fmu_core.h, "Model
+ * Exchange"); then fmi2DoStep is refused.  Compile this file (not fmi3_api.c) for the FMI 2.0
+ * binary.
  */
 #include "fmu_core.h" /* first: floating-point pragmas */
 
@@ -22,9 +24,21 @@
 #pragma GCC diagnostic ignored "-Wunused-parameter"
 #endif
 
+#if defined(MODEL_NX) /* Model Exchange: Event Mode, and FMU_STEP is Continuous-Time Mode */
+#define M_ALIVE (FMU_ANY_MODE)
+#define M_GET (FMU_INIT | FMU_EVENT | FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE)
+#define M_SET (FMU_INSTANTIATED | FMU_INIT | FMU_EVENT | FMU_STEP)
+#define M_RUNNING (FMU_EVENT | FMU_STEP)
+#define FMU_TYPE fmi2ModelExchange
+#define FMU_TYPE_TEXT "a Model Exchange FMU only (fmuType = fmi2CoSimulation)"
+#else
 #define M_ALIVE (FMU_INSTANTIATED | FMU_INIT | FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE)
 #define M_GET (FMU_INIT | FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE)
 #define M_SET (FMU_INSTANTIATED | FMU_INIT | FMU_STEP)
+#define M_RUNNING FMU_STEP
+#define FMU_TYPE fmi2CoSimulation
+#define FMU_TYPE_TEXT "a Co-Simulation FMU only (fmuType = fmi2ModelExchange)"
+#endif
 
 #define BEGIN(name, modes)                                                                      \
     FmuInstance *I = fmu_instance(c); /* NULL: not a live instance */                           \
@@ -76,9 +90,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         functions ? functions->componentEnvironment : NULL, loggingOn != 0,
         functions ? functions->allocateMemory : NULL, functions ? functions->freeMemory : NULL);
     if (!I) return NULL;
-    if (fmuType != fmi2CoSimulation) {
-        fmu_fail(I, "%s: %s is a Co-Simulation FMU only (fmuType = fmi2ModelExchange)", FN,
-                 MODEL_NAME);
+    if (fmuType != FMU_TYPE) {
+        fmu_fail(I, "%s: %s is " FMU_TYPE_TEXT, FN, MODEL_NAME);
         fmu_destroy(I);
         return NULL;
     }
@@ -90,8 +103,13 @@ void fmi2FreeInstance(fmi2Component c) { fmu_destroy(c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined,
                                fmi2Real stopTime) {
+    FmuStatus st;
     BEGIN("fmi2SetupExperiment", FMU_INSTANTIATED);
-    return (fmi2Status)fmu_setup_experiment(I, FN, startTime, stopTimeDefined != 0, stopTime);
+    st = fmu_setup_experiment(I, FN, startTime, stopTimeDefined != 0, stopTime);
+#if defined(MODEL_NX)
+    if (st == FMU_OK) st = fmu_me_setup_time(I);
+#endif
+    return (fmi2Status)st;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
@@ -101,11 +119,15 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN("fmi2ExitInitializationMode", FMU_INIT);
+#if defined(MODEL_NX)
+    return (fmi2Status)fmu_me_exit_initialization(I, FN);
+#else
     return (fmi2Status)fmu_exit_initialization(I, FN);
+#endif
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN("fmi2Terminate", FMU_STEP);
+    BEGIN("fmi2Terminate", M_RUNNING);
     return (fmi2Status)fmu_terminate(I, FN);
 }
 
@@ -206,7 +228,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     BEGIN("fmi2DoStep", FMU_STEP);
+#if defined(MODEL_NX)
+    return (fmi2Status)fmu_unsupported(I, "fmi2DoStep (Model Exchange FMU)");
+#else
     return (fmi2Status)fmu_do_tick_step(I, FN, currentCommunicationPoint, communicationStepSize);
+#endif
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
@@ -261,8 +287,76 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     UNSUPPORTED("fmi2GetDirectionalDerivative");
 }
 
-/* ---- Model Exchange only ------------------------------------------------------------------ */
+/* ---- Model Exchange (FMI 2.0 Sec. 3.2) -------------------------------------------------------- */
 
+#if defined(MODEL_NX)
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN("fmi2EnterEventMode", FMU_STEP);
+    return (fmi2Status)fmu_enter_event_mode(I, FN);
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    double next = 0.0;
+    FmuStatus st;
+    BEGIN("fmi2NewDiscreteStates", FMU_EVENT);
+    if (!eventInfo) return (fmi2Status)fmu_fail(I, "%s: eventInfo is NULL", FN);
+    st = fmu_me_update(I, FN, &next);
+    eventInfo->newDiscreteStatesNeeded = fmi2False; /* all due events handled in one call */
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False; /* events never reset states */
+    eventInfo->nextEventTimeDefined = fmi2True;
+    eventInfo->nextEventTime = next;
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BEGIN("fmi2EnterContinuousTimeMode", FMU_EVENT);
+    return (fmi2Status)fmu_me_enter_continuous_time(I, FN);
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    BEGIN("fmi2CompletedIntegratorStep", FMU_STEP);
+    if (!enterEventMode || !terminateSimulation)
+        return (fmi2Status)fmu_fail(I, "%s: NULL output argument", FN);
+    *enterEventMode = fmi2False; /* time events only, announced by nextEventTime */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    BEGIN("fmi2SetTime", M_RUNNING);
+    return (fmi2Status)fmu_me_set_time(I, FN, time);
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    BEGIN("fmi2SetContinuousStates", M_RUNNING);
+    return (fmi2Status)fmu_me_set_states(I, FN, x, nx);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    BEGIN("fmi2GetDerivatives", M_GET);
+    return (fmi2Status)fmu_me_get_derivatives(I, FN, derivatives, nx);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    BEGIN("fmi2GetEventIndicators", M_GET);
+    return (fmi2Status)fmu_me_check_no_indicators(I, FN, ni);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    BEGIN("fmi2GetContinuousStates", M_GET);
+    return (fmi2Status)fmu_me_get_states(I, FN, x, nx);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    BEGIN("fmi2GetNominalsOfContinuousStates", M_GET);
+    return (fmi2Status)fmu_me_get_nominals(I, FN, x_nominal, nx);
+}
+#else
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     UNSUPPORTED("fmi2EnterEventMode (Model Exchange)");
 }
@@ -305,3 +399,4 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     UNSUPPORTED("fmi2GetNominalsOfContinuousStates (Model Exchange)");
 }
+#endif

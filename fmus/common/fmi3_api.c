@@ -72,6 +72,10 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
+#if defined(MODEL_NX) /* the Model Exchange flavour (fmu_core.h) */
+    return fmu_create("fmi3InstantiateModelExchange", instanceName, instantiationToken, 3, emit3,
+                      (FmuGenericFunction)logMessage, instanceEnvironment, loggingOn, NULL, NULL);
+#endif
     log_without_instance(logMessage, instanceEnvironment,
                          "fmi3InstantiateModelExchange: " MODEL_NAME
                          " is a Co-Simulation FMU only");
@@ -85,7 +89,14 @@ fmi3Instance fmi3InstantiateCoSimulation(
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
     const char *FN = "fmi3InstantiateCoSimulation";
-    FmuInstance *I = fmu_create(FN, instanceName, instantiationToken, 3, emit3,
+    FmuInstance *I;
+#if defined(MODEL_NX)
+    log_without_instance(logMessage, instanceEnvironment,
+                         "fmi3InstantiateCoSimulation: " MODEL_NAME
+                         " is a Model Exchange FMU only");
+    return NULL;
+#endif
+    I = fmu_create(FN, instanceName, instantiationToken, 3, emit3,
                                 (FmuGenericFunction)logMessage, instanceEnvironment, loggingOn,
                                 NULL, NULL);
     if (!I) return NULL;
@@ -124,12 +135,19 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     BEGIN("fmi3EnterInitializationMode", FMU_INSTANTIATED);
     st = fmu_setup_experiment(I, FN, startTime, stopTimeDefined, stopTime);
     if (st != FMU_OK) return (fmi3Status)st;
+#if defined(MODEL_NX)
+    fmu_me_setup_time(I);
+#endif
     return (fmi3Status)fmu_enter_initialization(I, FN);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN("fmi3ExitInitializationMode", FMU_INIT);
+#if defined(MODEL_NX)
+    return (fmi3Status)fmu_me_exit_initialization(I, FN);
+#else
     return (fmi3Status)fmu_exit_initialization(I, FN);
+#endif
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
@@ -356,6 +374,19 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
     BEGIN("fmi3UpdateDiscreteStates", FMU_EVENT);
+#if defined(MODEL_NX) /* Model Exchange: the time events on the sub-step grid */
+    {
+        double next = 0.0;
+        FmuStatus st = fmu_me_update(I, FN, &next);
+        if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+        if (terminateSimulation) *terminateSimulation = fmi3False;
+        if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+        if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+        if (nextEventTimeDefined) *nextEventTimeDefined = fmi3True;
+        if (nextEventTime) *nextEventTime = next;
+        return (fmi3Status)st;
+    }
+#endif
     /* One update per tick suffices: no event iteration, no FMU-internal time events (the
      * importer schedules the input clock from its constant interval). */
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
@@ -412,6 +443,9 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     BEGIN("fmi3EnterStepMode", FMU_EVENT);
+#if defined(MODEL_NX)
+    return (fmi3Status)fmu_unsupported(I, "fmi3EnterStepMode (Model Exchange FMU)");
+#endif
     return (fmi3Status)fmu_enter_step_mode(I, FN);
 }
 
@@ -422,6 +456,9 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     FmuStatus st;
     BEGIN("fmi3DoStep", FMU_STEP);
+#if defined(MODEL_NX)
+    return (fmi3Status)fmu_unsupported(I, "fmi3DoStep (Model Exchange FMU)");
+#endif
     /* The tick is an input clock: the importer, not the FMU, decides when to enter Event Mode. */
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
@@ -484,6 +521,73 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 
 /* Model Exchange only */
 
+#if defined(MODEL_NX) /* ---- Model Exchange (FMI 3.0 Sec. 3) ---- */
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    BEGIN("fmi3EnterContinuousTimeMode", FMU_EVENT);
+    return (fmi3Status)fmu_me_enter_continuous_time(I, FN);
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    BEGIN("fmi3CompletedIntegratorStep", FMU_STEP);
+    if (!enterEventMode || !terminateSimulation)
+        return (fmi3Status)fmu_fail(I, "%s: NULL output argument", FN);
+    *enterEventMode = fmi3False; /* time events only, announced by nextEventTime */
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    BEGIN("fmi3SetTime", FMU_EVENT | FMU_STEP);
+    return (fmi3Status)fmu_me_set_time(I, FN, time);
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN("fmi3SetContinuousStates", FMU_EVENT | FMU_STEP);
+    return (fmi3Status)fmu_me_set_states(I, FN, continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates) {
+    BEGIN("fmi3GetContinuousStateDerivatives", M_GET);
+    return (fmi3Status)fmu_me_get_derivatives(I, FN, derivatives, nContinuousStates);
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators) {
+    BEGIN("fmi3GetEventIndicators", M_GET);
+    return (fmi3Status)fmu_me_check_no_indicators(I, FN, nEventIndicators);
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN("fmi3GetContinuousStates", M_GET);
+    return (fmi3Status)fmu_me_get_states(I, FN, continuousStates, nContinuousStates);
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates) {
+    BEGIN("fmi3GetNominalsOfContinuousStates", M_GET);
+    return (fmi3Status)fmu_me_get_nominals(I, FN, nominals, nContinuousStates);
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    BEGIN("fmi3GetNumberOfEventIndicators", FMU_ANY_MODE);
+    if (!nEventIndicators) return (fmi3Status)fmu_fail(I, "%s: NULL argument", FN);
+    *nEventIndicators = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    BEGIN("fmi3GetNumberOfContinuousStates", FMU_ANY_MODE);
+    if (!nContinuousStates) return (fmi3Status)fmu_fail(I, "%s: NULL argument", FN);
+    *nContinuousStates = MODEL_NX;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     UNSUPPORTED("fmi3EnterContinuousTimeMode (Model Exchange)");
 }
@@ -531,3 +635,4 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
     UNSUPPORTED("fmi3GetNumberOfContinuousStates (Model Exchange)");
 }
+#endif

@@ -69,8 +69,17 @@ static int64_t pos_now(const FmuInstance *I) {
     return I->s.tick * MODEL_SUBSTEPS + I->s.substep;
 }
 
-double fmu_time(const FmuInstance *I) {
+/* the time of the FMU's grid position (CS: its time; ME: the start of the current segment) */
+static double grid_time(const FmuInstance *I) {
     return (double)I->s.tick * MODEL_TS + (double)I->s.substep * MODEL_H;
+}
+
+double fmu_time(const FmuInstance *I) {
+#if defined(MODEL_NX)
+    return I->s.me_time; /* Model Exchange: the time the importer set */
+#else
+    return grid_time(I);
+#endif
 }
 
 static FmuTime now_of(const FmuInstance *I) {
@@ -185,7 +194,11 @@ const char *fmu_mode_name(const FmuInstance *I, int mode) {
     case FMU_INSTANTIATED: return "Instantiated";
     case FMU_INIT: return "Initialization Mode";
     case FMU_EVENT: return "Event Mode";
+#if defined(MODEL_NX)
+    case FMU_STEP: return "Continuous-Time Mode";
+#else
     case FMU_STEP: return I->fmi_version == 2 ? "Step Complete" : "Step Mode";
+#endif
     case FMU_TERMINATED: return "Terminated";
     case FMU_ERROR_STATE: return "Error";
     default: return "unknown";
@@ -202,7 +215,9 @@ bool fmu_allowed(FmuInstance *I, const char *fn, int modes) {
         const char *name;
         if (!(modes & bit)) continue;
         if (I->fmi_version == 3 && bit == FMU_ERROR_STATE) continue;
+#if !defined(MODEL_NX) /* FMI 2 Model Exchange has an Event Mode, Co-Simulation has none */
         if (I->fmi_version == 2 && bit == FMU_EVENT) continue;
+#endif
         name = fmu_mode_name(I, bit);
         if (used + strlen(name) + 3 >= sizeof allowed) break;
         used += (size_t)snprintf(allowed + used, sizeof allowed - used, "%s%s",
@@ -453,7 +468,14 @@ static FmuStatus update_outputs(FmuInstance *I, const char *fn) {
     size_t i;
     if (!I->s.outputs_dirty) return FMU_OK;
     now = now_of(I);
+#if defined(MODEL_NX)
+    /* Model Exchange: the sampled outputs change at a tick only (before its update, or in
+       Initialization Mode); in between, the continuous ones follow the state */
+    if (I->s.substep == 0 && I->s.tick_done < I->s.tick) model_outputs(&I->s.model, &now);
+    model_me_outputs(&I->s.model, &now);
+#else
     model_outputs(&I->s.model, &now);
+#endif
     for (i = 0; i < MODEL_NUM_CALCULATED_F64; i++) {
         const FmuVariable *v = &fmu_variables[fmu_calculated_f64[i]];
         const double x = *(const double *)field_of(I, v);
@@ -810,6 +832,11 @@ FmuStatus fmu_enter_event_mode(FmuInstance *I, const char *fn) {
 FmuStatus fmu_check_clock_refs(FmuInstance *I, const char *fn, const uint32_t vr[], size_t nvr) {
     size_t i;
     if (nvr > 0 && !vr) return fmu_fail(I, "%s: valueReferences is NULL", fn);
+#if defined(MODEL_NX)
+    if (nvr > 0)
+        return fmu_fail(I, "%s: value reference %u is not a clock (the Model Exchange FMU has "
+                           "none: its sampling is a time event)", fn, (unsigned)vr[0]);
+#endif
     for (i = 0; i < nvr; i++) {
         if (vr[i] != MODEL_VR_TICK)
             return fmu_fail(I, "%s: value reference %u is not a clock (the only clock is 'tick', "
@@ -894,6 +921,9 @@ static bool valid_mode(const FmuInstance *I, int32_t mode) {
     if (I->fmi_version == 3)
         return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_EVENT ||
                mode == FMU_STEP || mode == FMU_TERMINATED;
+#if defined(MODEL_NX)
+    if (mode == FMU_EVENT) return true; /* FMI 2 Model Exchange */
+#endif
     return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_STEP ||
            mode == FMU_TERMINATED || mode == FMU_ERROR_STATE;
 }
@@ -936,6 +966,14 @@ static const char *check_state(FmuInstance *I, const FmuState *s) {
         return fmu_msgf(&I->msg, "the clock is active at an already handled tick");
     if (s->stop_defined && !isfinite(s->stop_time))
         return fmu_msgf(&I->msg, "stopTime %g is not finite", s->stop_time);
+#if defined(MODEL_NX)
+    {
+        const double t0 = (double)s->tick * MODEL_TS + (double)s->substep * MODEL_H;
+        if (!(isfinite(s->me_time) && s->me_time >= t0 - time_tol(t0)))
+            return fmu_msgf(&I->msg, "time %g lies before the last event at %.17g", s->me_time,
+                            t0);
+    }
+#endif
     if ((s->mode & (FMU_EVENT | FMU_STEP)) && !s->initialized)
         return fmu_msgf(&I->msg, "in %s but not initialized", fmu_mode_name(I, s->mode));
     for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
@@ -1056,3 +1094,143 @@ FmuStatus fmu_deserialize(FmuInstance *I, const char *fn, const uint8_t *buffer,
     }
     return FMU_OK;
 }
+
+#if defined(MODEL_NX)
+/* ---------------------------------------------------------------------------------------------
+ * Model Exchange (see fmu_core.h).  The importer integrates the continuous states with its own
+ * solver; the FMU keeps the start of the current segment as its grid position (tick, substep)
+ * and the importer's time in me_time.  The importer may evaluate the right-hand side beyond
+ * the next time event (CVODE in CV_NORMAL mode steps past its output time and interpolates
+ * back): the segment's dynamics then simply continue, as the importer assumes.
+ * -------------------------------------------------------------------------------------------*/
+
+static FmuStatus me_check_nx(FmuInstance *I, const char *fn, const void *x, size_t nx) {
+    if (nx != MODEL_NX)
+        return fmu_fail(I, "%s: nx = %zu, but %s has %u continuous states", fn, nx, MODEL_NAME,
+                        (unsigned)MODEL_NX);
+    if (!x) return fmu_fail(I, "%s: the array is NULL", fn);
+    return FMU_OK;
+}
+
+/* the next grid position after the current one at which an event is due */
+static int64_t me_next_event(const FmuInstance *I) {
+    int32_t s;
+    for (s = I->s.substep + 1; s < MODEL_SUBSTEPS; s++)
+        if (model_me_event(&I->s.model, s)) return I->s.tick * MODEL_SUBSTEPS + s;
+    return (I->s.tick + 1) * MODEL_SUBSTEPS;
+}
+
+FmuStatus fmu_me_setup_time(FmuInstance *I) {
+    I->s.me_time = grid_time(I);
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_exit_initialization(FmuInstance *I, const char *fn) {
+    FmuStatus st = fmu_exit_initialization(I, fn);
+    if (st != FMU_OK) return st;
+    fmu_me_setup_time(I);
+    I->s.mode = FMU_EVENT; /* the tick at startTime is the first event (FMI 2.0 Sec. 3.2.3) */
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_set_time(FmuInstance *I, const char *fn, double t) {
+    const double t0 = grid_time(I);
+    if (!isfinite(t) || abs_d(t / MODEL_TS) > 1e15)
+        return fmu_fail(I, "%s: time %.17g is not a usable finite time", fn, t);
+    if (t < t0 - time_tol(t0))
+        return fmu_fail(I, "%s: time %.17g lies before the last event at t = %.17g", fn, t, t0);
+    I->s.me_time = t;
+    I->s.outputs_dirty = 1;
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_set_states(FmuInstance *I, const char *fn, const double x[], size_t nx) {
+    size_t i;
+    FmuStatus st = me_check_nx(I, fn, x, nx);
+    if (st != FMU_OK) return st;
+    for (i = 0; i < nx; i++)
+        if (!isfinite(x[i]))
+            return fmu_fail(I, "%s: state %zu = %g is not finite; states not taken", fn, i, x[i]);
+    model_me_set_states(&I->s.model, x);
+    I->s.outputs_dirty = 1;
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_get_states(FmuInstance *I, const char *fn, double x[], size_t nx) {
+    FmuStatus st = me_check_nx(I, fn, x, nx);
+    if (st != FMU_OK) return st;
+    if (I->s.mode == FMU_INIT) {
+        st = ensure_initialized(I, fn);
+        if (st != FMU_OK) return st;
+    }
+    model_me_get_states(&I->s.model, x);
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_get_derivatives(FmuInstance *I, const char *fn, double dx[], size_t nx) {
+    FmuTime now;
+    size_t i;
+    FmuStatus st = me_check_nx(I, fn, dx, nx);
+    if (st != FMU_OK) return st;
+    if (I->s.mode == FMU_INIT) {
+        st = ensure_initialized(I, fn);
+        if (st != FMU_OK) return st;
+    }
+    now = now_of(I);
+    model_me_derivatives(&I->s.model, &now, dx);
+    for (i = 0; i < nx; i++)
+        if (!isfinite(dx[i]))
+            return fmu_fail(I, "%s: the derivative of state %zu is %g at t = %.17g: the state "
+                               "diverged", fn, i, dx[i], now.time);
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_get_nominals(FmuInstance *I, const char *fn, double x[], size_t nx) {
+    size_t i;
+    FmuStatus st = me_check_nx(I, fn, x, nx);
+    if (st != FMU_OK) return st;
+    for (i = 0; i < nx; i++) x[i] = 1.0; /* no nominal attribute: FMI's default */
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_check_no_indicators(FmuInstance *I, const char *fn, size_t ni) {
+    if (ni != 0)
+        return fmu_fail(I, "%s: ni = %zu, but %s has no event indicators (time events only)", fn,
+                        ni, MODEL_NAME);
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_update(FmuInstance *I, const char *fn, double *next) {
+    int64_t pos;
+    for (;;) {
+        FmuStatus st;
+        if (I->s.substep == 0 && I->s.tick_done < I->s.tick) {
+            st = run_tick(I, fn); /* sample and quantise the outputs, latch the inputs */
+            if (st != FMU_OK) return st;
+            continue;
+        }
+        pos = me_next_event(I);
+        if (time_of_pos(pos) > I->s.me_time + time_tol(I->s.me_time)) break;
+        if (!same_time(I->s.me_time, time_of_pos(pos)))
+            return fmu_fail(I, "%s: at t = %.17g the time event at t = %.17g has been passed "
+                               "(integrate up to the next event time it reports, then enter "
+                               "Event Mode)", fn, I->s.me_time, time_of_pos(pos));
+        I->s.tick = floor_div(pos, MODEL_SUBSTEPS);
+        I->s.substep = (int32_t)(pos - I->s.tick * MODEL_SUBSTEPS);
+        I->s.outputs_dirty = 1;
+        fmu_debug(I, "%s: time event at t = %.17g (tick %lld, sub-step %d)", fn, I->s.me_time,
+                  (long long)I->s.tick, (int)I->s.substep);
+    }
+    if (next) *next = time_of_pos(pos);
+    return FMU_OK;
+}
+
+FmuStatus fmu_me_enter_continuous_time(FmuInstance *I, const char *fn) {
+    if (I->s.substep == 0 && I->s.tick_done < I->s.tick)
+        return fmu_fail(I, "%s: the time event at t = %.17g has not been handled: call "
+                           "%s first", fn, grid_time(I),
+                        I->fmi_version == 2 ? "fmi2NewDiscreteStates" : "fmi3UpdateDiscreteStates");
+    I->s.mode = FMU_STEP;
+    return FMU_OK;
+}
+#endif /* MODEL_NX */

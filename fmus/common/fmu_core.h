@@ -61,6 +61,9 @@ typedef struct {
     int32_t initialized;  /* model_initialize ran with the current parameters */
     int32_t stop_defined;
     double stop_time;
+#if defined(MODEL_NX)
+    double me_time; /* Model Exchange: t set by fmi*SetTime; tick/substep are the segment start */
+#endif
     ModelData model;
 } FmuState;
 
@@ -195,5 +198,39 @@ FMU_HIDDEN FmuStatus fmu_serialize(FmuInstance *inst, const char *fn, const void
                                    uint8_t *buffer, size_t size);
 FMU_HIDDEN FmuStatus fmu_deserialize(FmuInstance *inst, const char *fn, const uint8_t *buffer,
                                      size_t size, void **state);
+
+#if defined(MODEL_NX)
+/* ---- Model Exchange (FMI 2.0 Sec. 3, FMI 3.0 Sec. 3): the flavour whose generated
+ * model_vars.h defines MODEL_NX, the number of continuous states.  Continuous-Time Mode is the
+ * mode bit FMU_STEP.  Time events lie on the sub-step grid k*Ts + s*h: the ticks (the clocked
+ * discrete update of CS: model_outputs samples, model_tick latches) and the sub-step boundaries
+ * at which model_me_event says the right-hand side switches.  Between two events the model's
+ * continuous-time behaviour is the one of the segment that began at the last event. */
+
+/* The model's side (fmus/<name>/model.c, compiled only when MODEL_NX is defined). */
+FMU_HIDDEN void model_me_get_states(const ModelData *m, double x[]);
+FMU_HIDDEN void model_me_set_states(ModelData *m, const double x[]);
+/* dx/dt at now->time in the segment that began at sub-step now->substep of tick now->tick */
+FMU_HIDDEN void model_me_derivatives(const ModelData *m, const FmuTime *now, double dx[]);
+/* the continuous outputs and locals between events (model_outputs computes them all at ticks) */
+FMU_HIDDEN void model_me_outputs(ModelData *m, const FmuTime *now);
+/* does the right-hand side switch at the boundary before sub-step `substep` (1..SUBSTEPS-1)? */
+FMU_HIDDEN bool model_me_event(const ModelData *m, int32_t substep);
+
+FMU_HIDDEN FmuStatus fmu_me_setup_time(FmuInstance *inst);
+FMU_HIDDEN FmuStatus fmu_me_exit_initialization(FmuInstance *inst, const char *fn);
+FMU_HIDDEN FmuStatus fmu_me_set_time(FmuInstance *inst, const char *fn, double t);
+FMU_HIDDEN FmuStatus fmu_me_set_states(FmuInstance *inst, const char *fn, const double x[],
+                                       size_t nx);
+FMU_HIDDEN FmuStatus fmu_me_get_states(FmuInstance *inst, const char *fn, double x[], size_t nx);
+FMU_HIDDEN FmuStatus fmu_me_get_derivatives(FmuInstance *inst, const char *fn, double dx[],
+                                            size_t nx);
+FMU_HIDDEN FmuStatus fmu_me_get_nominals(FmuInstance *inst, const char *fn, double x[],
+                                         size_t nx);
+FMU_HIDDEN FmuStatus fmu_me_check_no_indicators(FmuInstance *inst, const char *fn, size_t ni);
+/* Event Mode: handles every event due at the current time; *next = the next time event */
+FMU_HIDDEN FmuStatus fmu_me_update(FmuInstance *inst, const char *fn, double *next);
+FMU_HIDDEN FmuStatus fmu_me_enter_continuous_time(FmuInstance *inst, const char *fn);
+#endif
 
 #endif /* FMU_CORE_H */

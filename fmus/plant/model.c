@@ -131,10 +131,15 @@ const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg) {
     return NULL;
 }
 
+/* The index j into hist of the command applied during sub-step s of a tick: u(k - j).  The
+ * delay is delay_substeps whole sub-steps, so the command switches on a sub-step boundary. */
+static int command_index(const ModelData *m, int32_t substep) {
+    return (m->delay_substeps - substep + MODEL_SUBSTEPS - 1) / MODEL_SUBSTEPS;
+}
+
 /* One RK4 sub-step; the delayed command is constant within it and switches on its boundary. */
 const char *model_continuous_step(ModelData *m, const FmuTime *now, double h, FmuMsg *msg) {
-    const int j = (m->delay_substeps - now->substep + MODEL_SUBSTEPS - 1) / MODEL_SUBSTEPS;
-    const double u = m->hist[j];
+    const double u = m->hist[command_index(m, now->substep)];
     double k1[6], k2[6], k3[6], k4[6], y[6];
     int i;
     (void)msg;
@@ -151,3 +156,46 @@ const char *model_continuous_step(ModelData *m, const FmuTime *now, double h, Fm
         return fmu_msgf(msg, "the plant state diverged at t = %g s", now->time);
     return NULL;
 }
+
+#if defined(MODEL_NX)
+/* The Model Exchange flavour (fmu_core.h): the importer integrates x with its own solver, the
+ * right-hand side is `derivative` above, the one the CS plant's RK4 uses.  Events: the tick
+ * (model_outputs samples and quantises q2m, model_tick latches Iref2) and the sub-step boundary
+ * at which the delayed command switches (k Ts + delay, the delay rounded to whole sub-steps as
+ * in CS).  The state variables: x[0..4] are the outputs dq2 .. q3, x[5] the local q2m_c. */
+void model_me_get_states(const ModelData *m, double x[]) {
+    int i;
+    for (i = 0; i < 6; i++) x[i] = m->x[i];
+}
+
+void model_me_set_states(ModelData *m, const double x[]) {
+    int i;
+    for (i = 0; i < 6; i++) m->x[i] = x[i];
+}
+
+void model_me_derivatives(const ModelData *m, const FmuTime *now, double dx[]) {
+    derivative(m, m->x, m->hist[command_index(m, now->substep)], dx);
+}
+
+void model_me_outputs(ModelData *m, const FmuTime *now) {
+    double dx[6];
+    model_me_derivatives(m, now, dx);
+    m->dq2 = m->x[0];
+    m->dq3 = m->x[1];
+    m->dq2m = m->x[2];
+    m->q2 = m->x[3];
+    m->q3 = m->x[4];
+    m->q2m_c = m->x[5];
+    m->tau_f = motor_friction(m, m->x[2]);
+    m->der_dq2 = dx[0];
+    m->der_dq3 = dx[1];
+    m->der_dq2m = dx[2];
+    m->der_q2 = dx[3];
+    m->der_q3 = dx[4];
+    m->der_q2m_c = dx[5];
+}
+
+bool model_me_event(const ModelData *m, int32_t substep) {
+    return command_index(m, substep) != command_index(m, substep - 1);
+}
+#endif

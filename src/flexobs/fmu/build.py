@@ -40,7 +40,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -69,6 +69,7 @@ __all__ = [
     "cross_available",
     "common_dir",
     "discover_models",
+    "execute_plans",
     "fmi_headers_dir",
     "fmus_root",
     "universal_macho",
@@ -436,13 +437,16 @@ def _plan(
     force: bool,
     cross: bool,
     work: Path,
+    folder: str,
+    describe: Callable[[Sequence[str]], bytes],
 ) -> _Plan | Path:
-    """Everything up to compiling; the path of the FMU if it is up to date."""
+    """Everything up to compiling; the path of the FMU if it is up to date.  ``folder``: of
+    ``out_dir``; ``describe``: the modelDescription.xml from the names of the C sources."""
     headers = fmi_headers_dir()
     sources = {**_sources(spec, fmi_version), **generated}
     c_files = sorted(n for n in sources if n.endswith(".c"))
     sources["buildDescription.xml"] = build_description_xml(spec, c_files)
-    model_description = model_description_xml(spec, fmi_version, token, c_files)
+    model_description = describe(c_files)
 
     inputs = {
         "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(sources.items())},
@@ -453,7 +457,7 @@ def _plan(
     }
     inputs_hash = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
-    root = work / f"{spec.name}-fmi{fmi_version}"
+    root = work / f"{spec.name}-{folder}"
     src = root / "fmu" / "sources"
     src.mkdir(parents=True)
     for name, content in sources.items():
@@ -474,7 +478,7 @@ def _plan(
     manifest["modelDescription.xml"] = hashlib.sha256(model_description).hexdigest()
     fingerprint = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
 
-    target_dir = out_dir / f"fmi{fmi_version}"
+    target_dir = out_dir / folder
     fmu_path = target_dir / f"{spec.name}.fmu"
     hash_path = target_dir / f"{spec.name}.fmu.sha256"
     if not force and fmu_path.is_file() and hash_path.is_file():
@@ -528,6 +532,37 @@ def build_fmus(
     versions = tuple(dict.fromkeys(int(v) for v in fmi_versions))
     if not versions or any(v not in (2, 3) for v in versions):
         raise FMUError(f"fmi_versions must be drawn from (3, 2), got {tuple(fmi_versions)}")
+    plans: list[FlavourPlan] = []
+    for directory in _resolve_models(models):
+        spec = load_model(directory)
+        if any(p[0].name == spec.name for p in plans):
+            raise FMUError(f"{directory}: a second model named {spec.name!r}")
+        token = _token(spec)
+        generated = {
+            "model_vars.h": c_header(spec, token).encode(),
+            "model_vars.c": c_table(spec).encode(),
+        }
+        for v in versions:
+
+            def describe(files: Sequence[str], spec=spec, v=v, token=token) -> bytes:
+                return model_description_xml(spec, v, token, files)
+
+            plans.append((spec, v, token, generated, f"fmi{v}", describe))
+    return execute_plans(out_dir, plans, force=force, cross=cross)
+
+
+#: (spec, FMI version, token, generated sources, folder of out_dir, modelDescription writer)
+FlavourPlan = tuple[ModelSpec, int, str, dict[str, bytes], str, Callable[[Sequence[str]], bytes]]
+
+
+def execute_plans(
+    out_dir: str | os.PathLike[str],
+    flavours: Sequence[FlavourPlan],
+    force: bool = False,
+    cross: bool | None = None,
+) -> dict[str, dict[int, Path]]:
+    """Compiles (in parallel) and packages the FMUs of ``flavours`` that are not up to date;
+    ``{model name: {fmi version: path}}``.  Shared by every flavour (CS, Model Exchange)."""
     cross = cross_available() if cross is None else bool(cross)
     if cross and not cross_available():
         raise FMUError(
@@ -539,19 +574,10 @@ def build_fmus(
     with ExitStack() as stack:
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
         plans: list[tuple[str, int, _Plan | Path]] = []
-        for directory in _resolve_models(models):
-            spec = load_model(directory)
-            if spec.name in results:
-                raise FMUError(f"{directory}: a second model named {spec.name!r}")
-            results[spec.name] = {}
-            token = _token(spec)
-            generated = {
-                "model_vars.h": c_header(spec, token).encode(),
-                "model_vars.c": c_table(spec).encode(),
-            }
-            for v in versions:
-                plan = _plan(spec, v, token, generated, out, force, cross, work)
-                plans.append((spec.name, v, plan))
+        for spec, v, token, generated, folder, describe in flavours:
+            results.setdefault(spec.name, {})
+            plan = _plan(spec, v, token, generated, out, force, cross, work, folder, describe)
+            plans.append((spec.name, v, plan))
         jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
         if jobs:
             workers = max(1, min(len(jobs), os.cpu_count() or 1, 8))

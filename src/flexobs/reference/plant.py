@@ -39,6 +39,10 @@ class Plant:
     Options richer than every observer model (off by default; the "robot" experiments): a
     Stribeck bump beta_s22 exp(-(dq2m/v_s22)^2) atan(dq2m) on the motor friction and a link-side
     Coulomb friction beta_lc22 atan(Ntr2 dq2) on link 2 (f_l of Eq. (1)).
+
+    ``substeps``: RK4 sub-steps per tick, h = Ts/substeps. The default (8, h = 50 us) is the
+    semantics every FMU reproduces bit for bit; finer ones (>= 16) give the accurate solution
+    the Model Exchange plant is checked against (tests/test_plant_me.py).
     """
 
     def __init__(
@@ -52,6 +56,7 @@ class Plant:
         beta_s22: float = 0.0,
         v_s22: float = 5.0,
         beta_lc22: float = 0.0,
+        substeps: int = SUBSTEPS,
     ) -> None:
         self.params = p = params
         for name, v in (("beta_s22", beta_s22), ("beta_lc22", beta_lc22)):
@@ -60,7 +65,10 @@ class Plant:
         if not (math.isfinite(v_s22) and v_s22 > 0):
             raise ParameterError(f"Stribeck velocity v_s22={v_s22} must be > 0")
         self.beta_s22, self.v_s22, self.beta_lc22 = float(beta_s22), float(v_s22), float(beta_lc22)
-        self.h = TS / SUBSTEPS
+        if not (isinstance(substeps, int) and 1 <= substeps <= 4096):
+            raise ParameterError(f"substeps={substeps} must be an integer in 1..4096")
+        self.substeps = substeps
+        self.h = TS / substeps
         d = delay / self.h
         if not (math.isfinite(delay) and delay >= 0 and abs(d - round(d)) < 1e-9):
             raise ParameterError(
@@ -83,7 +91,7 @@ class Plant:
         # products, not quotients, in the derivative: a division's latency is on the RK4
         # stages' critical path (the Plant FMU does the same)
         self._inv_N, self._inv_Jm2 = 1.0 / p.Ntr2, 1.0 / p.Jm2
-        self._hist_len = self.delay_substeps // SUBSTEPS + 2
+        self._hist_len = self.delay_substeps // substeps + 2
 
     def initial_state(self) -> PlantState:
         return PlantState(np.zeros(6), 0, [0.0] * self._hist_len)
@@ -149,9 +157,9 @@ class Plant:
             raise ParameterError(f"Iref2 = {current} at tick {state.k} is not finite")
         hist = [current] + state.history  # hist[j] = u(k - j)
         x = [float(v) for v in state.x]
-        D = self.delay_substeps
-        for s in range(SUBSTEPS):
-            j = (D - s + SUBSTEPS - 1) // SUBSTEPS  # command index: u(k - j) at sub-step s
+        D, n = self.delay_substeps, self.substeps
+        for s in range(n):
+            j = (D - s + n - 1) // n  # command index: u(k - j) at sub-step s
             x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h)
         state.x = np.array(x)
         state.history = hist[: self._hist_len]
