@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -287,3 +288,33 @@ def test_co_simulation_is_refused(me_fmus, tmp_path, version):
     unzipped = extract(me_fmus[version], unzipdir=str(tmp_path))
     with pytest.raises(Exception, match="(?i)model exchange|co-?simulation"):
         instantiate_fmu(unzipped, md, fmi_type="CoSimulation")
+
+
+def test_me_ssp_is_the_fmi2_system_with_the_me_plant_and_the_master_refuses_it(
+    built_fmus, me_fmus, tmp_path, capsys
+):
+    """flexobs-me.ssp ships the FMI 2.0 ME Plant for tools that integrate ME FMUs; our master
+    steps Co-Simulation FMUs only and says so in one line (CLI: exit status 2)."""
+    import shutil
+    import zipfile
+
+    from flexobs.cli import main
+    from flexobs.cosim import Master
+    from flexobs.errors import FMUError
+    from flexobs.ssp.product import _me_system, ssp_folder
+    from flexobs.ssp.system import package_ssp
+
+    out = tmp_path / "build"
+    shutil.copytree(built_fmus["_dir"] / "fmi2", out / "fmi2")
+    _me_system(out, Path(me_fmus[2]))
+    ssp = package_ssp(out / "flexobs-me.ssp", out / "me", ssp_folder())
+    with zipfile.ZipFile(ssp) as z:
+        assert z.read("resources/Plant.fmu") == open(me_fmus[2], "rb").read()
+        names = ("Excitation", "Observer", "DisturbanceObserver")
+        for name in names:
+            assert z.read(f"resources/{name}.fmu") == (out / "fmi2" / f"{name}.fmu").read_bytes()
+    with pytest.raises(FMUError, match="Plant.fmu is a Model Exchange FMU"):
+        Master(ssp)
+    assert main(["simulate", str(ssp), "--stop-time", "0.01"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Model Exchange" in err

@@ -168,6 +168,15 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
         raise FMUError(f"FMU {label}: invalid modelDescription.xml: {exc}") from None
     if md.fmiVersion is None or md.fmiVersion.split(".")[0] not in ("2", "3"):
         raise FMUError(f"FMU {label}: FMI version {md.fmiVersion} is not supported (2.0 or 3.0)")
+    if md.coSimulation is None and md.modelExchange is not None:
+        # an ME FMU needs an ODE solver and event handling next to the other models' steps;
+        # this master steps Co-Simulation FMUs only (ARCHITECTURE Sec. 5)
+        raise FMUError(
+            f"FMU {label} is a Model Exchange FMU: this master co-simulates Co-Simulation FMUs "
+            "only (it integrates no ODEs); run this SSP in a tool that integrates Model "
+            "Exchange FMUs, or use the Co-Simulation flavour (flexobs-fmi2.ssp, "
+            "flexobs-fmi3.ssp)"
+        )
     if md.coSimulation is None:
         raise FMUError(f"FMU {label} has no Co-Simulation interface")
     version = int(md.fmiVersion.split(".")[0])

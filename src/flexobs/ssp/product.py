@@ -1,23 +1,27 @@
-"""``flexobs build``: the FMUs of all three flavours and the three .ssp archives.
+"""``flexobs build``: the FMUs of all flavours and their .ssp archives.
 
-DIR/fmi3/*.fmu, DIR/fmi2/*.fmu (native C, with sources), DIR/pythonfmu/*.fmu, and
-DIR/flexobs-fmi3.ssp, DIR/flexobs-fmi2.ssp, DIR/flexobs-pythonfmu.ssp (SystemStructure.ssd,
-the parameter sets of ssp/ and the FMUs under resources/). Only what changed is rebuilt.
+DIR/fmi3/*.fmu, DIR/fmi2/*.fmu (native C, with sources), DIR/pythonfmu/*.fmu, the Model
+Exchange Plant DIR/fmi2-me/Plant.fmu and DIR/fmi3-me/Plant.fmu, and DIR/flexobs-fmi3.ssp,
+DIR/flexobs-fmi2.ssp, DIR/flexobs-pythonfmu.ssp, DIR/flexobs-me.ssp (SystemStructure.ssd, the
+parameter sets of ssp/ and the FMUs under resources/; flexobs-me.ssp: the FMI 2 system with
+the FMI 2.0 ME Plant, for tools that integrate ME FMUs). Only what changed is rebuilt.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 from flexobs.data import shipped_folder
 from flexobs.fmu.build import build_fmus
+from flexobs.fmu.model_exchange import build_me_fmus
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
 from flexobs.ssp.system import package_ssp
 
 __all__ = ["build_all", "FLAVOURS", "ssp_folder"]
 
-FLAVOURS = ("fmi3", "fmi2", "pythonfmu")
+FLAVOURS = ("fmi3", "fmi2", "pythonfmu", "me")
 
 
 def ssp_folder() -> Path:
@@ -39,7 +43,8 @@ def build_all(
     """
     out = Path(out_dir)
     build_fmus(out, force=force, cross=cross)
-    flavours = ["fmi3", "fmi2"]
+    _me_system(out, build_me_fmus(out, force=force, cross=cross)["Plant"][2])
+    flavours = ["fmi3", "fmi2", "me"]
     if pythonfmu:
         build_pythonfmus(out, force=force)
         flavours.append("pythonfmu")
@@ -53,3 +58,15 @@ def build_all(
             package_ssp(target, out / flavour, ssp_folder())
         result[flavour] = target
     return result
+
+
+def _me_system(out: Path, me_plant: Path) -> None:
+    """DIR/me/: the FMUs of flexobs-me.ssp, the FMI 2 system with the FMI 2.0 ME Plant (the
+    other components stay FMI 2.0 Co-Simulation)."""
+    folder = out / "me"
+    folder.mkdir(parents=True, exist_ok=True)
+    for fmu in sorted((out / "fmi2").glob("*.fmu")):
+        source = me_plant if fmu.name == me_plant.name else fmu
+        target = folder / fmu.name
+        if not target.is_file() or target.read_bytes() != source.read_bytes():
+            shutil.copyfile(source, target)
