@@ -37,9 +37,12 @@ from fmpy import extract, read_model_description
 
 from flexobs.errors import FMUError
 from flexobs.fmu.build import CROSS_TARGETS, build_fmus, cross_available, fmi_headers_dir, fmus_root
+from flexobs.fmu.model_exchange import build_me_fmus
 from flexobs.toolchain import find_compiler
 
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
+ME = "Plant-ME"  # the Model Exchange Plant (issue 15 item 3): the same binaries and checks
+BINARY_NAMES = (*NAMES, ME)
 VERSIONS = (2, 3)
 N_TICKS = 25_000
 TS = 0.0004
@@ -80,9 +83,11 @@ def portable(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("portable")
     t0 = time.perf_counter()
     built = build_fmus(out, cross=True)
+    built[ME] = build_me_fmus(out, cross=True)["Plant"]
     print(f"cross build of the FMUs: {time.perf_counter() - t0:.1f} s")
     return {
-        name: {v: _Fmu(built[name][v], out / f"x-{name}-{v}") for v in VERSIONS} for name in NAMES
+        name: {v: _Fmu(built[name][v], out / f"x-{name}-{v}") for v in VERSIONS}
+        for name in BINARY_NAMES
     }
 
 
@@ -101,7 +106,7 @@ class _Fmu:
         self.dir = Path(extract(str(path), unzipdir=str(where)))
         self.md = read_model_description(str(self.dir))
         self.version = 3 if self.md.fmiVersion.startswith("3") else 2
-        self.identifier = self.md.coSimulation.modelIdentifier
+        self.identifier = (self.md.coSimulation or self.md.modelExchange).modelIdentifier
         self.vars = {v.name: v for v in self.md.modelVariables}
 
     def binary(self, folder: str) -> Path:
@@ -146,7 +151,7 @@ def test_cross_build_without_ziglang_is_refused(monkeypatch, tmp_path):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", BINARY_NAMES)
 def test_every_platform_folder_next_to_sources(portable, name, version):
     fmu = portable[name][version]
     names = zipfile.ZipFile(fmu.path).namelist()
@@ -158,7 +163,7 @@ def test_every_platform_folder_next_to_sources(portable, name, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", BINARY_NAMES)
 def test_windows_dll_exports_the_api_and_imports_system_dlls_only(portable, name, version):
     import pefile
 
@@ -190,7 +195,7 @@ def _elf_exports(path: Path) -> set[str]:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", BINARY_NAMES)
 def test_linux_binary_needs_glibc_2_17_at_most(portable, name, version):
     from elftools.elf.elffile import ELFFile
     from elftools.elf.gnuversions import GNUVerNeedSection
@@ -269,7 +274,7 @@ def _macho(data: bytes) -> dict:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", BINARY_NAMES)
 def test_macos_binaries_format_and_exports(portable, name, version):
     fmu = portable[name][version]
     if version == 3:
@@ -324,7 +329,8 @@ def _bits(x: float) -> str:
 
 def _run(command, fmu: _Fmu, library: str, inputs, outputs, params, to_path=str, env=None) -> bytes:
     """One host run; returns its stdout (one line of hex bits per tick)."""
-    args = [str(fmu.version), to_path(library), fmu.md.guid, str(N_TICKS), _bits(TS)]
+    kind = f"{fmu.version}me{fmu.md.numberOfContinuousStates}" if fmu.md.modelExchange else ""
+    args = [kind or str(fmu.version), to_path(library), fmu.md.guid, str(N_TICKS), _bits(TS)]
     if inputs:
         file = fmu.dir / "inputs.bin"
         np.column_stack([np.asarray(v, "<f8") for v in inputs.values()]).astype("<f8").tofile(file)
@@ -482,3 +488,21 @@ def test_windows_dll_under_wine_prints_the_linux_bits(
     command = [*wine["command"], str(hosts["windows"])]
     got = _run(command, fmu, library, inputs, outputs, params, _windows_path, wine["env"])
     assert got == linux_runs["runs"][name, version]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_me_plant_under_the_cs_plants_rk4_prints_the_cs_plant_bits(
+    linux_runs, portable, hosts, wine, version
+):
+    """The ME Plant integrated by the host with RK4 at h = Ts/8 and its time events (the tick,
+    the delayed current switch) gives the CS Plant's bits: on Linux and, the Windows DLL,
+    under Wine."""
+    inputs, outputs, params = _case("Plant", linux_runs["signals"])
+    fmu = portable[ME][version]
+    expected = linux_runs["runs"]["Plant", 2]
+    library = str(fmu.binary(FOLDERS_LINUX[version]))
+    assert _run([hosts["linux"]], fmu, library, inputs, outputs, params) == expected
+    library = str(fmu.binary(FOLDERS_WIN[version]))
+    command = [*wine["command"], str(hosts["windows"])]
+    got = _run(command, fmu, library, inputs, outputs, params, _windows_path, wine["env"])
+    assert got == expected

@@ -4,7 +4,10 @@
  * Every fmi3* entry point: checks the instance and the state machine (which call is allowed in
  * which mode), then delegates to fmu_core.c.  Entry points this FMU does not support (Model
  * Exchange, Scheduled Execution, derivatives, configuration mode, ...) return fmi3Error with a
- * logged reason.  Compile this file (not fmi2_api.c) for the FMI 3.0 binary.
+ * logged reason.  Compiled with a model_vars.h that defines MODEL_NX, the same file is the
+ * FMI 3.0 Model Exchange front end instead (fmu_core.h, "Model Exchange"); then the
+ * Co-Simulation entry points are refused.  Compile this file (not fmi2_api.c) for the FMI 3.0
+ * binary.
  */
 #include "fmu_core.h" /* first: floating-point pragmas */
 

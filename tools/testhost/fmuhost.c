@@ -9,7 +9,12 @@
  * enterStepMode, doStep(k*Ts, Ts).  All doubles cross the command line as hex bits, so no
  * decimal conversion of the C library is involved.
  *
- *   fmuhost 2|3 LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
+ * Model Exchange (version "2meNX" / "3meNX", NX continuous states): the host integrates the
+ * states with RK4 at h = Ts/8 -- the CS plant's integrator, in its order of operations -- and
+ * handles every time event the FMU announces (all on that grid); it prints the outputs after
+ * each tick's event, so that an ME plant prints the CS plant's bits.
+ *
+ *   fmuhost 2|3|2meNX|3meNX LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
  *     TOKEN    the GUID (FMI 2) / instantiationToken (FMI 3) of modelDescription.xml
  *     TS_BITS  Ts as 16 hex digits, e.g. 3f3a36e2eb1c432d for 0.0004
  *     INPUTS   "-" (none) or VR,VR,...:FILE -- FILE holds TICKS rows of one little-endian
@@ -24,6 +29,12 @@
  *   python -m ziglang cc -target x86_64-windows-gnu -std=c99 -O2 -s -I<fmpy>/c-code \
  *       fmuhost.c -o fmuhost.exe
  */
+/* no fused multiply-add: the RK4 of the ME runs must round as the FMUs' own (fmu_model.h) */
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
+#endif
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -47,8 +58,11 @@
 
 #define MAX_VARS 64
 #define VR_TICK 1
+#define SUBSTEPS 8 /* RK4 sub-steps per tick of the ME runs */
 
 static void *lib;
+static int version, me, nx;
+static void *c;
 
 static void die(const char *fmt, ...) {
     va_list ap;
@@ -107,21 +121,104 @@ static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String c
     fprintf(stderr, "[%d %s] %s\n", (int)status, category, message);
 }
 
+/* ---- Model Exchange ---- */
+static double next_event;
+
+static void me_event(long k, int enter) {
+    fmi3Boolean b1, b2, b3, b4, defined;
+    if (version == 2) {
+        fmi2EventInfo info;
+        if (enter) CHECK(F(fmi2EnterEventModeTYPE *, fmi2EnterEventMode)(c));
+        CHECK(F(fmi2NewDiscreteStatesTYPE *, fmi2NewDiscreteStates)(c, &info));
+        if (!info.nextEventTimeDefined) die("no next event time at tick %ld", k);
+        next_event = info.nextEventTime;
+        CHECK(F(fmi2EnterContinuousTimeModeTYPE *, fmi2EnterContinuousTimeMode)(c));
+    } else {
+        if (enter) CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
+        CHECK(F(fmi3UpdateDiscreteStatesTYPE *, fmi3UpdateDiscreteStates)(
+            c, &b1, &b2, &b3, &b4, &defined, &next_event));
+        if (!defined) die("no next event time at tick %ld", k);
+        CHECK(F(fmi3EnterContinuousTimeModeTYPE *, fmi3EnterContinuousTimeMode)(c));
+    }
+}
+
+static void me_f(long k, const double *x, double *dx) {
+    if (version == 2) {
+        CHECK(F(fmi2SetContinuousStatesTYPE *, fmi2SetContinuousStates)(c, x, (size_t)nx));
+        CHECK(F(fmi2GetDerivativesTYPE *, fmi2GetDerivatives)(c, dx, (size_t)nx));
+    } else {
+        CHECK(F(fmi3SetContinuousStatesTYPE *, fmi3SetContinuousStates)(c, x, (size_t)nx));
+        CHECK(F(fmi3GetContinuousStateDerivativesTYPE *, fmi3GetContinuousStateDerivatives)(
+            c, dx, (size_t)nx));
+    }
+}
+
+/* Tick k: the event at t_k (inputs set first, outputs read after it), then SUBSTEPS RK4 steps
+ * with the events inside the tick handled at their sub-step boundaries. */
+static void me_tick(long k, double ts, const unsigned int *in_vr, int n_in, const double *in,
+                    const unsigned int *out_vr, int n_out, double *out) {
+    const double h = ts / SUBSTEPS;
+    double x[MAX_VARS], y[MAX_VARS], k1[MAX_VARS], k2[MAX_VARS], k3[MAX_VARS], k4[MAX_VARS];
+    int s, i;
+    if (k > 0) {
+        if (version == 2) CHECK(F(fmi2EnterEventModeTYPE *, fmi2EnterEventMode)(c));
+        else CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
+    }
+    if (version == 2) {
+        CHECK(F(fmi2SetRealTYPE *, fmi2SetReal)(c, in_vr, (size_t)n_in, in));
+    } else {
+        CHECK(F(fmi3SetFloat64TYPE *, fmi3SetFloat64)(c, in_vr, (size_t)n_in, in, (size_t)n_in));
+    }
+    me_event(k, 0);
+    if (version == 2) CHECK(F(fmi2GetRealTYPE *, fmi2GetReal)(c, out_vr, (size_t)n_out, out));
+    else CHECK(F(fmi3GetFloat64TYPE *, fmi3GetFloat64)(c, out_vr, (size_t)n_out, out,
+                                                       (size_t)n_out));
+    for (s = 0; s < SUBSTEPS; s++) {
+        const double t = (double)k * ts + (double)s * h;
+        const double t1 = s + 1 < SUBSTEPS ? (double)k * ts + (double)(s + 1) * h
+                                           : (double)(k + 1) * ts;
+        if (s > 0 && t == next_event) me_event(k, 1);
+        if (version == 2) {
+            CHECK(F(fmi2GetContinuousStatesTYPE *, fmi2GetContinuousStates)(c, x, (size_t)nx));
+        } else {
+            CHECK(F(fmi3GetContinuousStatesTYPE *, fmi3GetContinuousStates)(c, x, (size_t)nx));
+        }
+        me_f(k, x, k1);
+        for (i = 0; i < nx; i++) y[i] = x[i] + 0.5 * h * k1[i];
+        me_f(k, y, k2);
+        for (i = 0; i < nx; i++) y[i] = x[i] + 0.5 * h * k2[i];
+        me_f(k, y, k3);
+        for (i = 0; i < nx; i++) y[i] = x[i] + h * k3[i];
+        me_f(k, y, k4);
+        for (i = 0; i < nx; i++)
+            y[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        if (version == 2) {
+            CHECK(F(fmi2SetContinuousStatesTYPE *, fmi2SetContinuousStates)(c, y, (size_t)nx));
+            CHECK(F(fmi2SetTimeTYPE *, fmi2SetTime)(c, t1));
+        } else {
+            CHECK(F(fmi3SetContinuousStatesTYPE *, fmi3SetContinuousStates)(c, y, (size_t)nx));
+            CHECK(F(fmi3SetTimeTYPE *, fmi3SetTime)(c, t1));
+        }
+    }
+}
+
 int main(int argc, char **argv) {
     unsigned int in_vr[MAX_VARS], out_vr[MAX_VARS];
     double in[MAX_VARS], out[MAX_VARS];
-    int n_in = 0, n_out, version, i;
+    int n_in = 0, n_out, i;
     long k = -1, ticks;
     double ts;
     FILE *inputs = NULL;
-    void *c;
 
 #ifdef _WIN32
     _setmode(_fileno(stdout), _O_BINARY); /* "\n", not "\r\n": the same bytes as on Linux */
 #endif
     if (argc < 8) die("usage: fmuhost 2|3 LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]");
-    version = atoi(argv[1]);
-    if (version != 2 && version != 3) die("FMI version must be 2 or 3");
+    version = argv[1][0] - '0';
+    me = strncmp(argv[1] + 1, "me", 2) == 0;
+    nx = me ? atoi(argv[1] + 3) : 0;
+    if ((version != 2 && version != 3) || (me ? nx < 1 || nx > MAX_VARS : argv[1][1] != '\0'))
+        die("the first argument must be 2, 3, 2meNX or 3meNX");
     lib = LOAD(argv[2]);
     if (!lib) die("cannot load %s", argv[2]);
     ticks = strtol(argv[4], NULL, 10);
@@ -137,8 +234,12 @@ int main(int argc, char **argv) {
 
     if (version == 2) {
         static fmi2CallbackFunctions cb = {logger2, calloc, free, NULL, NULL};
-        c = F(fmi2InstantiateTYPE *, fmi2Instantiate)("host", fmi2CoSimulation, argv[3], "",
-                                                       &cb, fmi2False, fmi2False);
+        c = F(fmi2InstantiateTYPE *, fmi2Instantiate)("host",
+                                                       me ? fmi2ModelExchange : fmi2CoSimulation,
+                                                       argv[3], "", &cb, fmi2False, fmi2False);
+    } else if (me) {
+        c = F(fmi3InstantiateModelExchangeTYPE *, fmi3InstantiateModelExchange)(
+            "host", argv[3], "", fmi3False, fmi3False, NULL, logger3);
     } else {
         c = F(fmi3InstantiateCoSimulationTYPE *, fmi3InstantiateCoSimulation)(
             "host", argv[3], "", fmi3False, fmi3False, fmi3True, fmi3False, NULL, 0, NULL, logger3,
@@ -186,7 +287,9 @@ int main(int argc, char **argv) {
         const double t = (double)k * ts;
         if (n_in && fread(in, sizeof(double), (size_t)n_in, inputs) != (size_t)n_in)
             die("%s: too few inputs for tick %ld", argv[6], k);
-        if (version == 2) {
+        if (me) {
+            me_tick(k, ts, in_vr, n_in, in, out_vr, n_out, out);
+        } else if (version == 2) {
             CHECK(F(fmi2SetRealTYPE *, fmi2SetReal)(c, in_vr, (size_t)n_in, in));
             CHECK(F(fmi2GetRealTYPE *, fmi2GetReal)(c, out_vr, (size_t)n_out, out));
             CHECK(F(fmi2DoStepTYPE *, fmi2DoStep)(c, t, ts, fmi2True));

@@ -27,7 +27,7 @@ from flexobs.errors import FMUError
 from flexobs.fmu import build as _build
 from flexobs.fmu import model_xml as _xml
 from flexobs.fmu.codegen_c import c_header, c_table, make_token
-from flexobs.fmu.spec import BUILTIN_UNITS, VR_TIME, Field, ModelSpec, Variable, load_model
+from flexobs.fmu.spec import BUILTIN_UNITS, Field, ModelSpec, Variable, load_model
 from flexobs.fmu.spec_checks import Errors, check_keys
 
 if sys.version_info >= (3, 11):
@@ -204,95 +204,72 @@ def _initial_dependencies(me: MESpec) -> tuple[str, ...]:
 def _fmi2(me: MESpec, token: str, source_files: Sequence[str]) -> bytes:
     spec = me.spec
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
-    root = _xml._root(spec, "2.0", ("guid", token), numberOfEventIndicators="0")
-    element = ET.SubElement(
-        root,
+    flags = {
+        "completedIntegratorStepNotNeeded": "true",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false",
+    }
+    root = _xml.document(
+        spec,
+        "2.0",
+        ("guid", token),
         "ModelExchange",
-        modelIdentifier=spec.identifier,
-        completedIntegratorStepNotNeeded="true",
-        canBeInstantiatedOnlyOncePerProcess="false",
-        canNotUseMemoryManagementFunctions="false",
-        canGetAndSetFMUstate="true",
-        canSerializeFMUstate="true",
-        providesDirectionalDerivative="false",
+        flags,
+        source_files,
+        numberOfEventIndicators="0",
     )
-    files = ET.SubElement(element, "SourceFiles")
-    for name in source_files:
-        ET.SubElement(files, "File", name=name)
-    _xml._units(root, spec)
-    _xml._log_categories(root)
-    root.append(_xml.default_experiment(spec))
-    variables = ET.SubElement(root, "ModelVariables")
-    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-    state_of = dict(zip(me.derivatives, me.states, strict=True))
-    for v in spec.variables:
-        sv = ET.SubElement(variables, "ScalarVariable", _xml._variable_attributes(v, clocks=False))
-        attrs = _xml._type_attributes(v)
-        if v.name in state_of:
-            attrs["derivative"] = str(index[state_of[v.name]])
-        ET.SubElement(sv, type_elements[v.type], attrs)
+    _xml.fmi2_variables(root, spec, dict(zip(me.derivatives, me.states, strict=True)))
     structure = ET.SubElement(root, "ModelStructure")
-    outputs = ET.SubElement(structure, "Outputs")
-    for v in spec.outputs:
-        deps = (index[d] for d in me.output_depends_on[v.name])
-        _xml._unknown(outputs, "Unknown", "index", index[v.name], deps)
-    derivatives = ET.SubElement(structure, "Derivatives")
-    for der in me.derivatives:
-        deps = (index[d] for d in me.derivative_depends_on[der])
-        _xml._unknown(derivatives, "Unknown", "index", index[der], deps)
-    initial = ET.SubElement(structure, "InitialUnknowns")
-    for v in _initial_unknowns(me):
-        deps = (index[d] for d in _initial_dependencies(me))
-        _xml._unknown(initial, "Unknown", "index", index[v.name], deps)
+    _structure(me, structure, index, "index", ("Outputs", "Derivatives", "InitialUnknowns"))
     return _xml._to_bytes(root)
 
 
 def _fmi3(me: MESpec, token: str) -> bytes:
     spec = me.spec
     vr = {v.name: v.vr for v in spec.variables}
-    root = _xml._root(spec, "3.0", ("instantiationToken", token))
-    ET.SubElement(
-        root,
-        "ModelExchange",
-        modelIdentifier=spec.identifier,
-        needsCompletedIntegratorStep="false",
-        canBeInstantiatedOnlyOncePerProcess="false",
-        canGetAndSetFMUState="true",
-        canSerializeFMUState="true",
-        providesDirectionalDerivatives="false",
-        providesAdjointDerivatives="false",
-    )
-    _xml._units(root, spec)
-    _xml._log_categories(root)
-    root.append(_xml.default_experiment(spec))
+    flags = {
+        "needsCompletedIntegratorStep": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true",
+        "providesDirectionalDerivatives": "false",
+        "providesAdjointDerivatives": "false",
+    }
+    root = _xml.document(spec, "3.0", ("instantiationToken", token), "ModelExchange", flags)
     variables = ET.SubElement(root, "ModelVariables")
-    ET.SubElement(
-        variables,
-        "Float64",
-        name="time",
-        valueReference=str(VR_TIME),
-        causality="independent",
-        variability="continuous",
-        description="Simulation time [s]",
-    )
-    state_of = dict(zip(me.derivatives, me.states, strict=True))
-    for v in spec.variables:
-        attrs = _xml._variable_attributes(v, clocks=False)
-        attrs.update(_xml._type_attributes(v))
-        if v.name in state_of:
-            attrs["derivative"] = str(vr[state_of[v.name]])
-        ET.SubElement(variables, v.type, attrs)
+    _xml.fmi3_time(variables)
+    derivative = {d: vr[s] for d, s in zip(me.derivatives, me.states, strict=True)}
+    _xml.fmi3_variables(variables, spec, clocks=False, derivative=derivative)
     structure = ET.SubElement(root, "ModelStructure")
-    for v in spec.outputs:
-        deps = (vr[d] for d in me.output_depends_on[v.name])
-        _xml._unknown(structure, "Output", "valueReference", v.vr, deps)
-    for der in me.derivatives:
-        deps = (vr[d] for d in me.derivative_depends_on[der])
-        _xml._unknown(structure, "ContinuousStateDerivative", "valueReference", vr[der], deps)
-    for v in _initial_unknowns(me):
-        deps = (vr[d] for d in _initial_dependencies(me))
-        _xml._unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
+    _structure(me, structure, vr, "valueReference", None)
     return _xml._to_bytes(root)
+
+
+def _structure(
+    me: MESpec,
+    structure: ET.Element,
+    ref: Mapping[str, int],
+    key: str,
+    groups: tuple[str, str, str] | None,
+) -> None:
+    """Outputs, derivatives and initial unknowns with their dependencies, referred to by
+    ``ref`` under the attribute ``key``: FMI 2 in the ``groups`` elements (``Outputs``,
+    ``Derivatives``, ``InitialUnknowns``, each of ``Unknown``s), FMI 3 (``groups=None``) as
+    ``Output``, ``ContinuousStateDerivative``, ``InitialUnknown`` in this order."""
+    lists = (
+        [(v.name, me.output_depends_on[v.name]) for v in me.spec.outputs],
+        [(d, me.derivative_depends_on[d]) for d in me.derivatives],
+        [(v.name, _initial_dependencies(me)) for v in _initial_unknowns(me)],
+    )
+    tags = ("Output", "ContinuousStateDerivative", "InitialUnknown")
+    for n, unknowns in enumerate(lists):
+        parent = structure if groups is None else ET.SubElement(structure, groups[n])
+        tag = tags[n] if groups is None else "Unknown"
+        for name, deps in unknowns:
+            _xml._unknown(parent, tag, key, ref[name], (ref[d] for d in deps))
 
 
 def me_model_description_xml(

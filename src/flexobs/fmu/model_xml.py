@@ -148,24 +148,64 @@ def _type_attributes(v: Variable) -> dict[str, str]:
     return attrs
 
 
-def _fmi3(spec: ModelSpec, token: str) -> bytes:
-    by_name = {v.name: v for v in spec.variables}
-    root = _root(spec, "3.0", ("instantiationToken", token))
-    ET.SubElement(
-        root,
-        "CoSimulation",
-        modelIdentifier=spec.identifier,
-        canBeInstantiatedOnlyOncePerProcess="false",
-        canGetAndSetFMUState="true",
-        canSerializeFMUState="true",
-        canHandleVariableCommunicationStepSize="false",
-        fixedInternalStepSize=repr(spec.substep),
-        hasEventMode="true",
-    )
+def document(
+    spec: ModelSpec,
+    fmi_version: str,
+    token: tuple[str, str],
+    interface: str,
+    flags: Mapping[str, str],
+    source_files: Sequence[str] = (),
+    **extra: str,
+) -> ET.Element:
+    """``<fmiModelDescription>`` up to ``<DefaultExperiment>``: the interface element
+    (``CoSimulation`` or ``ModelExchange``) with ``flags`` and, if any, its ``<SourceFiles>``
+    (FMI 2), the units, log categories and default experiment."""
+    root = _root(spec, fmi_version, token, **extra)
+    element = ET.SubElement(root, interface, {"modelIdentifier": spec.identifier, **flags})
+    if source_files:
+        files = ET.SubElement(element, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", name=name)
     _units(root, spec)
     _log_categories(root)
     root.append(default_experiment(spec))
+    return root
+
+
+def fmi3_variables(
+    variables: ET.Element,
+    spec: ModelSpec,
+    clocks: bool,
+    derivative: Mapping[str, int] | None = None,
+) -> None:
+    """The FMI 3 elements of ``spec``'s variables; ``derivative`` maps a derivative's name to
+    the value reference of its state (FMI 3.0 Sec. 2.4.7.4)."""
+    for v in spec.variables:
+        attrs = _variable_attributes(v, clocks=clocks)
+        attrs.update(_type_attributes(v))
+        if derivative and v.name in derivative:
+            attrs["derivative"] = str(derivative[v.name])
+        ET.SubElement(variables, v.type, attrs)
+
+
+def fmi2_variables(
+    root: ET.Element, spec: ModelSpec, derivative: Mapping[str, str] | None = None
+) -> None:
+    """``<ModelVariables>`` of FMI 2; ``derivative`` maps a derivative's name to the name of its
+    state, referred to by 1-based index (FMI 2.0 Sec. 2.2.7)."""
+    index = {v.name: i for i, v in enumerate(spec.variables, 1)}
     variables = ET.SubElement(root, "ModelVariables")
+    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+    for v in spec.variables:
+        sv = ET.SubElement(variables, "ScalarVariable", _variable_attributes(v, clocks=False))
+        attrs = _type_attributes(v)
+        if derivative and v.name in derivative:
+            attrs["derivative"] = str(index[derivative[v.name]])
+        ET.SubElement(sv, type_elements[v.type], attrs)
+
+
+def fmi3_time(variables: ET.Element) -> None:
+    """The independent variable ``time`` (value reference 0)."""
     ET.SubElement(
         variables,
         "Float64",
@@ -175,6 +215,21 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         variability="continuous",
         description="Simulation time [s]",
     )
+
+
+def _fmi3(spec: ModelSpec, token: str) -> bytes:
+    by_name = {v.name: v for v in spec.variables}
+    flags = {
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": "true",
+        "canSerializeFMUState": "true",
+        "canHandleVariableCommunicationStepSize": "false",
+        "fixedInternalStepSize": repr(spec.substep),
+        "hasEventMode": "true",
+    }
+    root = document(spec, "3.0", ("instantiationToken", token), "CoSimulation", flags)
+    variables = ET.SubElement(root, "ModelVariables")
+    fmi3_time(variables)
     ET.SubElement(
         variables,
         "Clock",
@@ -186,10 +241,7 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         intervalVariability="constant",
         intervalDecimal=repr(spec.sample_time),
     )
-    for v in spec.variables:
-        attrs = _variable_attributes(v, clocks=True)
-        attrs.update(_type_attributes(v))
-        ET.SubElement(variables, v.type, attrs)
+    fmi3_variables(variables, spec, clocks=True)
     structure = ET.SubElement(root, "ModelStructure")
     for v in spec.outputs:
         deps = [by_name[d].vr for d in v.depends_on or ()]
@@ -206,30 +258,24 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
 
 def _fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> bytes:
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
-    root = _root(spec, "2.0", ("guid", token), numberOfEventIndicators="0")
-    cs = ET.SubElement(
-        root,
+    flags = {
+        "canHandleVariableCommunicationStepSize": "false",
+        "canInterpolateInputs": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+    }
+    root = document(
+        spec,
+        "2.0",
+        ("guid", token),
         "CoSimulation",
-        modelIdentifier=spec.identifier,
-        canHandleVariableCommunicationStepSize="false",
-        canInterpolateInputs="false",
-        canBeInstantiatedOnlyOncePerProcess="false",
-        canNotUseMemoryManagementFunctions="false",
-        canGetAndSetFMUstate="true",
-        canSerializeFMUstate="true",
+        flags,
+        source_files,
+        numberOfEventIndicators="0",
     )
-    if source_files:
-        files = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(files, "File", name=name)
-    _units(root, spec)
-    _log_categories(root)
-    root.append(default_experiment(spec))
-    variables = ET.SubElement(root, "ModelVariables")
-    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-    for v in spec.variables:
-        sv = ET.SubElement(variables, "ScalarVariable", _variable_attributes(v, clocks=False))
-        ET.SubElement(sv, type_elements[v.type], _type_attributes(v))
+    fmi2_variables(root, spec)
     fmi2_model_structure(ET.SubElement(root, "ModelStructure"), spec, index)
     return _to_bytes(root)
 
