@@ -42,7 +42,7 @@ class Plant:
 
     ``substeps``: RK4 sub-steps per tick, h = Ts/substeps. The default (8, h = 50 us) is the
     semantics every FMU reproduces bit for bit; finer ones (>= 16) give the accurate solution
-    the Model Exchange plant is checked against (tests/test_plant_me.py).
+    the Model Exchange plant is checked against (tests/test_model_exchange.py).
     """
 
     def __init__(

@@ -318,3 +318,45 @@ def test_me_ssp_is_the_fmi2_system_with_the_me_plant_and_the_master_refuses_it(
     assert main(["simulate", str(ssp), "--stop-time", "0.01"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Model Exchange" in err
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_fmu_state_round_trip_between_events(me_fmus, tmp_path, version):
+    """canGetAndSetFMUState / canSerializeFMUState: a state taken in Continuous-Time Mode
+    between the tick and the delayed switch, serialized and restored after the FMU moved on,
+    gives back its time, states, held encoder sample and next event."""
+    me = _ME(me_fmus[version], tmp_path, {})
+    me.set("Iref2", 2.0)
+    me.update()
+    me.fmu.enterContinuousTimeMode()
+    x = np.array([0.1, 0.2, 3.0, 0.01, 0.02, 0.5])
+    me.f(x)
+    me.fmu.setTime(0.0001)
+    before = (me.states(), me.f(x), me.get(["q2m", "dq2", "q2m_c"]))
+    if me.v3:
+        get, ser, deser, put = (
+            me.fmu.getFMUState,
+            me.fmu.serializeFMUState,
+            me.fmu.deserializeFMUState,
+            me.fmu.setFMUState,
+        )
+    else:
+        get, ser, deser, put = (
+            me.fmu.getFMUstate,
+            me.fmu.serializeFMUstate,
+            me.fmu.deSerializeFMUstate,
+            me.fmu.setFMUstate,
+        )
+    blob = ser(get())
+    me.fmu.setTime(0.00025)
+    me.fmu.enterEventMode()
+    me.update()  # the switch to u(k - 1)
+    me.fmu.enterContinuousTimeMode()
+    me.f(np.zeros(6))
+    put(deser(blob))
+    after = (me.states(), me.f(x), me.get(["q2m", "dq2", "q2m_c"]))
+    for b, a in zip(before, after, strict=True):
+        assert np.array_equal(b, a)
+    me.fmu.setTime(0.00025)
+    me.fmu.enterEventMode()
+    assert me.update() == 0.0004
