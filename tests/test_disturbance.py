@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -91,3 +93,73 @@ def test_five_and_seven_state_do_infeasible(variant):
 def test_bad_do_order():
     with pytest.raises(DesignError, match="m=3"):
         design_observer("4L+do", NOMINAL, do_order=3)
+
+
+# ---- noise gain (issue 17): the DO never amplifies a disturbance by more than the bound
+
+
+def _transfer_peak_and_encoder_gain(d):
+    """Independent of the design code's shortcuts: T = d -> d_hat and y -> d_hat = T / P
+    (P = C (zI - Phi)^-1 Gamma_d) on a dense linear grid, the H2 norm by quadrature."""
+    dm, do = d.dm, d.disturbance
+    w = np.linspace(1e-4, np.pi, 40001)
+    z = np.exp(1j * w)
+    Pv = loop_gain_pv(dm, d.L, z)
+    P = np.array([dm.C @ np.linalg.solve(zz * np.eye(dm.n) - dm.Phi, dm.Gamma_d) for zz in z])
+    T = ((1 - do.p) / (z - do.p)) ** do.m * Pv / do.Pv1
+    return float(np.abs(T).max()), float(np.sqrt(np.trapezoid(np.abs(T / P) ** 2, w) / np.pi))
+
+
+@pytest.mark.parametrize(
+    "variant, params, preset",
+    [("6L+do", "nominal", "simulation"), ("6L+do", "identified", "identified")],
+)
+def test_noise_gains_match_an_independent_frequency_response(variant, params, preset):
+    from flexobs.model.params import NAMED
+
+    d = design_observer(variant, NAMED[params], preset=preset)
+    peak, enc = _transfer_peak_and_encoder_gain(d)
+    assert d.disturbance.noise_gain == pytest.approx(peak, rel=2e-2)
+    assert d.disturbance.encoder_gain == pytest.approx(enc, rel=1e-2)
+
+
+def test_paper_prescription_kept_where_its_noise_gain_is_low():
+    """6L+do on the nominal set with Table 5's poles: m = 1 at 10 Hz as in the paper."""
+    do = design_observer("6L+do", NOMINAL).disturbance
+    assert (do.m, do.pole_hz, do.rejected) == (1, 10.0, ())
+    assert do.noise_gain < 1.5
+
+
+def test_fast_inner_observer_gets_a_do_within_the_bound():
+    """6L on the identified set with Table 8's 200-300 Hz poles: the paper's DO would amplify
+    a disturbance 94 times near 250 Hz (the identified rows' collapse); the design takes more
+    roll-off and a lower bandwidth instead and records what it rejected."""
+    from flexobs.design.disturbance import NOISE_GAIN_MAX
+    from flexobs.model.params import IDENTIFIED
+
+    do = design_observer("6L+do", IDENTIFIED, preset="identified").disturbance
+    assert do.noise_gain <= NOISE_GAIN_MAX
+    assert (do.m, do.pole_hz) == (2, 5.0)
+    assert do.rejected[0][:2] == (1, 10.0) and do.rejected[0][2] > 50
+    with pytest.raises(
+        DesignError, match=r"noise gain .* exceeds 2 \(m=1, 10 Hz.*m=2, 5 Hz passes"
+    ):
+        design_observer("6L+do", IDENTIFIED, preset="identified", do_order=1, do_pole_hz=10.0)
+
+
+def test_identified_6l_do_no_longer_collapses_on_the_identified_plant():
+    """The closed loop of the case above on its own plant (multisine, 1 s): the paper's DO
+    (accepted here by raising the bound) collapses the estimate, as in issue 14 item 10; the
+    design within the bound does not. (Table 8's fast inner observer itself fits only ~31 %
+    on this friction-rich scenario, with or without the DO: the DO no longer makes it diverge.)
+    """
+    from flexobs.design.disturbance import design_disturbance_observer
+    from flexobs.model.params import IDENTIFIED
+    from flexobs.reference import simulate
+
+    d = design_observer("6L+do", IDENTIFIED, preset="identified")
+    plant, obs = simulate(d, IDENTIFIED, stop_time=1.0)
+    paper_do = design_disturbance_observer(d.dm, d.L, 1, 10.0, noise_gain_max=1e3)
+    plant, paper = simulate(replace(d, disturbance=paper_do), IDENTIFIED, stop_time=1.0)
+    assert paper.fit(plant) < -1000.0
+    assert obs.fit(plant) > 0.0

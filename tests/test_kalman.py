@@ -43,3 +43,28 @@ def test_four_state_kalman_needs_explicit_g():
     assert np.max(np.abs(d.poles)) < 1
     with pytest.raises(DesignError, match="rows"):
         design_observer("4K", NOMINAL, kalman_G=np.eye(3))
+
+
+def test_identified_6k_preset_is_table9_dq3_weight_on_table6():
+    """Issue 17: Table 9's printed diagonal makes dq2_hat's DC sensitivity to a motor-side
+    disturbance 0.92 rad/s per A on our model (the robot's 6K+do fit -3.4 %); the preset takes
+    only its link-3 velocity weight, which keeps it near 0.1 (Table 6: 0.0015)."""
+    import numpy as np
+
+    from flexobs.design import design_observer
+    from flexobs.design.kalman import TABLE9_DIAGONAL_6, kalman_g
+    from flexobs.model.params import IDENTIFIED
+
+    def sensitivity(G):
+        d = design_observer("6K", IDENTIFIED, kalman_G=G, encoder_bits=18, noise_std=5e-6)
+        F = d.dm.Phi - np.outer(d.L, d.dm.C)
+        return float(np.linalg.solve(np.eye(6) - F, d.dm.Gamma_d)[0])
+
+    G6, G9 = kalman_g(6, IDENTIFIED.Ntr2), kalman_g(6, IDENTIFIED.Ntr2, "identified")
+    assert np.array_equal(np.delete(G9.ravel(), 7), np.delete(G6.ravel(), 7))  # only [1, 1]
+    assert G9[1, 1] == TABLE9_DIAGONAL_6[1] == 100.0
+    literal = G6.copy()
+    np.fill_diagonal(literal, TABLE9_DIAGONAL_6)
+    assert sensitivity(literal) > 0.5
+    assert 0.05 < sensitivity(G9) < 0.2
+    assert sensitivity(G6) < 0.01

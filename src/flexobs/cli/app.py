@@ -53,6 +53,7 @@ def _design_from_args(args: argparse.Namespace, variant: str):
         encoder_bits=args.encoder_bits,
         noise_std=args.noise_std,
         do_order=args.do_order,
+        do_pole_hz=args.do_pole_hz,
     )
 
 
@@ -93,7 +94,12 @@ def _cmd_design(args: argparse.Namespace) -> int:
         out["do"] = {
             "m": do.m,
             "p": do.p,
+            "pole_hz": do.pole_hz,
             "Pv1": do.Pv1,
+            "noise_gain": do.noise_gain,
+            "noise_gain_hz": do.noise_gain_hz,
+            "encoder_gain": do.encoder_gain,
+            "rejected": [list(r) for r in do.rejected],
             "A": do.A.tolist(),
             "B": do.B.tolist(),
             "C": do.C.tolist(),
@@ -215,7 +221,17 @@ def _add_design_options(p: argparse.ArgumentParser) -> None:
         "--encoder-bits", type=types.encoder_bits, default=20, help="Kalman R: encoder resolution"
     )
     p.add_argument("--noise-std", type=float, default=0.0, help="Kalman R: encoder noise [rad]")
-    p.add_argument("--do-order", type=int, default=1, choices=(1, 2), help="DO pole multiplicity")
+    p.add_argument(
+        "--do-order",
+        type=int,
+        choices=(1, 2),
+        help="DO pole multiplicity m (default: 1, or 2 where m = 1 exceeds the noise-gain bound)",
+    )
+    p.add_argument(
+        "--do-pole-hz",
+        type=types.finite_float,
+        help="DO pole frequency [Hz] (default: 10, lower where 10 exceeds the noise-gain bound)",
+    )
 
 
 def _add_scenario_options(p: argparse.ArgumentParser) -> None:

@@ -65,8 +65,8 @@ def design_observer(
     kalman_G: np.ndarray | None = None,
     encoder_bits: int = 20,
     noise_std: float = 0.0,
-    do_order: int = 1,
-    do_pole_hz: float = 10.0,
+    do_order: int | None = None,
+    do_pole_hz: float | None = None,
     Ts: float = TS,
     delay: float = DELAY,
 ) -> ObserverDesign:
@@ -74,7 +74,10 @@ def design_observer(
 
     Luenberger: pole rule on ``poles_hz`` or the preset (Table 5 "simulation", Table 8
     "identified"); 7-state needs explicit ``poles_hz``. Kalman: Q = G G^T with ``kalman_G`` or
-    the preset, R from ``encoder_bits``/``noise_std``; 4-state needs an explicit G.
+    the preset, R from ``encoder_bits``/``noise_std``; 4-state needs an explicit G. ``+do``: the
+    DO of Sec. 5.2 with ``do_order`` poles at ``do_pole_hz``; either left out is chosen from the
+    noise gain, and a DO whose noise gain exceeds its bound is refused
+    (``flexobs.design.disturbance``).
     """
     v = Variant.parse(variant) if isinstance(variant, str) else variant
     dm = discretize(build_model(v.n, params), Ts, delay)

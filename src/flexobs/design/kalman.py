@@ -103,8 +103,23 @@ KALMAN_G_HINT = (
 #: filter with more uncertainty on the link-3 velocity, the interaction with axis 3).
 KALMAN_G_PRESETS = ("simulation", "identified")
 
+#: Table 9's printed 6-state diagonal [dq2, dq3, dq2m, q2, q3, q2m] (its off-diagonal entries
+#: are Table 6's); the "identified" preset takes only its dq3 entry (see ``kalman_g``).
+TABLE9_DIAGONAL_6 = (1.0, 100.0, 1.0, 1.0, 1.0, 1.0)
+
 
 def kalman_g(n: int, Ntr: float, preset: str = "simulation") -> np.ndarray:
+    """G of the preset: "simulation" = Table 6; "identified" = Table 9 as Sec. 7.2 describes it.
+
+    6-state "identified": Table 6's G with Table 9's weight 100 on the link-3 velocity, "the
+    uncertainty raises on ... link 3 velocity" (Sec. 7.2). Table 9 also lowers the motor states'
+    weights from 100 to 1 and raises the link states' from 0.01 to 1 (``TABLE9_DIAGONAL_6``); on
+    our model that filter has a DC sensitivity of dq2_hat to a motor-side disturbance of
+    0.92 rad/s per A (Table 6's G: 0.0015, this preset: 0.11) and its slowest pole at 3.1 Hz, so
+    any friction transient goes into the estimate: the robot's 6K+do fits -3.4 % (normal) and
+    21.6 % (exciting) with it, 88.9 % and 86.6 % with this preset (issue 17; measured with the
+    numpy reference on experiments/robot.toml --quick, seed 0).
+    """
     if preset not in KALMAN_G_PRESETS:
         raise DesignError(f"unknown Kalman preset {preset!r}; known: {KALMAN_G_PRESETS}")
     G = _preset_g(n, Ntr)
@@ -113,9 +128,7 @@ def kalman_g(n: int, Ntr: float, preset: str = "simulation") -> np.ndarray:
         if n == 5:
             G[4, 4] = 1.0e4
         elif n == 6:
-            G[1, 1] = 100.0
-            G[0, 0] = G[3, 3] = G[4, 4] = 1.0
-            G[2, 2] = G[5, 5] = 1.0
+            G[1, 1] = TABLE9_DIAGONAL_6[1]
     return G
 
 
