@@ -449,8 +449,8 @@ def decompose(wall_s_per_tick: float, cpu_s_per_tick: float, ssp: Path) -> None:
         f"CPU minus the models alone = FMI layer + master loop = {tick_ns - total:.0f} ns"
     )
     print(
-        "  model arithmetic: C harness (benchmarks/model_step_harness.c), FMU start values for "
-        "Plant/Excitation, min of 7 x 20000 ticks; FMI calls: native engine profile "
+        "  model arithmetic: C harness (src/flexobs/fmu/model_step_harness.c), FMU start "
+        "values for Plant/Excitation, min of 7 x 20000 ticks; FMI calls: native engine profile "
         f"(medians of 5 runs of 2 s, timer cost "
         f"{statistics.median(prof['(timer per call)']):.0f} ns per call taken off)"
     )

@@ -4,12 +4,13 @@ What is measured, and why this way: the quantity of interest is what a drive con
 spend per 400 us tick on the estimator, i.e. the observer's and the DO's per-tick arithmetic.
 That is exactly ``model_outputs()`` + ``model_tick()`` of ``fmus/observer/model.c`` and
 ``fmus/disturbance_observer/model.c`` -- the code the FMUs run -- so a small C harness
-(``model_step_harness.c``) is compiled against those files and the generated ``model_vars``
+(``src/flexobs/fmu/model_step_harness.c``, driven by ``flexobs.fmu.step_cost``, which ``flexobs
+report`` uses for its Table 1) is compiled against those files and the generated ``model_vars``
 with the FMUs' flags (-O2 -ffp-contract=off, no LTO: nothing is inlined or hoisted) and times
 millions of ticks with realistic inputs (a recorded multisine run, cycled). The minimum over
-repetitions is reported (the least disturbed by other processes); the FMI layer is not part
-of a controller, so it is excluded here and shown separately: the "via FMI" columns are the
-time spent inside the Observer's and DO's FMI 3 calls per tick (setClock, set/get, update,
+repetitions is reported (the least disturbed by other processes); the FMI layer is not part of a
+controller, so it is excluded here and shown separately: the "via FMI" columns are the time
+spent inside the Observer's and DO's FMI 3 calls per tick (setClock, set/get, update,
 enterStepMode, doStep, enterEventMode) in the full clocked co-simulation with the native
 engine's profile (which adds ~2 timer reads per call).
 
@@ -19,7 +20,7 @@ Multiply-add count (MAC), read off the C code:
             (+ Coulomb: d -= Cw atan(x_i): 1 MAC + fx_atan, ~10 MAC and one division)
   DO        outputs  d_hat = C_do z                                         n_do
             update   z+ = A_do z + B_do e                                   n_do^2 + n_do
-so n^2 + 6n for the observer and n_do^2 + 2 n_do for the DO (n_do = n + m, m = 1 here).
+so n^2 + 6n for the observer and n_do^2 + 2 n_do for the DO (n_do = n + m).
 
 Run from the repository: ``python benchmarks/observer_cost.py [--iterations 2000000]``.
 """
@@ -32,74 +33,18 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import numpy as np  # noqa: E402
-
+from flexobs.fmu.step_cost import build_harness, mac_count, time_model  # noqa: E402
 from flexobs.toolchain import PORTABLE_FLAGS, find_compiler  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-HERE = Path(__file__).resolve().parent
 BUDGET_NS = 400_000.0
 BASES = ("4L", "5L", "6L", "5K", "6K", "7K")
 SUFFIXES = ("", "+coulomb", "+do", "+coulomb+do")
 FLAGS = PORTABLE_FLAGS  # the FMUs' flags (flexobs.toolchain), for an executable
-# fx_atan where |t| <= 1/16 (t = -1/|x| for speeds above 16 rad/s, most ticks): z, z^2, the
-# 5-term Estrin kernel (4), t*z*p (2) and the reduction's sums (3), plus one division; the
-# 12-term branch for slower speeds is ~16
-ATAN_MAC = 10
-
-
-def build_harness(model: str, out: Path) -> Path:
-    """Compile the harness against fmus/<model>/model.c and its generated model_vars.[ch]."""
-    from flexobs.fmu.codegen_c import c_header, c_table
-    from flexobs.fmu.spec import load_model
-
-    spec = load_model(REPO / "fmus" / model)
-    gen = out / f"{model}-gen"
-    gen.mkdir(parents=True, exist_ok=True)
-    (gen / "model_vars.h").write_text(c_header(spec, "{benchmark}"))
-    (gen / "model_vars.c").write_text(c_table(spec))
-    exe = out / f"{model}-bench"
-    cmd = [
-        find_compiler().path,
-        *FLAGS,
-        f"-I{gen}",
-        f"-I{REPO / 'fmus' / 'common'}",
-        str(HERE / "model_step_harness.c"),
-        str(REPO / "fmus" / model / "model.c"),
-        str(gen / "model_vars.c"),
-        "-lm",
-        "-o",
-        str(exe),
-    ]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise SystemExit(f"compiling the harness for {model} failed:\n{r.stderr}")
-    return exe
-
-
-def time_model(
-    exe: Path, params: dict, inputs: dict[str, np.ndarray], tmp: Path, iters: int, reps: int
-) -> tuple[float, float, float]:
-    """(min, median, empty-loop) ns per tick."""
-    pfile, ifile = tmp / f"{exe.name}.params", tmp / f"{exe.name}.inputs"
-    pfile.write_text("".join(f"{k} {float(v)!r}\n" for k, v in params.items()))
-    names = list(inputs)
-    rows = np.column_stack([inputs[k] for k in names]) if names else np.zeros((1, 0))
-    ifile.write_text(
-        " ".join(names) + "\n" + "".join(" ".join(repr(float(x)) for x in r) + "\n" for r in rows)
-    )
-    r = subprocess.run(
-        [str(exe), str(pfile), str(ifile), str(iters), str(reps)], capture_output=True, text=True
-    )
-    if r.returncode != 0:
-        raise RuntimeError(f"{exe.name}: {r.stderr.strip()}")
-    f = r.stdout.split()
-    return float(f[1]), float(f[2]), float(f[4])
 
 
 def via_fmi(ssp: Path, variant: str, obs: dict, do: dict) -> tuple[float, float]:
@@ -185,8 +130,7 @@ def main() -> None:
                     args.reps,
                 )
                 empties.append(e1)
-                mac_obs = n * n + 6 * n + (1 + ATAN_MAC if d.variant.coulomb else 0)
-                mac_do = n_do * n_do + 2 * n_do
+                mac_obs, mac_do = mac_count(d)
                 do_ns, do_med = 0.0, 0.0
                 if n_do:
                     do_ns, do_med, e2 = time_model(
@@ -211,7 +155,7 @@ def main() -> None:
         )
         print(
             "MAC obs includes 1 + ~10 for the Coulomb term (fx_atan at |x| > 16, plus one "
-            "division); the DO's n_do = n + 1 (m = 1)."
+            "division); the DO's n_do = n + m (m = 2 for 4L: flexobs.design.disturbance)."
         )
         if ssp is not None:
             print(

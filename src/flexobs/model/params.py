@@ -10,9 +10,9 @@ g_sin22*sin(q2) + g_cos22*cos(q2) [N m].
 
 The values are illustrative, not Comau's data: the paper publishes only the friction (Table 2).
 ``NOMINAL`` is the default set (docs/ARCHITECTURE.md Sec. 3); ``IDENTIFIED`` differs from it
-by realistic identification
-errors (a few percent on inertias, 5-12 % on stiffness and damping, friction from the paper's
-"method 1/2" spread) and plays the real robot in later experiments.
+by realistic identification errors (a few percent on inertias, 5-9 % on stiffness, 10-25 % on
+damping, friction from the paper's Table 2 "method 1/2" spread; each value's reason is beside
+it) and plays the real robot in the robot experiment (experiments/robot.toml).
 """
 
 from __future__ import annotations
@@ -135,22 +135,34 @@ NOMINAL = PlantParams(
 )
 
 #: "Identified" set: plays the real robot, i.e. what an identification of the same arm would
-#: give. Each value differs from NOMINAL by an error typical of its identification method;
-#: the gear ratio is exact by construction and stays.
+#: give. It is an invention of this project (the paper publishes only friction, Table 2): each
+#: value is NOMINAL changed by an error typical of how that parameter is identified, with the
+#: source of the typical size beside it; the gear ratio is exact by construction and stays.
+#: What the set does to the designs (issue 17, measured): the 6-state model's poles move from
+#: 22.0/40.6 Hz to 22.2/38.0 Hz, and the DO loop's Pv(1) with Table 5/6 gains changes by
+#: +1.3 % (6K) to -12 % (4L, 6L) -- the identified-data rows' differences come from the gains
+#: of Tables 8/9, not from the set (the robot experiment's "identified set, Tab. 5/6 gains"
+#: column).
 IDENTIFIED = NOMINAL.replace(
-    M22=4.12,  # +3.8 %: link inertias from CAD/mass estimates are good to a few percent
-    M23=0.83,  # -5.1 %: the coupling term is the least accurate of the three
-    M33=0.91,  # +4.0 %
-    Jm2=1.56e-4,  # +4.0 %: motor + gearbox input inertia, datasheet spread
-    Kt2=0.615,  # +2.5 %: torque-constant tolerance of a servo motor
-    K22=7.45e4,  # -6.9 %: joint stiffness from the identified resonance (5-10 % typical)
-    K33=1.63e4,  # +8.7 %
-    beta_l22=0.6,  # +20 %: damping terms are identified worst (10-25 %)
+    # link inertias from CAD/mass estimates, refined by a base-parameter regression: a few
+    # percent (M22 +3.8 %, M33 +4.0 %); the coupling M23 is the least excited regressor (-5.1 %)
+    M22=4.12,
+    M23=0.83,
+    M33=0.91,
+    Jm2=1.56e-4,  # +4.0 %: motor + gearbox input inertia, datasheet spread of +-5 %
+    Kt2=0.615,  # +2.5 %: a servo motor's torque-constant tolerance (datasheets: +-5 %)
+    # joint stiffness from the identified resonances: the frequencies are good to ~3 %, the
+    # inertias they divide by to ~4 %, so the stiffness to 5-10 % (K22 -6.9 %, K33 +8.7 %)
+    K22=7.45e4,
+    K33=1.63e4,
+    # damping is identified worst, from the resonance peaks' widths: 10-25 %
+    beta_l22=0.6,  # +20 %
     beta_l33=0.45,  # -10 %
     beta_ml22=8.5,  # -15 %
     beta_ml33=2.5,  # +25 %
-    beta_m22=0.0081085,  # the paper's Table 2, method 1 (NOMINAL has the average)
-    beta_c22=0.37,  # between Table 2's method 1 (0.27149) and method 2 (0.41535)
+    beta_m22=0.0081085,  # the paper's Table 2, method 1 (NOMINAL has the two methods' average)
+    # Table 2 gives 0.27149 (method 1) and 0.41535 (method 2) N m: a value between the two
+    beta_c22=0.37,
 )
 
 #: The parameter sets by name (``--params nominal``).

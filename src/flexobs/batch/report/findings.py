@@ -11,7 +11,7 @@ import numpy as np
 
 from flexobs.batch.report.tables import TABLE7_ORDER, summarise
 
-__all__ = ["Finding", "simulation_findings", "robot_findings"]
+__all__ = ["Finding", "simulation_findings", "robot_findings", "cost_findings"]
 
 
 # ------------------------------------------------------------------------------- findings
@@ -104,8 +104,19 @@ def simulation_findings(rows: Sequence[Mapping[str, Any]]) -> list[Finding]:
     return out
 
 
-def robot_findings(rows: Sequence[Mapping[str, Any]]) -> list[Finding]:
-    """Sec. 7's statements, checked (informative: our robot is not Comau's)."""
+#: the fit every row the paper reports must reach (issue 17; the paper's lowest is 89.4 %)
+ROBOT_FIT_MIN = 80.0
+
+
+def robot_findings(
+    rows: Sequence[Mapping[str, Any]], runs: Mapping[str, Any] | None = None
+) -> list[Finding]:
+    """Sec. 7's statements, checked (informative: our robot is not Comau's). ``runs``: the
+    sweep's Run objects by key; with them, a statement that differs says why, with numbers
+    (``diagnosis``)."""
+    from flexobs.batch.report.diagnosis import design_contrast, unmodelled_reason
+    from flexobs.batch.report.tables import PAPER_ROBOT
+
     out = []
     for traj in ("normal", "exciting"):
         rs = [r for r in rows if r["trajectory"] == traj]
@@ -116,11 +127,54 @@ def robot_findings(rows: Sequence[Mapping[str, Any]]) -> list[Finding]:
             i = cells.get((v, "identified", "identified"))
             if n and i and n.fits and i.fits:
                 better.append((v, i.mean > n.mean, n.mean, i.mean))
+        detail = ", ".join(f"{v} {n:.1f} -> {i:.1f}" for v, _, n, i in better)
+        worse = [v for v, b, _, _ in better if not b]
+        if worse and runs is not None:
+            why = []
+            for v in worse:
+                pair = [_first_run(rs, runs, v, d, p) for d, p in _PAPER_COLUMNS]
+                if None not in pair:
+                    why.append(f"{v}: {design_contrast(*pair)}")
+            if why:
+                detail += ". Why: " + "; ".join(why)
         out.append(
             Finding(
                 f"{traj}: identified data better than nominal data (paper: 'always much better')",
-                all(b for _, b, _, _ in better) and bool(better),
-                ", ".join(f"{v} {n:.1f} -> {i:.1f}" for v, _, n, i in better),
+                not worse and bool(better),
+                detail,
+            )
+        )
+    paper_rows = [
+        r
+        for r in rows
+        if r["variant"] in PAPER_ROBOT.get(r["trajectory"], {})
+        and (r["design"], r["preset"]) in _PAPER_COLUMNS
+    ]
+    if paper_rows:
+        low = [r for r in paper_rows if r["status"] != "ok" or float(r["fit"]) < ROBOT_FIT_MIN]
+        fits = [float(r["fit"]) for r in paper_rows if r["status"] == "ok"]
+        lowest = min(fits, default=math.nan)
+        detail = f"{len(paper_rows) - len(low)} of {len(paper_rows)} runs; lowest {lowest:.1f} %"
+        if low:
+            why = []
+            for r in low:
+                label = (
+                    f"{r['variant']} {'identified' if r['design'] == 'identified' else 'nominal'}"
+                    f" data, {r['trajectory']}, seed {r['seed']}"
+                )
+                if r["status"] != "ok":
+                    why.append(f"{label}: {r['error']}")
+                elif runs is not None and r["key"] in runs:
+                    why.append(unmodelled_reason(runs[r["key"]]).sentence(label))
+                else:
+                    why.append(f"{label}: {float(r['fit']):.1f} %")
+            detail += ". Below: " + "; ".join(why)
+        out.append(
+            Finding(
+                f"every row the paper reports is computed and fits >= {ROBOT_FIT_MIN:g} % "
+                "(the paper's lowest: 89.36 %)",
+                not low,
+                detail,
             )
         )
     n_fit = summarise(rows, ("trajectory",))
@@ -133,6 +187,58 @@ def robot_findings(rows: Sequence[Mapping[str, Any]]) -> list[Finding]:
                 "the normal trajectory gives higher fits than the exciting one (Remark 4)",
                 med_a > med_b,
                 f"median fit {med_a:.2f} (normal) vs {med_b:.2f} (exciting)",
+            )
+        )
+    return out
+
+
+#: the paper's two design columns: (design set, gain preset)
+_PAPER_COLUMNS = (("nominal", "simulation"), ("identified", "identified"))
+
+
+def _first_run(
+    rows: Sequence[Mapping[str, Any]],
+    runs: Mapping[str, Any],
+    variant: str,
+    design: str,
+    preset: str,
+) -> Any:
+    """The Run of the first seed's row of (variant, design, preset), or None."""
+    for r in sorted(rows, key=lambda r: r["seed"]):
+        if (r["variant"], r["design"], r["preset"]) == (variant, design, preset) and r[
+            "key"
+        ] in runs:
+            return runs[r["key"]]
+    return None
+
+
+def cost_findings(costs: Sequence[Any]) -> list[Finding]:
+    """Table 1's complexity labels, checked on the measured costs (``flexobs.fmu.step_cost``)."""
+    base = {c.variant: c for c in costs if "+" not in c.variant}
+    low = [c for c in base.values() if c.n in (4, 5)]
+    high = [c for c in base.values() if c.n in (6, 7)]
+    out = []
+    if low and high:
+        a = max(low, key=lambda c: c.mac)
+        b = min(high, key=lambda c: c.mac)
+        out.append(
+            Finding(
+                "the 4- and 5-state observers cost less than the 6- and 7-state ones "
+                "(Table 1: 'Low' vs 'Higher')",
+                a.mac < b.mac,
+                f"most of the low: {a.variant} {a.mac} MAC ({a.ns:.0f} ns); least of the high: "
+                f"{b.variant} {b.mac} MAC ({b.ns:.0f} ns), per tick without compensation",
+            )
+        )
+    if costs:
+        worst = max(costs, key=lambda c: c.ns)
+        out.append(
+            Finding(
+                "every observer is cheap for a robot controller (Table 1: 'still fully "
+                "reasonable/cheap'): under 1 % of the 400 us tick",
+                worst.share_of_ts < 0.01,
+                f"the costliest, {worst.variant}: {worst.mac} MAC, {worst.ns:.0f} ns = "
+                f"{100 * worst.share_of_ts:.3f} % of Ts",
             )
         )
     return out

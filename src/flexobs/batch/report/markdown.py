@@ -36,10 +36,17 @@ from flexobs.batch.report.figures import (
     fig_friction_error,
     fig_robot,
 )
-from flexobs.batch.report.findings import Finding, robot_findings, simulation_findings
+from flexobs.batch.report.findings import (
+    Finding,
+    cost_findings,
+    robot_findings,
+    simulation_findings,
+)
 from flexobs.batch.report.tables import (
+    TABLE7_ORDER,
     experiments_folder,
     robot_markdown,
+    table1_markdown,
     table7_markdown,
 )
 from flexobs.errors import InputError
@@ -139,13 +146,30 @@ def make_report(
         title = "Figs. 16-19: robot, link velocity at a motion reversal" if i == 0 else ""
         figures.append((p, title, note if i == len(pngs) - 1 else ""))
 
+    from flexobs.fmu.step_cost import observer_step_costs
+
+    iterations, reps = (200_000, 3) if quick else (2_000_000, 7)
+    load = os.getloadavg()[0]
+    costs = observer_step_costs(
+        [b + s for b in TABLE7_ORDER for s in ("", "+coulomb", "+do", "+coulomb+do")],
+        iterations=iterations,
+        reps=reps,
+    )
+    cost_note = (
+        f"C step harness (flexobs.fmu.step_cost), designs on the nominal set, minimum of {reps} x "
+        f"{iterations} ticks, load average {load:.1f} on {os.cpu_count()} cores at the start; "
+        "MAC read off the C code (Coulomb: +1 and ~10 for fx_atan). The 5- and 7-state DO "
+        "variants are infeasible and left out."
+    )
     sim_rows = outcomes["simulation"].rows
     rob_rows = outcomes["robot"].rows
     findings = {
         "simulation": simulation_findings(sim_rows),
-        "robot": robot_findings(rob_rows),
+        "robot": robot_findings(rob_rows, {r.key: r for r in specs["robot"].runs}),
+        "cost": cost_findings(costs),
     }
-    md = _markdown(specs, outcomes, figures, findings, out, quick, time.perf_counter() - t0)
+    table1 = table1_markdown(costs, cost_note)
+    md = _markdown(specs, outcomes, figures, findings, table1, out, quick, time.perf_counter() - t0)
     path = out / "report.md"
     write_atomic(path, md.encode())
     return ReportResult(
@@ -153,7 +177,9 @@ def make_report(
     )
 
 
-def _markdown(specs, outcomes, figures, findings, out: Path, quick: bool, seconds: float) -> str:
+def _markdown(
+    specs, outcomes, figures, findings, table1: str, out: Path, quick: bool, seconds: float
+) -> str:
     sim, rob = specs["simulation"], specs["robot"]
     so, ro = outcomes["simulation"], outcomes["robot"]
     s0 = sim.runs[0].inputs
@@ -207,6 +233,14 @@ def _markdown(specs, outcomes, figures, findings, out: Path, quick: bool, second
         "Paper's statements, checked:",
         "",
         _findings_md(findings["robot"]),
+        "",
+        "## Table 1: computational burden of one observer tick",
+        "",
+        table1,
+        "",
+        "Paper's labels, checked:",
+        "",
+        _findings_md(findings["cost"]),
         "",
         "## Figures",
         "",

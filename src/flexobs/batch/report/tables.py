@@ -13,6 +13,7 @@ import numpy as np
 __all__ = [
     "PAPER_TABLE7",
     "PAPER_ROBOT",
+    "PAPER_TABLE1",
     "COMPENSATIONS",
     "KALMAN_ROWS",
     "LUENBERGER_ROWS",
@@ -22,6 +23,7 @@ __all__ = [
     "summarise",
     "table7_markdown",
     "robot_markdown",
+    "table1_markdown",
 ]
 
 
@@ -53,6 +55,14 @@ PAPER_ROBOT: dict[str, dict[str, tuple[float, float]]] = {
         "5L": (89.6073, 93.2436),
         "4L+do": (90.1289, 93.8911),
     },
+}
+
+#: Paper Table 1, "computational complexity" per model (its words, shortened).
+PAPER_TABLE1: dict[int, str] = {
+    4: "Low",
+    5: "Low",
+    6: "Higher, still cheap in a modern robot control",
+    7: "Higher, still cheap in a modern robot control",
 }
 
 TABLE7_ORDER = ("4L", "6L", "6K", "5L", "5K", "7K")  # the paper's row order
@@ -178,3 +188,23 @@ def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str
         "paper: ident.",
     ]
     return _md_table(header, body)
+
+
+def table1_markdown(costs: Sequence[Any], note: str = "") -> str:
+    """Table 1's "computational complexity" made quantitative: per variant the multiply-adds
+    and the C nanoseconds of one observer (+ DO) tick (``flexobs.fmu.step_cost``) beside the
+    paper's label."""
+    body = [
+        [
+            f"{c.n}-state",
+            PAPER_TABLE1.get(c.n, ""),
+            c.variant,
+            str(c.n_do or "-"),
+            f"{c.mac_observer} + {c.mac_do} = {c.mac}",
+            f"{c.ns_observer:.0f} + {c.ns_do:.0f} = {c.ns:.0f}",
+            f"{100 * c.share_of_ts:.3f} %",
+        ]
+        for c in costs
+    ]
+    header = ["model", "paper (Table 1)", "variant", "n_do", "MAC obs + DO", "ns obs + DO", "of Ts"]
+    return _md_table(header, body) + (f"\n\n{note}" if note else "")
