@@ -43,6 +43,20 @@ def test_quick_report_writes_figures_and_tables(quick_report):
         assert f"]({png.relative_to(quick_report.markdown.parent).as_posix()})" in md
     robot = quick_report.outcomes["robot"].rows
     assert all(r["status"] == "ok" for r in robot) and len(robot) == 36
+    # Table 1 (issue 17): measured per feasible variant, the paper's labels checked
+    assert "## Table 1" in md and "| 4-state | Low | 4L |" in md
+    assert all(f.passed for f in quick_report.findings["cost"])
+    # every robot row the paper reports is computed; one below 80 % says why, with numbers
+    paper = [
+        r
+        for r in robot
+        if (r["design"], r["preset"]) in (("nominal", "simulation"), ("identified", "identified"))
+    ]
+    low = [r for r in paper if r["fit"] < 80.0]
+    ev = next(f for f in quick_report.findings["robot"] if f.name.startswith("every row"))
+    assert ev.passed == (not low)
+    for r in low:
+        assert f"{r['variant']} " in ev.detail and "without it the fit is" in ev.detail
 
 
 def test_findings_fail_when_compensation_is_within_the_spread():
@@ -76,3 +90,52 @@ def test_frequency_response_names_the_design_resonances(tmp_path):
     png, note = fig_frequency_response(tmp_path)
     assert png.is_file()
     assert "zeros at 17.8, 29.9 Hz, poles at 22, 40.6 Hz" in note
+
+
+def test_cost_findings_and_table1():
+    from flexobs.batch.report.findings import cost_findings
+    from flexobs.batch.report.tables import table1_markdown
+    from flexobs.fmu.step_cost import StepCost
+
+    costs = [
+        StepCost("4L", 4, 0, 40, 0, 30.0, 0.0),
+        StepCost("5L", 5, 0, 55, 0, 35.0, 0.0),
+        StepCost("6L", 6, 0, 72, 0, 38.0, 0.0),
+        StepCost("6L+do", 6, 7, 72, 63, 40.0, 55.0),
+    ]
+    found = cost_findings(costs)
+    assert [f.passed for f in found] == [True, True]
+    assert "5L 55 MAC" in found[0].detail and "6L 72 MAC" in found[0].detail
+    md = table1_markdown(costs)
+    assert "| 6-state | Higher" in md and "72 + 63 = 135" in md and "0.024 %" in md
+    slow = [*costs[:2], StepCost("6L", 6, 0, 50, 0, 5e6, 0.0)]
+    assert [f.passed for f in cost_findings(slow)] == [False, False]
+
+
+def test_robot_finding_every_paper_row_above_80():
+    from flexobs.batch.report.findings import robot_findings
+
+    def row(variant, design, preset, fit, traj="normal"):
+        return {
+            "key": f"{variant}{design}{preset}{traj}",
+            "variant": variant,
+            "design": design,
+            "preset": preset,
+            "trajectory": traj,
+            "seed": 0,
+            "status": "ok",
+            "fit": fit,
+            "error": None,
+        }
+
+    rows = [
+        row("6K+do", "nominal", "simulation", 97.9),
+        row("6K+do", "identified", "identified", 88.9),
+    ]
+    rows.append(row("6K+do", "identified", "simulation", 12.0))  # not a column of the paper's
+    f = {x.name.split(" (")[0]: x for x in robot_findings(rows)}
+    assert f["every row the paper reports is computed and fits >= 80 %"].passed
+    rows[1]["fit"] = 79.0
+    f = {x.name.split(" (")[0]: x for x in robot_findings(rows)}
+    ev = f["every row the paper reports is computed and fits >= 80 %"]
+    assert not ev.passed and "6K+do identified data, normal, seed 0: 79.0 %" in ev.detail

@@ -119,16 +119,21 @@ def motor_sensitivity(design: Any) -> float:
 
 
 def design_contrast(nominal: Run, identified: Run) -> str:
-    """One clause on how the two columns' designs differ (module docstring)."""
+    """One clause on how the two columns' designs differ (module docstring): the DO's choice
+    where the noise-gain bound changed it, else dq2_hat's sensitivity to a motor-side
+    disturbance, else (the preset has no gains of its own for the model) the set alone."""
+    from dataclasses import replace
+
     dn, di = _design(nominal), _design(identified)
-    text = (
-        f"dq2_hat's sensitivity to a motor-side disturbance {motor_sensitivity(dn):.2g} -> "
-        f"{motor_sensitivity(di):.2g} rad/s per A"
-    )
-    if di.disturbance is not None:
-        a, b = dn.disturbance, di.disturbance
-        text += f"; DO m={a.m}, {a.pole_hz:g} Hz -> m={b.m}, {b.pole_hz:g} Hz"
+    a, b = dn.disturbance, di.disturbance
+    if a is not None and b is not None and (a.m, a.pole_hz) != (b.m, b.pole_hz):
+        text = f"the DO is m={b.m} at {b.pole_hz:g} Hz instead of m={a.m} at {a.pole_hz:g} Hz"
         if b.rejected:
             m, f, g = b.rejected[0]
             text += f" (m={m}, {f:g} Hz refused: noise gain {g:.3g})"
-    return text
+        return text
+    same_set = replace(identified, inputs={**identified.inputs, "preset": nominal.inputs["preset"]})
+    if np.array_equal(_design(same_set).L, di.L):
+        return "the identified preset has no gains of its own for this model: the set alone"
+    sn, si = motor_sensitivity(dn), motor_sensitivity(di)
+    return f"dq2_hat's sensitivity to a motor-side disturbance {sn:.2g} -> {si:.2g} rad/s per A"

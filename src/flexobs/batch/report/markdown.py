@@ -14,8 +14,10 @@ the output folder, so a second report reuses them), makes the figures:
   reversal, against the truth ("gyroscope") and a virtual sensor (the identified linear link
   model driven by the measured motor motion, Sec. 7);
 
-and writes ``report.md`` with every table next to the paper's numbers and the paper's
-qualitative findings checked on ours.
+measures Table 1's computational burden (MACs and C ns per observer tick,
+``flexobs.fmu.step_cost``), and writes ``report.md`` with every table next to the paper's
+numbers and the paper's qualitative findings checked on ours; a robot statement that differs
+says why, with numbers (``diagnosis``).
 """
 
 from __future__ import annotations
