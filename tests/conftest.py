@@ -16,7 +16,8 @@ def multisine_run():
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
-    """The four product FMUs, FMI 3 and FMI 2, built once per test session."""
+    """The four product FMUs in every flavour (FMI 3, FMI 2, FMI 3 without clocks, pythonfmu),
+    built once per test session."""
     from flexobs.fmu.build import build_fmus
     from flexobs.fmu.pythonfmu.build import build_pythonfmus
 
@@ -30,12 +31,13 @@ def built_fmus(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def fmu(built_fmus, tmp_path_factory):
-    """fmu(name, flavour) -> an extracted FMU (extracted once); flavour 3, 2 or "py"."""
+    """fmu(name, flavour) -> an extracted FMU (extracted once); flavour 3, 2, "fmi3-fixed" or
+    "py"."""
     from fmu_driver import Unzipped
 
     cache = {}
 
-    def get(name: str, version: int):
+    def get(name: str, version: int | str):
         if (name, version) not in cache:
             where = tmp_path_factory.mktemp(f"{name}_{version}")
             cache[name, version] = Unzipped(built_fmus[name][version], where)
@@ -46,12 +48,12 @@ def fmu(built_fmus, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def ssps(built_fmus):
-    """The three .ssp archives, packaged once from the session's FMUs."""
-    from flexobs.ssp.product import ssp_folder
+    """The four .ssp archives, packaged once from the session's FMUs."""
+    from flexobs.ssp.product import FLAVOURS, ssp_folder
     from flexobs.ssp.system import package_ssp
 
     out = built_fmus["_dir"]
     return {
         flavour: package_ssp(out / f"flexobs-{flavour}.ssp", out / flavour, ssp_folder())
-        for flavour in ("fmi3", "fmi2", "pythonfmu")
+        for flavour in FLAVOURS
     }

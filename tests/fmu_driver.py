@@ -1,7 +1,9 @@
 """A minimal master for one or a few FMUs, driven tick by tick through fmpy's low-level APIs.
 
-A tick is, in FMI 3: event mode, setClock, set inputs, get outputs, updateDiscreteStates,
-enterStepMode, doStep; in FMI 2: set, get, doStep. The tests of the product FMUs and of the
+A tick is, in FMI 3 with the input clock: event mode, setClock, set inputs, get outputs,
+updateDiscreteStates, enterStepMode, doStep; in FMI 2 and FMI 3 without clocks: set, get, doStep
+(the latter optionally with Event Mode around the set and get, as an importer that signals input
+changes does). The tests of the product FMUs and of the
 build pipeline's fixture use it to compare FMUs with a Python reference without involving the
 co-simulation master.
 """
@@ -51,6 +53,8 @@ class Unzipped:
         self.md = read_model_description(self.dir)
         self.version = 3 if self.md.fmiVersion.startswith("3") else 2
         self.vars = {v.name: v for v in self.md.modelVariables}
+        #: FMI 3 with the input Clock tick (the fmi3-fixed flavour has none)
+        self.clocked = any(v.type == "Clock" for v in self.md.modelVariables)
 
 
 class Log:
@@ -78,11 +82,22 @@ _CAST: dict[str, Callable[[Any], Any]] = {"Float64": float, "Int32": int, "Boole
 
 
 class Driver:
-    """One FMU instance; ``tick(inputs)`` runs one tick and returns the requested outputs."""
+    """One FMU instance; ``tick(inputs)`` runs one tick and returns the requested outputs.
 
-    def __init__(self, u: Unzipped, name: str = "inst", outputs: list[str] | None = None) -> None:
+    ``event_mode`` (FMI 3): instantiate with eventModeUsed; None: exactly when the FMU has
+    clocks (which need it)."""
+
+    def __init__(
+        self,
+        u: Unzipped,
+        name: str = "inst",
+        outputs: list[str] | None = None,
+        event_mode: bool | None = None,
+    ) -> None:
         self.u = u
         self.version = u.version
+        self.clocked = u.clocked
+        self.event_mode = self.version == 3 and (u.clocked if event_mode is None else event_mode)
         self.log = Log()
         kw = dict(
             guid=u.md.guid,
@@ -92,7 +107,7 @@ class Driver:
         )
         if self.version == 3:
             self.fmu: Any = FMU3Slave(**kw)
-            self.fmu.instantiate(eventModeUsed=True, logMessage=self.log.fmi3)
+            self.fmu.instantiate(eventModeUsed=self.event_mode, logMessage=self.log.fmi3)
         else:
             self.fmu = FMU2Slave(**kw)
             cb = fmi2CallbackFunctions()
@@ -141,13 +156,13 @@ class Driver:
         self.fmu.exitInitializationMode()
 
     def begin_tick(self) -> None:
-        if self.version == 3:
-            if self.k > 0:
-                self.fmu.enterEventMode()
+        if self.event_mode and self.k > 0:
+            self.fmu.enterEventMode()  # after exitInitializationMode: in Event Mode already
+        if self.clocked:
             self.fmu.setClock([VR_TICK], [True])
 
     def end_tick(self) -> None:
-        if self.version == 3:
+        if self.event_mode:
             self.fmu.updateDiscreteStates()
             self.fmu.enterStepMode()
         self.fmu.doStep(self.k * TS, TS)

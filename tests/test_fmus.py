@@ -1,7 +1,8 @@
 """The four native FMUs against the numpy reference (issue: FMUs equal to the reference).
 
-Each FMU is driven tick by tick through fmpy's FMI 3 and FMI 2 APIs (tests/fmu_driver.py) and
-must reproduce flexobs.reference to 1e-12 relative to the signal's range.
+Each FMU is driven tick by tick through fmpy's FMI 3 and FMI 2 APIs (tests/fmu_driver.py), in
+every native flavour (FMI 3 with the input clock, FMI 2, FMI 3 without clocks), and must
+reproduce flexobs.reference to 1e-12 relative to the signal's range.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from fmu_driver import Driver
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
 from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
@@ -30,7 +32,8 @@ else:  # pragma: no cover
 
 FMUS = Path(__file__).resolve().parents[1] / "fmus"
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
-VERSIONS = (3, 2)  # FMI 3.0, FMI 2.0; the pythonfmu flavour: tests/test_pythonfmu.py
+#: FMI 3.0 clocked, FMI 2.0, FMI 3.0 without clocks; the pythonfmu flavour: tests/test_pythonfmu.py
+VERSIONS = (3, 2, FMI3_FIXED)
 K_TICKS = 2500  # 1 s
 PLANT_OUT = ["q2m", "dq2", "dq3", "dq2m", "q2", "q3", "tau_f"]
 
@@ -305,10 +308,10 @@ def test_fmu_state_and_serialisation_replay_bit_identically(fmu, version, iref2)
     d.initialize({"noise_std": 1e-5, "seed": 3})
     for u in iref2[:50]:
         d.tick({"Iref2": float(u)})
-    get = d.fmu.getFMUState if version == 3 else d.fmu.getFMUstate
-    set_ = d.fmu.setFMUState if version == 3 else d.fmu.setFMUstate
-    ser = d.fmu.serializeFMUState if version == 3 else d.fmu.serializeFMUstate
-    deser = d.fmu.deserializeFMUState if version == 3 else d.fmu.deSerializeFMUstate
+    get = d.fmu.getFMUState if d.version == 3 else d.fmu.getFMUstate
+    set_ = d.fmu.setFMUState if d.version == 3 else d.fmu.setFMUstate
+    ser = d.fmu.serializeFMUState if d.version == 3 else d.fmu.serializeFMUstate
+    deser = d.fmu.deserializeFMUState if d.version == 3 else d.fmu.deSerializeFMUstate
     state = get()
     blob = ser(state)
     k0 = d.k

@@ -476,8 +476,9 @@ FmuStatus fmu_exit_initialization(FmuInstance *I, const char *fn) {
     I->s.clock_active = 0;
     st = update_outputs(I, fn);
     if (st != FMU_OK) return st;
-    /* FMI 3 CS with eventModeUsed: Event Mode, so that the tick at startTime is handled first. */
-    I->s.mode = I->fmi_version == 3 ? FMU_EVENT : FMU_STEP;
+    /* FMI 3 CS with eventModeUsed: Event Mode (FMI 3.0 Sec. 4.2), where the clocked flavour
+     * handles the tick at startTime first; otherwise Step Mode (FMI 2: stepComplete). */
+    I->s.mode = I->fmi_version == 3 && I->event_mode_used ? FMU_EVENT : FMU_STEP;
     fmu_debug(I, "%s: initialized, now in %s", fn, fmu_mode_name(I, I->s.mode));
     return FMU_OK;
 }
@@ -493,7 +494,7 @@ FmuStatus fmu_terminate(FmuInstance *I, const char *fn) {
  * -------------------------------------------------------------------------------------------*/
 
 static FmuStatus bad_reference(FmuInstance *I, const char *fn, uint32_t vr) {
-    if (I->fmi_version == 3 && vr == MODEL_VR_TICK)
+    if (I->clocks && vr == MODEL_VR_TICK)
         return fmu_fail(I, "%s: value reference %u is the clock 'tick': use fmi3GetClock or "
                            "fmi3SetClock", fn, (unsigned)vr);
     return fmu_fail(I, "%s: unknown value reference %u", fn, (unsigned)vr);
@@ -506,7 +507,7 @@ static bool is_calculated(const FmuVariable *v) {
 static FmuStatus clocked_access(FmuInstance *I, const char *fn, const FmuVariable *v,
                                 bool setting) {
     const int mode = I->s.mode;
-    if (!v->clocked || I->fmi_version != 3) return FMU_OK;
+    if (!v->clocked || !I->clocks) return FMU_OK; /* FMI 2, FMI 3 fixed step: no clocks */
     if (mode & (FMU_EVENT | FMU_STEP)) {
         if (!I->s.clock_active)
             return fmu_fail(I,
@@ -783,18 +784,42 @@ FmuStatus fmu_do_step(FmuInstance *I, const char *fn, double t, double h) {
     return run_substeps(I, fn, n);
 }
 
-FmuStatus fmu_do_tick_step(FmuInstance *I, const char *fn, double t, double h) {
+/* n whole ticks from t_k, each the discrete update with the inputs set at t_k (held over the
+ * step) and the sub-steps to the next tick; refused unless t + h = t_k + n*Ts, 1 <= n <= most. */
+static FmuStatus run_ticks(FmuInstance *I, const char *fn, double t, double h, int64_t most) {
+    double q;
+    int64_t n, i;
     FmuStatus st = check_step_args(I, fn, t, h);
     if (st != FMU_OK) return st;
     if (I->s.substep != 0)
         return fmu_fail(I, "%s: internal error: FMU time is between ticks", fn);
-    if (!same_time(t + h, (double)(I->s.tick + 1) * MODEL_TS))
-        return fmu_fail(I, "%s: communicationStepSize %.17g differs from the fixed communication "
-                           "step Ts = %.17g (canHandleVariableCommunicationStepSize = false)",
+    q = h / MODEL_TS;
+    n = q < 0.5 || q > 1e15 ? 0 : round_i64(q);
+    if (n < 1 || n > most || !same_time(t + h, (double)(I->s.tick + n) * MODEL_TS)) {
+        if (most == 1)
+            return fmu_fail(I, "%s: communicationStepSize %.17g differs from the fixed "
+                               "communication step Ts = %.17g "
+                               "(canHandleVariableCommunicationStepSize = false)",
+                            fn, h, MODEL_TS);
+        return fmu_fail(I, "%s: communicationStepSize %.17g is not a whole multiple of the sample "
+                           "time Ts = %.17g (this FMU has no clock: a step of n*Ts runs n ticks)",
                         fn, h, MODEL_TS);
-    st = run_tick(I, fn);
-    if (st != FMU_OK) return st;
-    return run_substeps(I, fn, MODEL_SUBSTEPS);
+    }
+    for (i = 0; i < n; i++) {
+        st = run_tick(I, fn);
+        if (st != FMU_OK) return st;
+        st = run_substeps(I, fn, MODEL_SUBSTEPS);
+        if (st != FMU_OK) return st;
+    }
+    return FMU_OK;
+}
+
+FmuStatus fmu_do_tick_step(FmuInstance *I, const char *fn, double t, double h) {
+    return run_ticks(I, fn, t, h, 1);
+}
+
+FmuStatus fmu_do_ticks(FmuInstance *I, const char *fn, double t, double h) {
+    return run_ticks(I, fn, t, h, INT64_MAX);
 }
 
 /* ---------------------------------------------------------------------------------------------
@@ -810,6 +835,10 @@ FmuStatus fmu_enter_event_mode(FmuInstance *I, const char *fn) {
 FmuStatus fmu_check_clock_refs(FmuInstance *I, const char *fn, const uint32_t vr[], size_t nvr) {
     size_t i;
     if (nvr > 0 && !vr) return fmu_fail(I, "%s: valueReferences is NULL", fn);
+    if (nvr > 0 && !I->clocks)
+        return fmu_fail(I, "%s: value reference %u is not a clock: this flavour of %s has no "
+                           "clocks (fixed communication step Ts = %.17g)",
+                        fn, (unsigned)vr[0], MODEL_NAME, MODEL_TS);
     for (i = 0; i < nvr; i++) {
         if (vr[i] != MODEL_VR_TICK)
             return fmu_fail(I, "%s: value reference %u is not a clock (the only clock is 'tick', "
@@ -892,8 +921,9 @@ FmuStatus fmu_get_state(FmuInstance *I, const char *fn, void **state) {
 
 static bool valid_mode(const FmuInstance *I, int32_t mode) {
     if (I->fmi_version == 3)
-        return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_EVENT ||
-               mode == FMU_STEP || mode == FMU_TERMINATED;
+        return mode == FMU_INSTANTIATED || mode == FMU_INIT ||
+               (mode == FMU_EVENT && I->event_mode_used) || mode == FMU_STEP ||
+               mode == FMU_TERMINATED;
     return mode == FMU_INSTANTIATED || mode == FMU_INIT || mode == FMU_STEP ||
            mode == FMU_TERMINATED || mode == FMU_ERROR_STATE;
 }
@@ -932,7 +962,7 @@ static const char *check_state(FmuInstance *I, const FmuState *s) {
         (s->substep > 0 && s->tick_done != s->tick))
         return fmu_msgf(&I->msg, "last handled tick %lld does not fit tick %lld, sub-step %d",
                         (long long)s->tick_done, (long long)s->tick, (int)s->substep);
-    if (s->clock_active && (I->fmi_version != 3 || s->tick_done != s->tick - 1))
+    if (s->clock_active && (!I->clocks || s->tick_done != s->tick - 1))
         return fmu_msgf(&I->msg, "the clock is active at an already handled tick");
     if (s->stop_defined && !isfinite(s->stop_time))
         return fmu_msgf(&I->msg, "stopTime %g is not finite", s->stop_time);

@@ -74,6 +74,9 @@ typedef void (*FmuDealloc)(void *obj);
 typedef struct FmuInstance {
     FmuState s;
     int fmi_version;      /* 2 or 3 */
+    bool clocks;          /* FMI 3 with the input clock `tick` (MODEL_FMI3_CLOCKS); else the
+                           * fixed-step flavour: a tick per Ts inside doStep, as in FMI 2 */
+    bool event_mode_used; /* FMI 3 eventModeUsed: Event Mode after exitInitializationMode */
     int error_mode;       /* mode entered on Error: FMU_TERMINATED (3) or FMU_ERROR_STATE (2) */
     char *name;
     FmuEmit emit;                       /* front end: forwards a message to the importer */
@@ -185,6 +188,8 @@ FMU_HIDDEN FmuStatus fmu_enter_step_mode(FmuInstance *inst, const char *fn);
 FMU_HIDDEN FmuStatus fmu_do_step(FmuInstance *inst, const char *fn, double t, double h);
 /* FMI 2 doStep: exactly one tick (the discrete update at t_k) plus its sub-steps. */
 FMU_HIDDEN FmuStatus fmu_do_tick_step(FmuInstance *inst, const char *fn, double t, double h);
+/* FMI 3 doStep without clocks: h = n*Ts, n >= 1 ticks (each as fmu_do_tick_step), inputs held. */
+FMU_HIDDEN FmuStatus fmu_do_ticks(FmuInstance *inst, const char *fn, double t, double h);
 
 /* FMU state: a copy of FmuState; serialized = fixed header + FmuState. */
 FMU_HIDDEN FmuStatus fmu_get_state(FmuInstance *inst, const char *fn, void **state);

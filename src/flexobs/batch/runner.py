@@ -252,13 +252,16 @@ def refused(row: Mapping[str, Any]) -> bool:
 
 
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
-    """A flavour name (``fmi3``/``fmi2``: DIR/flexobs-<flavour>.ssp) or a path to an .ssp."""
+    """A flavour name (``fmi3``/``fmi2``/``fmi3-fixed``: DIR/flexobs-<flavour>.ssp) or a path
+    to an .ssp."""
     if ssp == "pythonfmu" or ssp.endswith("pythonfmu.ssp"):
         raise SSPError(
-            "sweeps need the native C flavours (fmi3, fmi2): the pythonfmu FMUs can be "
+            "sweeps need the native C flavours (fmi3, fmi2, fmi3-fixed): the pythonfmu FMUs can be "
             "instantiated only once per process"
         )
-    path = Path(build_dir) / f"flexobs-{ssp}.ssp" if ssp in ("fmi3", "fmi2") else Path(ssp)
+    from flexobs.ssp.product import NATIVE_FLAVOURS
+
+    path = Path(build_dir) / f"flexobs-{ssp}.ssp" if ssp in NATIVE_FLAVOURS else Path(ssp)
     if not path.is_file():
         raise SSPError(f"{path}: no such .ssp file (run `flexobs build` first)")
     return path

@@ -12,7 +12,7 @@ Spec format::
     [experiment]
     name = "simulation"              # default name of the results table (<name>.parquet)
     title = "..."
-    ssp = "fmi3"                     # fmi3 | fmi2 (in the build folder) or a path to an .ssp
+    ssp = "fmi3"                     # fmi3 | fmi2 | fmi3-fixed (in the build folder) or a path
 
     [defaults]                       # every run starts from these (keys: RUN_KEYS)
     stop_time = 4.0

@@ -1,9 +1,12 @@
 """Builds the native FMUs: FMI 3.0 and FMI 2.0 Co-Simulation, binary and source, per model.
 
-Each ``fmus/<name>/`` with a ``description.toml`` and a ``model.c`` becomes
-``<out>/fmi3/<Name>.fmu`` and ``<out>/fmi2/<Name>.fmu``.  Both are compiled from the same model
-file and the shared framework in ``fmus/common/``; only the FMI front end differs
-(``fmi3_api.c`` or ``fmi2_api.c``), so the two flavours compute bit-identical numbers.
+Each ``fmus/<name>/`` with a ``description.toml`` and a ``model.c`` becomes one FMU per flavour
+of :data:`FLAVOURS`: ``<out>/fmi3/<Name>.fmu`` (FMI 3.0, input Clock ``tick``),
+``<out>/fmi2/<Name>.fmu`` (FMI 2.0, fixed step Ts) and ``<out>/fmi3-fixed/<Name>.fmu`` (FMI 3.0
+without clocks, fixed step of whole ticks, for importers that drive no clocks).  All are compiled
+from the same model file and the shared framework in ``fmus/common/``; only the FMI front end
+differs (``fmi3_api.c``, with or without clocks, or ``fmi2_api.c``), so the flavours compute
+bit-identical numbers.
 
 Portable by default: when the ``ziglang`` package is installed, every FMU carries binaries for
 all of :data:`CROSS_TARGETS` (Linux x86_64 against glibc 2.17, Windows x86_64, macOS x86_64 and
@@ -63,6 +66,9 @@ from flexobs.toolchain import (
 __all__ = [
     "COMPILE_FLAGS",
     "CROSS_TARGETS",
+    "FLAVOURS",
+    "FMI3_FIXED",
+    "Flavour",
     "Target",
     "binary_cache_dir",
     "build_fmus",
@@ -125,6 +131,32 @@ CROSS_TARGETS: tuple[Target, ...] = (
 #: zig emits DWARF by default, with the build directory in it: off, like gcc without -g.
 _ZIG_FLAGS = ("-g0",)
 _CACHE_MAX_ENTRIES = 600  # about 100 MB of binaries; the least recently used go first
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """One native flavour: a folder of the build, its FMI version and front end."""
+
+    folder: str  #: under the output folder, e.g. ``fmi3``
+    fmi_version: int  #: 2 or 3: the front end ``fmi<v>_api.c`` and the ``binaries/`` folders
+    clocks: bool  #: FMI 3 with the input Clock ``tick``; False: no clocks, a step of whole ticks
+
+    @property
+    def token_salt(self) -> bytes:
+        """Mixed into the instantiation token, so that an FMI 3 binary refuses the description
+        (and the FMU states) of the other FMI 3 flavour; FMI 3 with clocks and FMI 2 share theirs
+        (their states differ by FMI version)."""
+        return b"" if self.clocks or self.fmi_version == 2 else self.folder.encode()
+
+
+#: The key of the FMI 3.0 flavour without clocks in :data:`FLAVOURS` and :func:`build_fmus`.
+FMI3_FIXED = "fmi3-fixed"
+#: The native flavours by their key in :func:`build_fmus` (its ``fmi_versions`` and result).
+FLAVOURS: dict[int | str, Flavour] = {
+    3: Flavour("fmi3", 3, clocks=True),
+    2: Flavour("fmi2", 2, clocks=False),
+    FMI3_FIXED: Flavour(FMI3_FIXED, 3, clocks=False),
+}
 
 _FRAMEWORK_FILES = ("fmu_model.h", "fmu_core.h", "fmu_core.c")
 _GENERATED_FILES = ("model_vars.h", "model_vars.c")
@@ -305,11 +337,14 @@ def _sources(spec: ModelSpec, fmi_version: int) -> dict[str, bytes]:
     return files
 
 
-def _token(spec: ModelSpec) -> str:
-    """The instantiation token: a hash of the description and of every source file."""
+def _token(spec: ModelSpec, flavour: Flavour) -> str:
+    """The instantiation token: a hash of the description, of every source file and of the
+    flavour's :attr:`~Flavour.token_salt`."""
     parts = [(spec.directory / "description.toml").read_bytes()]
     for p in (*spec.source_files, *sorted(common_dir().glob("*.[ch]"))):
         parts += [p.name.encode(), p.read_bytes()]
+    if flavour.token_salt:
+        parts.append(flavour.token_salt)
     return make_token(parts)
 
 
@@ -429,20 +464,24 @@ def _cross_compiles(
 
 def _plan(
     spec: ModelSpec,
-    fmi_version: int,
-    token: str,
-    generated: dict[str, bytes],
+    flavour: Flavour,
     out_dir: Path,
     force: bool,
     cross: bool,
     work: Path,
 ) -> _Plan | Path:
     """Everything up to compiling; the path of the FMU if it is up to date."""
+    fmi_version = flavour.fmi_version
+    token = _token(spec, flavour)
+    generated = {
+        "model_vars.h": c_header(spec, token, fmi3_clocks=flavour.clocks).encode(),
+        "model_vars.c": c_table(spec).encode(),
+    }
     headers = fmi_headers_dir()
     sources = {**_sources(spec, fmi_version), **generated}
     c_files = sorted(n for n in sources if n.endswith(".c"))
     sources["buildDescription.xml"] = build_description_xml(spec, c_files)
-    model_description = model_description_xml(spec, fmi_version, token, c_files)
+    model_description = model_description_xml(spec, fmi_version, token, c_files, flavour.clocks)
 
     inputs = {
         "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(sources.items())},
@@ -453,13 +492,13 @@ def _plan(
     }
     inputs_hash = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
-    root = work / f"{spec.name}-fmi{fmi_version}"
+    root = work / f"{spec.name}-{flavour.folder}"
     src = root / "fmu" / "sources"
     src.mkdir(parents=True)
     for name, content in sources.items():
         (src / name).write_bytes(content)
     (root / "fmu" / "modelDescription.xml").write_bytes(model_description)
-    label = f"{spec.name} (FMI {fmi_version})"
+    label = f"{spec.name} ({flavour.folder})"
     # compile exactly the shipped sources/, so that the source FMU is known to build
     if cross:
         manifest, jobs, binaries = _cross_compiles(
@@ -474,7 +513,7 @@ def _plan(
     manifest["modelDescription.xml"] = hashlib.sha256(model_description).hexdigest()
     fingerprint = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
 
-    target_dir = out_dir / f"fmi{fmi_version}"
+    target_dir = out_dir / flavour.folder
     fmu_path = target_dir / f"{spec.name}.fmu"
     hash_path = target_dir / f"{spec.name}.fmu.sha256"
     if not force and fmu_path.is_file() and hash_path.is_file():
@@ -500,17 +539,19 @@ def _package(plan: _Plan) -> Path:
 def build_fmus(
     out_dir: str | os.PathLike[str],
     models: Iterable[str | os.PathLike[str]] | None = None,
-    fmi_versions: Sequence[int] = (3, 2),
+    fmi_versions: Sequence[int | str] = (3, 2, FMI3_FIXED),
     force: bool = False,
     cross: bool | None = None,
-) -> dict[str, dict[int, Path]]:
-    """Builds ``out_dir/fmi3/<Name>.fmu`` and ``out_dir/fmi2/<Name>.fmu`` per model.
+) -> dict[str, dict[int | str, Path]]:
+    """Builds ``out_dir/<flavour folder>/<Name>.fmu`` per model and flavour.
 
     Args:
-        out_dir: where the ``fmi3/`` and ``fmi2/`` folders go (created if needed).
+        out_dir: where the ``fmi3/``, ``fmi2/`` and ``fmi3-fixed/`` folders go (created if
+            needed).
         models: model directories, or names of directories under ``fmus/``; ``None`` builds
             every ``fmus/<name>/`` with a ``description.toml``.
-        fmi_versions: any of 3 and 2.
+        fmi_versions: flavours, any keys of :data:`FLAVOURS`: 3 (FMI 3.0 with the input Clock
+            ``tick``), 2 (FMI 2.0) and ``"fmi3-fixed"`` (FMI 3.0 without clocks).
         force: rebuild (and recompile, bypassing the binary cache) even if the stored input
             hash says the FMU is up to date.
         cross: ``True``: binaries for every platform of :data:`CROSS_TARGETS`, cross-compiled
@@ -519,15 +560,17 @@ def build_fmus(
             installed.
 
     Returns:
-        ``{model name: {fmi version: path of the .fmu}}``.
+        ``{model name: {flavour key: path of the .fmu}}``.
 
     Raises:
         FMUError: an invalid description (all problems listed), a missing file, a missing
             ziglang with ``cross=True``, or a compiler error (with the compiler's message).
     """
-    versions = tuple(dict.fromkeys(int(v) for v in fmi_versions))
-    if not versions or any(v not in (2, 3) for v in versions):
-        raise FMUError(f"fmi_versions must be drawn from (3, 2), got {tuple(fmi_versions)}")
+    versions = tuple(dict.fromkeys(fmi_versions))
+    if not versions or any(v not in FLAVOURS for v in versions):
+        raise FMUError(
+            f"fmi_versions must be drawn from {tuple(FLAVOURS)}, got {tuple(fmi_versions)}"
+        )
     cross = cross_available() if cross is None else bool(cross)
     if cross and not cross_available():
         raise FMUError(
@@ -535,22 +578,17 @@ def build_fmus(
             "build_fmus(..., cross=False) builds for this platform only"
         )
     out = Path(out_dir)
-    results: dict[str, dict[int, Path]] = {}
+    results: dict[str, dict[int | str, Path]] = {}
     with ExitStack() as stack:
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
-        plans: list[tuple[str, int, _Plan | Path]] = []
+        plans: list[tuple[str, int | str, _Plan | Path]] = []
         for directory in _resolve_models(models):
             spec = load_model(directory)
             if spec.name in results:
                 raise FMUError(f"{directory}: a second model named {spec.name!r}")
             results[spec.name] = {}
-            token = _token(spec)
-            generated = {
-                "model_vars.h": c_header(spec, token).encode(),
-                "model_vars.c": c_table(spec).encode(),
-            }
             for v in versions:
-                plan = _plan(spec, v, token, generated, out, force, cross, work)
+                plan = _plan(spec, FLAVOURS[v], out, force, cross, work)
                 plans.append((spec.name, v, plan))
         jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
         if jobs:

@@ -148,7 +148,9 @@ def _type_attributes(v: Variable) -> dict[str, str]:
     return attrs
 
 
-def _fmi3(spec: ModelSpec, token: str) -> bytes:
+def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
+    """FMI 3.0 CS; ``clocks``: the input Clock ``tick``, else the fixed-step flavour, whose
+    communication step is whole ticks (so its fixedInternalStepSize is Ts, not the sub-step)."""
     by_name = {v.name: v for v in spec.variables}
     root = _root(spec, "3.0", ("instantiationToken", token))
     ET.SubElement(
@@ -159,7 +161,7 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         canGetAndSetFMUState="true",
         canSerializeFMUState="true",
         canHandleVariableCommunicationStepSize="false",
-        fixedInternalStepSize=repr(spec.substep),
+        fixedInternalStepSize=repr(spec.substep if clocks else spec.sample_time),
         hasEventMode="true",
     )
     _units(root, spec)
@@ -175,6 +177,28 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         variability="continuous",
         description="Simulation time [s]",
     )
+    if clocks:
+        _tick_clock(variables, spec)
+    for v in spec.variables:
+        attrs = _variable_attributes(v, clocks=clocks)
+        attrs.update(_type_attributes(v))
+        ET.SubElement(variables, v.type, attrs)
+    structure = ET.SubElement(root, "ModelStructure")
+    for v in spec.outputs:
+        deps = [by_name[d].vr for d in v.depends_on or ()]
+        if clocks and v.clocked:  # FMI 3.0 Sec. 2.4.8: also the dependencies on clocks
+            deps.append(VR_TICK)
+        _unknown(structure, "Output", "valueReference", v.vr, deps)
+    for v in spec.outputs:
+        if clocks and v.clocked:
+            continue  # clocked outputs are no InitialUnknowns (their clock has not ticked)
+        deps = (by_name[d].vr for d in v.initial_depends_on or ())
+        _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
+    return _to_bytes(root)
+
+
+def _tick_clock(variables: ET.Element, spec: ModelSpec) -> None:
+    """The input Clock ``tick``: constant interval Ts (FMI 3.0 Sec. 2.4.7, Clock)."""
     ET.SubElement(
         variables,
         "Clock",
@@ -186,22 +210,6 @@ def _fmi3(spec: ModelSpec, token: str) -> bytes:
         intervalVariability="constant",
         intervalDecimal=repr(spec.sample_time),
     )
-    for v in spec.variables:
-        attrs = _variable_attributes(v, clocks=True)
-        attrs.update(_type_attributes(v))
-        ET.SubElement(variables, v.type, attrs)
-    structure = ET.SubElement(root, "ModelStructure")
-    for v in spec.outputs:
-        deps = [by_name[d].vr for d in v.depends_on or ()]
-        if v.clocked:  # FMI 3.0 Sec. 2.4.8: also the dependencies of clocked variables on clocks
-            deps.append(VR_TICK)
-        _unknown(structure, "Output", "valueReference", v.vr, deps)
-    for v in spec.outputs:
-        if v.clocked:
-            continue  # clocked outputs are no InitialUnknowns (their clock has not ticked)
-        deps = (by_name[d].vr for d in v.initial_depends_on or ())
-        _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
-    return _to_bytes(root)
 
 
 def _fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> bytes:
@@ -235,15 +243,20 @@ def _fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> bytes:
 
 
 def model_description_xml(
-    spec: ModelSpec, fmi_version: int, token: str, source_files: Sequence[str] = ()
+    spec: ModelSpec,
+    fmi_version: int,
+    token: str,
+    source_files: Sequence[str] = (),
+    clocks: bool = True,
 ) -> bytes:
     """``modelDescription.xml`` for FMI 3.0 or 2.0.
 
     ``source_files`` (FMI 2 only) lists the C files of ``sources/`` in ``<SourceFiles>``, which is
-    where FMI 2 importers (and ``fmpy compile``) look for them.
+    where FMI 2 importers (and ``fmpy compile``) look for them.  ``clocks`` (FMI 3 only): the
+    input Clock ``tick``, or the fixed-step flavour without clocks.
     """
     if fmi_version == 3:
-        return _fmi3(spec, token)
+        return _fmi3(spec, token, clocks)
     if fmi_version == 2:
         return _fmi2(spec, token, source_files)
     raise FMUError(f"FMI version {fmi_version!r} is not supported (2 or 3)")

@@ -1,8 +1,9 @@
-"""``flexobs build``: the FMUs of all three flavours and the three .ssp archives.
+"""``flexobs build``: the FMUs of all four flavours and the four .ssp archives.
 
-DIR/fmi3/*.fmu, DIR/fmi2/*.fmu (native C, with sources), DIR/pythonfmu/*.fmu, and
-DIR/flexobs-fmi3.ssp, DIR/flexobs-fmi2.ssp, DIR/flexobs-pythonfmu.ssp (SystemStructure.ssd,
-the parameter sets of ssp/ and the FMUs under resources/). Only what changed is rebuilt.
+DIR/fmi3/*.fmu, DIR/fmi2/*.fmu, DIR/fmi3-fixed/*.fmu (native C, with sources; fmi3-fixed is FMI
+3.0 without clocks), DIR/pythonfmu/*.fmu, and DIR/flexobs-<flavour>.ssp for each
+(SystemStructure.ssd, the parameter sets of ssp/ and the FMUs under resources/). Only what
+changed is rebuilt.
 """
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ from flexobs.fmu.build import build_fmus
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
 from flexobs.ssp.system import package_ssp
 
-__all__ = ["build_all", "FLAVOURS", "ssp_folder"]
+__all__ = ["build_all", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
 
-FLAVOURS = ("fmi3", "fmi2", "pythonfmu")
+FLAVOURS = ("fmi3", "fmi2", "fmi3-fixed", "pythonfmu")
+#: the flavours compiled from C (flexobs.fmu.build.FLAVOURS' folders)
+NATIVE_FLAVOURS = FLAVOURS[:-1]
 
 
 def ssp_folder() -> Path:
@@ -39,7 +42,7 @@ def build_all(
     """
     out = Path(out_dir)
     build_fmus(out, force=force, cross=cross)
-    flavours = ["fmi3", "fmi2"]
+    flavours = list(NATIVE_FLAVOURS)
     if pythonfmu:
         build_pythonfmus(out, force=force)
         flavours.append("pythonfmu")
