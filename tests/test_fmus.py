@@ -287,6 +287,106 @@ def test_calls_out_of_order_refused(fmu, version):
     d.free()
 
 
+# ----------------------------------------------------------------------- FMI 3 without clocks
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fixed_flavour_declares_no_clocks(built_fmus, name):
+    """fmi3-fixed: the FMI 3 description without the Clock `tick` (FMI 3.0 Sec. 2.4.7) and
+    without `clocks=`; every output an InitialUnknown (none is clocked now); Event Mode
+    supported but not required; fixedInternalStepSize = Ts (a step is whole ticks); the same
+    variables and output dependencies as the clocked flavour, so the master orders alike."""
+    from fmpy import read_model_description
+
+    from flexobs.cosim.description import read_fmu_description
+
+    fixed = read_model_description(str(built_fmus[name][FMI3_FIXED]))
+    clocked = read_model_description(str(built_fmus[name][3]))
+    assert fixed.fmiVersion == "3.0" and fixed.guid != clocked.guid
+    assert not [v for v in fixed.modelVariables if v.type == "Clock" or v.clocks]
+    cs = fixed.coSimulation
+    assert cs.hasEventMode and not cs.canHandleVariableCommunicationStepSize
+    assert float(cs.fixedInternalStepSize) == 4e-4 == float(fixed.defaultExperiment.stepSize)
+    same = [(v.name, v.valueReference, v.causality, v.variability) for v in fixed.modelVariables]
+    assert same == [
+        (v.name, v.valueReference, v.causality, v.variability)
+        for v in clocked.modelVariables
+        if v.type != "Clock"
+    ]
+    assert [u.variable.name for u in fixed.initialUnknowns] == [
+        u.variable.name for u in fixed.outputs
+    ]
+    f = read_fmu_description(built_fmus[name][FMI3_FIXED], name)
+    c = read_fmu_description(built_fmus[name][3], name)
+    assert f.clocks == () and f.output_dependencies == c.output_dependencies
+
+
+def test_fixed_flavour_steps_whole_ticks_only(fmu, iref2):
+    """fmi3DoStep of n*Ts runs n ticks, the inputs set at its start held (the same bits as n
+    one-tick steps with that input); a step that is not a whole multiple of Ts -- half a tick,
+    one RK4 sub-step, 1.5 ticks -- is fmi3Error with the reason logged."""
+    ticks = Driver(fmu("Plant", FMI3_FIXED), outputs=PLANT_OUT)
+    ticks.initialize({"encoder_bits": 0})
+    for _ in range(3):
+        ticks.tick({"Iref2": float(iref2[0])})
+    once = Driver(fmu("Plant", FMI3_FIXED), outputs=PLANT_OUT)
+    once.initialize({"encoder_bits": 0})
+    once.set({"Iref2": float(iref2[0])})
+    once.fmu.doStep(0.0, 3 * 4e-4)
+    assert once.get(PLANT_OUT) == ticks.get(PLANT_OUT)
+    for h in (2e-4, 5e-5, 6e-4):
+        d = Driver(fmu("Plant", FMI3_FIXED))
+        d.initialize()
+        with pytest.raises(FMICallException):
+            d.fmu.doStep(0.0, h)
+        assert any("not a whole multiple of the sample time" in m for m in d.messages), h
+        d.free()
+    ticks.free()
+    once.free()
+
+
+def test_fixed_flavour_refuses_clock_calls_and_event_mode_not_asked_for(fmu):
+    """No clock to set (fmi3SetClock on vr 1: fmi3Error, logged); fmi3EnterEventMode of an
+    instance made with eventModeUsed = false is refused (FMI 3.0 Sec. 4.2.2: "must not be
+    called"); with eventModeUsed = true the FMU starts in Event Mode and ticks alike."""
+    d = Driver(fmu("Observer", FMI3_FIXED), event_mode=True)
+    d.initialize()
+    with pytest.raises(FMICallException):
+        d.fmu.setClock([1], [True])
+    assert any("has no clocks" in m for m in d.messages)
+    d.free()
+    d = Driver(fmu("Observer", FMI3_FIXED))
+    d.initialize()
+    d.tick({"q2m": 1e-3})
+    with pytest.raises(FMICallException):
+        d.fmu.enterEventMode()
+    assert any("eventModeUsed = false" in m for m in d.messages)
+    d.free()
+    rows = []
+    for event_mode in (False, True):
+        d = Driver(fmu("Observer", FMI3_FIXED), outputs=["dq2_hat", "e"], event_mode=event_mode)
+        d.initialize()
+        rows.append([d.tick({"q2m": 1e-4 * k, "Iref2": 0.1}) for k in range(30)])
+        d.free()
+    assert rows[0] == rows[1] and rows[0][-1][0] != 0.0
+
+
+def test_fixed_flavour_refuses_a_clocked_flavour_state(fmu):
+    """The two FMI 3 flavours have different instantiation tokens, so a serialized state of one
+    is refused by the other (its tick bookkeeping means something else)."""
+    clocked = Driver(fmu("Plant", 3))
+    clocked.initialize()
+    clocked.tick({"Iref2": 0.2})
+    blob = clocked.fmu.serializeFMUState(clocked.fmu.getFMUState())
+    fixed = Driver(fmu("Plant", FMI3_FIXED))
+    fixed.initialize()
+    with pytest.raises(FMICallException):
+        fixed.fmu.deserializeFMUState(blob)
+    assert any("not a serialized state of this FMU" in m for m in fixed.messages)
+    clocked.free()
+    fixed.free()
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fifty_plant_instances_are_independent(fmu, version):
     drivers = [

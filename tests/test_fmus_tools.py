@@ -11,6 +11,7 @@ from fmpy import simulate_fmu
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import observer_parameters
+from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
 
@@ -71,6 +72,112 @@ def test_fmpy_simulate_observer_with_an_input_file(built_fmus, tmp_path):
     )
     ref = run_observer(d, pr.Iref2, pr.q2m)
     assert np.array_equal(res["dq2_hat"], ref.dq2_hat[: len(res)])
+
+
+def _write_csv(path, columns: dict) -> None:
+    np.savetxt(
+        path,
+        np.column_stack(list(columns.values())),
+        delimiter=",",
+        header=",".join(columns),
+        comments="",
+        fmt="%.17g",
+    )
+
+
+def _at_fmi2_points(fixed, fmi2, names, skip_after_event=()):
+    """Every row fmpy recorded from the FMI 3 flavour equals the FMI 2 row of its time.
+
+    With use_event_mode, fmpy records each communication point twice: after fmi3DoStep (the
+    inputs of the step still set, as in FMI 2) and after the Event Mode where it set the new
+    inputs; outputs that depend on an input at the same tick (``skip_after_event``) differ in
+    the second record, by design, and are compared in the first only."""
+    index = {t: i for i, t in enumerate(fmi2["time"])}
+    assert len(index) == len(fmi2)
+    rows = [index[t] for t in fixed["time"]]  # KeyError: a time FMI 2 has no row for
+    assert sorted(set(rows)) == list(range(len(fmi2)))
+    first = np.r_[True, fixed["time"][1:] != fixed["time"][:-1]]
+    for name in names:
+        keep = first if name in skip_after_event else np.ones(len(fixed), bool)
+        assert np.array_equal(fixed[name][keep], fmi2[name][np.array(rows)[keep]]), name
+
+
+@pytest.mark.parametrize("use_event_mode", [False, True])
+def test_fmpy_simulate_fmi3_fixed_plant_equals_fmi2(built_fmus, tmp_path, use_event_mode):
+    """The FMI 3 flavour without clocks under plain fmpy.simulate_fmu (its FMI 3 path, with and
+    without Event Mode), driven by the Excitation's signal from an input file, gives the FMI 2
+    flavour's outputs to the bit at every communication point (encoder quantised: 20 bits)."""
+    from fmpy.util import read_csv
+
+    log = tmp_path / "iref2.csv"
+    _write_csv(log, {"time": np.arange(K + 1) * TS, "Iref2": Excitation().current(range(K + 1))})
+    out = ["q2m", "dq2", "dq3", "dq2m", "tau_f"]
+    kw = dict(stop_time=K * TS, output_interval=TS, input=read_csv(str(log)), output=out)
+    fmi2 = simulate_fmu(str(built_fmus["Plant"][2]), **kw)
+    fixed = simulate_fmu(str(built_fmus["Plant"][FMI3_FIXED]), use_event_mode=use_event_mode, **kw)
+    assert len(fixed) == (2 if use_event_mode else 1) * K + 1
+    _at_fmi2_points(fixed, fmi2, out)
+    assert np.ptp(fmi2["q2m"]) > 0
+
+
+@pytest.mark.parametrize("use_event_mode", [False, True])
+def test_fmpy_simulate_fmi3_fixed_observer_equals_fmi2(built_fmus, tmp_path, use_event_mode):
+    """The Observer without clocks fed Iref2 and q2m from a file, under fmpy.simulate_fmu, equals
+    the FMI 2 flavour at every communication point; after the Event Mode in which fmpy sets the
+    inputs of t_k, e is the reference's e(k) = q2m(k) - q2m_hat(k)."""
+    from fmpy.util import read_csv
+
+    pr = run_plant(Plant(NOMINAL, encoder_bits=20), Excitation().current(np.arange(K + 1)))
+    log = tmp_path / "log.csv"
+    _write_csv(log, {"time": pr.t, "Iref2": pr.Iref2, "q2m": pr.q2m})
+    d = design_observer("6L+coulomb", NOMINAL)
+    out = ["dq2_hat", "q2m_hat", "e"]
+    kw = dict(
+        stop_time=K * TS,
+        output_interval=TS,
+        input=read_csv(str(log)),
+        start_values=observer_parameters(d),
+        output=out,
+    )
+    fmi2 = simulate_fmu(str(built_fmus["Observer"][2]), **kw)
+    fixed = simulate_fmu(
+        str(built_fmus["Observer"][FMI3_FIXED]), use_event_mode=use_event_mode, **kw
+    )
+    _at_fmi2_points(fixed, fmi2, out, skip_after_event={"e"})
+    ref = run_observer(d, pr.Iref2, pr.q2m)
+    assert np.array_equal(fmi2["dq2_hat"], ref.dq2_hat[: len(fmi2)])
+    if use_event_mode:
+        after = np.r_[fixed["time"][1:] != fixed["time"][:-1], True]
+        assert np.array_equal(fixed["e"][after], ref.e[: len(fmi2)])
+
+
+def test_fmpy_default_interval_steps_whole_ticks_with_the_inputs_held(built_fmus, tmp_path):
+    """Without output_interval fmpy picks fixedInternalStepSize = Ts, doubled until at most 1000
+    steps: here 4 Ts, so every fmi3DoStep runs 4 ticks with the input of its start held.  That
+    is the FMI 2 flavour stepped tick by tick with the input sampled every 4 Ts and held."""
+    from fmpy.util import read_csv
+
+    t = np.arange(K + 1) * TS
+    u = Excitation().current(range(K + 1))
+    _write_csv(tmp_path / "u.csv", {"time": t, "Iref2": u})
+    _write_csv(tmp_path / "held.csv", {"time": t[::4], "Iref2": u[::4]})
+    out = ["q2m", "dq2", "tau_f"]
+    fixed = simulate_fmu(
+        str(built_fmus["Plant"][FMI3_FIXED]),
+        stop_time=K * TS,
+        input=read_csv(str(tmp_path / "u.csv")),
+        output=out,
+    )
+    assert np.allclose(np.diff(fixed["time"]), 4 * TS, rtol=1e-9, atol=0)
+    fmi2 = simulate_fmu(
+        str(built_fmus["Plant"][2]),
+        stop_time=K * TS,
+        output_interval=TS,
+        input=read_csv(str(tmp_path / "held.csv")),
+        output=out,
+    )
+    for name in out:
+        assert np.array_equal(fixed[name], fmi2[name][::4]), name
 
 
 @pytest.mark.parametrize("version", [3, 2])

@@ -1,8 +1,8 @@
 """The native engine (``Master.run(engine="native")``, flexobs.cosim.native) equals the Python
-loop bit for bit -- on the product's FMI 3 and FMI 2 SSPs and on the master's generic fixtures
-(clocked FMI 3 chains, FMI 2/3 mixes, affine connections, Integer/Boolean, overrides) -- and an
-FMU error inside the C loop raises the Python loop's FMUError, after which the process goes on.
-Timings belong to benchmarks/cosim.py, not here."""
+loop bit for bit -- on the product's FMI 3, FMI 2 and FMI 3 fixed-step SSPs and on the master's
+generic fixtures (clocked FMI 3 chains, FMI 2/3 mixes, affine connections, Integer/Boolean,
+overrides) -- and an FMU error inside the C loop raises the Python loop's FMUError, after which
+the process goes on. Timings belong to benchmarks/cosim.py, not here."""
 
 from __future__ import annotations
 
@@ -74,6 +74,27 @@ def test_native_equals_python_on_the_product(ssps, flavour, variant):
     r = run_observer(design_observer(variant, get_params("nominal")), pr.Iref2, pr.q2m)
     assert np.array_equal(nat["Observer.dq2_hat"], r.dq2_hat)
     assert np.array_equal(nat["DisturbanceObserver.d_hat"], r.d_hat)
+
+
+@pytest.mark.parametrize("variant,bits", [("6L+coulomb+do", 20), ("7K", 0)])
+def test_fixed_ssp_equals_the_fmi2_ssp_in_both_engines(ssps, variant, bits):
+    """flexobs-fmi3-fixed.ssp (FMI 3 without clocks: set, get, fmi3DoStep of Ts, as FMI 2)
+    through our master, Python and native loop, gives the FMI 2 SSP's results to the bit;
+    and so does `flexobs simulate`'s library call with either engine."""
+    kw = product_kwargs(variant, encoder_bits=bits)
+    fixed = both_engines(ssps["fmi3-fixed"], STOP, **kw)
+    fmi2 = both_engines(ssps["fmi2"], STOP, **kw)
+    for run in (*fixed, fmi2[1]):
+        assert_identical(fmi2[0], run)
+    from flexobs.ssp.simulation import simulate_ssp
+
+    runs = [
+        simulate_ssp(ssps[f], variant=variant, stop_time=STOP, engine=e, progress=False)
+        for f, e in (("fmi2", "python"), ("fmi3-fixed", "python"), ("fmi3-fixed", "native"))
+    ]
+    for r in runs[1:]:
+        assert r.fit == runs[0].fit
+        assert_identical(runs[0].signals, r.signals)
 
 
 def test_native_with_quantised_encoder_and_input_override(ssps):
