@@ -309,6 +309,15 @@ def test_ecos_applies_one_named_parameter_set(systems, ours, importer):
     assert_predicted(named, predict(named, systems["alt_named"], sources))
 
 
+def test_ecos_runs_the_fixed_fmi3_ssp_as_the_fmi2_one(ssps, systems, importer):
+    """ecos 0.7 imports FMI 3.0 too, but drives no clocks: flexobs-fmi3-fixed.ssp (FMI 3
+    without clocks) runs in it and records exactly what the FMI 2 SSP does, every signal, bit
+    for bit. (The clocked flexobs-fmi3.ssp does not run there -- its first fmi3DoStep is refused
+    -- and libcosim 0.0.6 imports no FMI 3 at all: README, flavour table.)"""
+    got = importer("ecos", ssps["fmi3-fixed"])
+    assert_bits(got, importer("ecos", systems["default"]), ["time", *RECORD])
+
+
 def test_both_importers_agree(systems, importer):
     """libcosim and ecos run the same Jacobi scheme: every output they record is identical.
     Both on the alt sets, which both apply: on the default SSP ecos would run the FMUs' start

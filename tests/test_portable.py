@@ -14,7 +14,7 @@ them.
   inputs fed from a file: the Windows host under Wine running the Windows DLL prints the same
   bytes as the Linux host running the zig-built Linux binary, which prints the same bytes as
   the gcc-built host-only binary (the one tests/test_fmus.py compares with the reference), and
-  FMI 3 prints the same as FMI 2.
+  FMI 3 -- with the input clock and without (fmi3-fixed) -- prints the same as FMI 2.
 """
 
 from __future__ import annotations
@@ -36,11 +36,18 @@ import pytest
 from fmpy import extract, read_model_description
 
 from flexobs.errors import FMUError
-from flexobs.fmu.build import CROSS_TARGETS, build_fmus, cross_available, fmi_headers_dir, fmus_root
+from flexobs.fmu.build import (
+    CROSS_TARGETS,
+    FMI3_FIXED,
+    build_fmus,
+    cross_available,
+    fmi_headers_dir,
+    fmus_root,
+)
 from flexobs.toolchain import find_compiler
 
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
-VERSIONS = (2, 3)
+VERSIONS = (2, 3, FMI3_FIXED)  # the native flavours (keys of flexobs.fmu.build.FLAVOURS)
 N_TICKS = 25_000
 TS = 0.0004
 HOST_SOURCE = fmus_root().parent / "tools" / "testhost" / "fmuhost.c"
@@ -103,6 +110,7 @@ class _Fmu:
         self.version = 3 if self.md.fmiVersion.startswith("3") else 2
         self.identifier = self.md.coSimulation.modelIdentifier
         self.vars = {v.name: v for v in self.md.modelVariables}
+        self.clocked = any(v.type == "Clock" for v in self.md.modelVariables)
 
     def binary(self, folder: str) -> Path:
         return self.dir / "binaries" / folder / f"{self.identifier}{FOLDERS[self.version][folder]}"
@@ -145,10 +153,11 @@ def test_cross_build_without_ziglang_is_refused(monkeypatch, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("flavour", VERSIONS)
 @pytest.mark.parametrize("name", NAMES)
-def test_every_platform_folder_next_to_sources(portable, name, version):
-    fmu = portable[name][version]
+def test_every_platform_folder_next_to_sources(portable, name, flavour):
+    fmu = portable[name][flavour]
+    version = fmu.version
     names = zipfile.ZipFile(fmu.path).namelist()
     binaries = sorted(n for n in names if n.startswith("binaries/"))
     expected = sorted(f"binaries/{f}/{fmu.identifier}{e}" for f, e in FOLDERS[version].items())
@@ -157,12 +166,13 @@ def test_every_platform_folder_next_to_sources(portable, name, version):
     assert {t.fmi3 for t in CROSS_TARGETS} == set(FOLDERS[3])
 
 
-@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("flavour", VERSIONS)
 @pytest.mark.parametrize("name", NAMES)
-def test_windows_dll_exports_the_api_and_imports_system_dlls_only(portable, name, version):
+def test_windows_dll_exports_the_api_and_imports_system_dlls_only(portable, name, flavour):
     import pefile
 
-    fmu = portable[name][version]
+    fmu = portable[name][flavour]
+    version = fmu.version
     pe = pefile.PE(str(fmu.binary(FOLDERS_WIN[version])))
     assert pe.FILE_HEADER.Machine == pefile.MACHINE_TYPE["IMAGE_FILE_MACHINE_AMD64"]
     assert pe.FILE_HEADER.Characteristics & pefile.IMAGE_CHARACTERISTICS["IMAGE_FILE_DLL"]
@@ -189,13 +199,14 @@ def _elf_exports(path: Path) -> set[str]:
         }
 
 
-@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("flavour", VERSIONS)
 @pytest.mark.parametrize("name", NAMES)
-def test_linux_binary_needs_glibc_2_17_at_most(portable, name, version):
+def test_linux_binary_needs_glibc_2_17_at_most(portable, name, flavour):
     from elftools.elf.elffile import ELFFile
     from elftools.elf.gnuversions import GNUVerNeedSection
 
-    fmu = portable[name][version]
+    fmu = portable[name][flavour]
+    version = fmu.version
     path = fmu.binary(FOLDERS_LINUX[version])
     with ELFFile(io.BytesIO(path.read_bytes())) as elf:
         assert elf["e_machine"] == "EM_X86_64" and elf["e_type"] == "ET_DYN"
@@ -268,10 +279,11 @@ def _macho(data: bytes) -> dict:
     return info
 
 
-@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("flavour", VERSIONS)
 @pytest.mark.parametrize("name", NAMES)
-def test_macos_binaries_format_and_exports(portable, name, version):
-    fmu = portable[name][version]
+def test_macos_binaries_format_and_exports(portable, name, flavour):
+    fmu = portable[name][flavour]
+    version = fmu.version
     if version == 3:
         slices = {
             _CPU_X86_64: _macho_slices(fmu.binary("x86_64-darwin").read_bytes()),
@@ -324,7 +336,8 @@ def _bits(x: float) -> str:
 
 def _run(command, fmu: _Fmu, library: str, inputs, outputs, params, to_path=str, env=None) -> bytes:
     """One host run; returns its stdout (one line of hex bits per tick)."""
-    args = [str(fmu.version), to_path(library), fmu.md.guid, str(N_TICKS), _bits(TS)]
+    flavour = str(fmu.version) if fmu.version == 2 or fmu.clocked else "3f"
+    args = [flavour, to_path(library), fmu.md.guid, str(N_TICKS), _bits(TS)]
     if inputs:
         file = fmu.dir / "inputs.bin"
         np.column_stack([np.asarray(v, "<f8") for v in inputs.values()]).astype("<f8").tofile(file)
@@ -395,7 +408,7 @@ def linux_runs(portable, hosts) -> dict:
         inputs, outputs, params = _case(name, signals)
         for version in VERSIONS:
             fmu = portable[name][version]
-            library = str(fmu.binary(FOLDERS_LINUX[version]))
+            library = str(fmu.binary(FOLDERS_LINUX[fmu.version]))
             runs[name, version] = _run([hosts["linux"]], fmu, library, inputs, outputs, params)
         values = _values(runs[name, 2])
         signals.update({n: values[:, i] for i, n in enumerate(outputs)})
@@ -406,6 +419,7 @@ def linux_runs(portable, hosts) -> dict:
 @pytest.mark.parametrize("name", NAMES)
 def test_fmi3_prints_the_same_bits_as_fmi2(linux_runs, name):
     assert linux_runs["runs"][name, 3] == linux_runs["runs"][name, 2]
+    assert linux_runs["runs"][name, FMI3_FIXED] == linux_runs["runs"][name, 2]
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -413,7 +427,7 @@ def test_fmi3_prints_the_same_bits_as_fmi2(linux_runs, name):
 def test_zig_linux_binary_equals_gcc_host_build(linux_runs, host_only, hosts, name, version):
     inputs, outputs, params = _case(name, linux_runs["signals"])
     fmu = host_only[name][version]
-    library = str(fmu.binary(FOLDERS_LINUX[version]))
+    library = str(fmu.binary(FOLDERS_LINUX[fmu.version]))
     got = _run([hosts["linux"]], fmu, library, inputs, outputs, params)
     assert got == linux_runs["runs"][name, version]
 
@@ -478,7 +492,7 @@ def test_windows_dll_under_wine_prints_the_linux_bits(
 ):
     inputs, outputs, params = _case(name, linux_runs["signals"])
     fmu = portable[name][version]
-    library = str(fmu.binary(FOLDERS_WIN[version]))
+    library = str(fmu.binary(FOLDERS_WIN[fmu.version]))
     command = [*wine["command"], str(hosts["windows"])]
     got = _run(command, fmu, library, inputs, outputs, params, _windows_path, wine["env"])
     assert got == linux_runs["runs"][name, version]

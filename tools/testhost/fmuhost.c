@@ -6,10 +6,11 @@
  * Float64 outputs as the 16 hex digits of their IEEE-754 bits.  The tick follows ARCHITECTURE Sec. 4
  * (tests/fmu_driver.py): FMI 2: set inputs, get outputs, doStep(k*Ts, Ts); FMI 3: (k > 0:
  * enterEventMode), setClock(tick), set inputs, get outputs, updateDiscreteStates,
- * enterStepMode, doStep(k*Ts, Ts).  All doubles cross the command line as hex bits, so no
- * decimal conversion of the C library is involved.
+ * enterStepMode, doStep(k*Ts, Ts); FMI 3 without clocks ("3f", the fmi3-fixed flavour, made
+ * with eventModeUsed = false): set inputs, get outputs, doStep(k*Ts, Ts).  All doubles cross
+ * the command line as hex bits, so no decimal conversion of the C library is involved.
  *
- *   fmuhost 2|3 LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
+ *   fmuhost 2|3|3f LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
  *     TOKEN    the GUID (FMI 2) / instantiationToken (FMI 3) of modelDescription.xml
  *     TS_BITS  Ts as 16 hex digits, e.g. 3f3a36e2eb1c432d for 0.0004
  *     INPUTS   "-" (none) or VR,VR,...:FILE -- FILE holds TICKS rows of one little-endian
@@ -110,7 +111,7 @@ static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String c
 int main(int argc, char **argv) {
     unsigned int in_vr[MAX_VARS], out_vr[MAX_VARS];
     double in[MAX_VARS], out[MAX_VARS];
-    int n_in = 0, n_out, version, i;
+    int n_in = 0, n_out, version, clocks, i;
     long k = -1, ticks;
     double ts;
     FILE *inputs = NULL;
@@ -119,9 +120,12 @@ int main(int argc, char **argv) {
 #ifdef _WIN32
     _setmode(_fileno(stdout), _O_BINARY); /* "\n", not "\r\n": the same bytes as on Linux */
 #endif
-    if (argc < 8) die("usage: fmuhost 2|3 LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]");
+    if (argc < 8)
+        die("usage: fmuhost 2|3|3f LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]");
     version = atoi(argv[1]);
-    if (version != 2 && version != 3) die("FMI version must be 2 or 3");
+    clocks = strcmp(argv[1], "3") == 0;
+    if (strcmp(argv[1], "2") != 0 && strcmp(argv[1], "3") != 0 && strcmp(argv[1], "3f") != 0)
+        die("the flavour must be 2, 3 or 3f (FMI 3 without clocks)");
     lib = LOAD(argv[2]);
     if (!lib) die("cannot load %s", argv[2]);
     ticks = strtol(argv[4], NULL, 10);
@@ -141,8 +145,8 @@ int main(int argc, char **argv) {
                                                        &cb, fmi2False, fmi2False);
     } else {
         c = F(fmi3InstantiateCoSimulationTYPE *, fmi3InstantiateCoSimulation)(
-            "host", argv[3], "", fmi3False, fmi3False, fmi3True, fmi3False, NULL, 0, NULL, logger3,
-            NULL);
+            "host", argv[3], "", fmi3False, fmi3False, clocks ? fmi3True : fmi3False, fmi3False,
+            NULL, 0, NULL, logger3, NULL);
     }
     if (!c) die("instantiation failed");
 
@@ -195,15 +199,17 @@ int main(int argc, char **argv) {
             const fmi3Clock active = fmi3ClockActive;
             fmi3Boolean b1, b2, b3, b4, b5, b6;
             fmi3Float64 next, last;
-            if (k > 0) CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
-            CHECK(F(fmi3SetClockTYPE *, fmi3SetClock)(c, &tick, 1, &active));
+            if (clocks && k > 0) CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
+            if (clocks) CHECK(F(fmi3SetClockTYPE *, fmi3SetClock)(c, &tick, 1, &active));
             CHECK(F(fmi3SetFloat64TYPE *, fmi3SetFloat64)(c, in_vr, (size_t)n_in, in,
                                                          (size_t)n_in));
             CHECK(F(fmi3GetFloat64TYPE *, fmi3GetFloat64)(c, out_vr, (size_t)n_out, out,
                                                          (size_t)n_out));
-            CHECK(F(fmi3UpdateDiscreteStatesTYPE *, fmi3UpdateDiscreteStates)(
-                c, &b1, &b2, &b3, &b4, &b5, &next));
-            CHECK(F(fmi3EnterStepModeTYPE *, fmi3EnterStepMode)(c));
+            if (clocks) {
+                CHECK(F(fmi3UpdateDiscreteStatesTYPE *, fmi3UpdateDiscreteStates)(
+                    c, &b1, &b2, &b3, &b4, &b5, &next));
+                CHECK(F(fmi3EnterStepModeTYPE *, fmi3EnterStepMode)(c));
+            }
             CHECK(F(fmi3DoStepTYPE *, fmi3DoStep)(c, t, ts, fmi3True, &b1, &b2, &b6, &last));
         }
         for (i = 0; i < n_out; i++) {
