@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu
 from fmu_driver import Driver, Log, Unzipped
 
 from flexobs.errors import FMUError
-from flexobs.fmu.build import build_fmus, fmus_root
+from flexobs.fmu.build import FMI3_FIXED, build_fmus, fmus_root
 from flexobs.fmu.spec import VR_TICK, load_model
 
 FIXTURE = Path(__file__).parent / "fixtures" / "counter"
@@ -293,16 +293,18 @@ def test_fmus_root() -> None:
 
 
 def test_tick_by_tick_matches_reference_in_both_versions(unzipped: dict[int, Unzipped]) -> None:
+    """FMI 3 with the clock, FMI 2, and FMI 3 without clocks (fmi3-fixed, a tick per fmi3DoStep
+    of Ts; the clocked variables are plain discrete ones there) compute the same bits."""
     seq = inputs(60)
     expected = reference(seq)
     results = {}
-    for version in (3, 2):
+    for version in (3, 2, FMI3_FIXED):
         d = Counter(unzipped[version])
         d.initialize()
         results[version] = d.run(seq)
         d.free()
     assert results[3] == expected  # exact: same operations in the same order
-    assert results[2] == results[3]
+    assert results[2] == results[3] == results[FMI3_FIXED]
 
 
 def test_parameters_reach_the_model(unzipped: dict[int, Unzipped]) -> None:

@@ -180,6 +180,7 @@ def test_spec_errors_and_keys(tmp_path, ssps):
         resolve_ssp("pythonfmu", ssps["fmi3"].parent)
     with pytest.raises(SSPError, match="no such .ssp"):
         resolve_ssp("fmi3", tmp_path)
+    assert resolve_ssp("fmi3-fixed", ssps["fmi3"].parent) == ssps["fmi3-fixed"]
     bad = tmp_path / "bad.toml"
     bad.write_text("[grid\nseed = 1")
     with pytest.raises(InputError, match="not valid TOML"):

@@ -107,7 +107,9 @@ def _add_cluster_options(p: argparse.ArgumentParser) -> None:
         help="local worker processes, 1 thread each (default 2; 0 = run in this process)",
     )
     g.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler, tcp://...")
-    p.add_argument("--build-dir", default="build", help="where flexobs-fmi3/fmi2.ssp live")
+    p.add_argument(
+        "--build-dir", default="build", help="where flexobs-{fmi3,fmi2,fmi3-fixed}.ssp live"
+    )
     p.add_argument("--quick", action="store_true", help="the specs' [quick] overrides")
     p.add_argument(
         "--engine",
@@ -133,7 +135,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("spec", help="e.g. experiments/simulation.toml")
     p.add_argument("--out", help="results table (default <experiment name>.parquet)")
-    p.add_argument("--ssp", help="override the spec's .ssp (a flavour fmi3/fmi2 or a path)")
+    p.add_argument(
+        "--ssp", help="override the spec's .ssp (a flavour fmi3/fmi2/fmi3-fixed or a path)"
+    )
     p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     _add_cluster_options(p)
     p.set_defaults(func=cmd_sweep)
