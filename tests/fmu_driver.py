@@ -53,8 +53,11 @@ class Unzipped:
         self.md = read_model_description(self.dir)
         self.version = 3 if self.md.fmiVersion.startswith("3") else 2
         self.vars = {v.name: v for v in self.md.modelVariables}
-        #: FMI 3 with the input Clock tick (the fmi3-fixed flavour has none)
-        self.clocked = any(v.type == "Clock" for v in self.md.modelVariables)
+
+    @property
+    def clocked(self) -> bool:
+        """FMI 3 with the input Clock tick (the fmi3-fixed flavour has none)."""
+        return any(v.type == "Clock" for v in self.md.modelVariables)
 
 
 class Log:
