@@ -135,6 +135,7 @@ def test_demo_builds_runs_the_ssp_and_writes(tmp_path, capsys):
     )
     assert (tmp_path / "out" / "demo_dq2.png").stat().st_size > 10_000
     assert (tmp_path / "build" / "flexobs-fmi3.ssp").is_file()
+    assert (tmp_path / "build" / "flexobs-fmi3-fixed.ssp").is_file()
     out = capsys.readouterr().out
     assert "through our master" in out and "6L" in out
 
