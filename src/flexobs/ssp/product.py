@@ -1,10 +1,11 @@
 """``flexobs build``: the FMUs of all flavours and their .ssp archives.
 
-DIR/fmi3/*.fmu, DIR/fmi2/*.fmu (native C, with sources), DIR/pythonfmu/*.fmu, the Model
-Exchange Plant DIR/fmi2-me/Plant.fmu and DIR/fmi3-me/Plant.fmu, and DIR/flexobs-fmi3.ssp,
-DIR/flexobs-fmi2.ssp, DIR/flexobs-pythonfmu.ssp, DIR/flexobs-me.ssp (SystemStructure.ssd, the
-parameter sets of ssp/ and the FMUs under resources/; flexobs-me.ssp: the FMI 2 system with
-the FMI 2.0 ME Plant, for tools that integrate ME FMUs). Only what changed is rebuilt.
+DIR/fmi3/*.fmu, DIR/fmi2/*.fmu, DIR/fmi3-fixed/*.fmu (native C Co-Simulation, with sources;
+fmi3-fixed is FMI 3.0 without clocks), DIR/pythonfmu/*.fmu, the Model Exchange Plant
+DIR/fmi2-me/Plant.fmu and DIR/fmi3-me/Plant.fmu, and DIR/flexobs-<flavour>.ssp for each
+flavour (SystemStructure.ssd, the parameter sets of ssp/ and the FMUs under resources/;
+flexobs-me.ssp: the FMI 2 system with the FMI 2.0 ME Plant, for tools that integrate ME FMUs).
+Only what changed is rebuilt.
 """
 
 from __future__ import annotations
@@ -19,9 +20,14 @@ from flexobs.fmu.model_exchange import build_me_fmus
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
 from flexobs.ssp.system import package_ssp
 
-__all__ = ["build_all", "FLAVOURS", "ssp_folder"]
+__all__ = ["build_all", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
 
-FLAVOURS = ("fmi3", "fmi2", "pythonfmu", "me")
+#: the Co-Simulation flavours compiled from C (flexobs.fmu.build.FLAVOURS' folders)
+NATIVE_FLAVOURS = ("fmi3", "fmi2", "fmi3-fixed")
+#: the flavours our master runs: every Co-Simulation one
+COSIM_FLAVOURS = (*NATIVE_FLAVOURS, "pythonfmu")
+#: every .ssp that ``flexobs build`` writes (``me``: with the Model Exchange Plant)
+FLAVOURS = (*COSIM_FLAVOURS, "me")
 
 
 def ssp_folder() -> Path:
@@ -44,7 +50,7 @@ def build_all(
     out = Path(out_dir)
     build_fmus(out, force=force, cross=cross)
     _me_system(out, build_me_fmus(out, force=force, cross=cross)["Plant"][2])
-    flavours = ["fmi3", "fmi2", "me"]
+    flavours = [*NATIVE_FLAVOURS, "me"]
     if pythonfmu:
         build_pythonfmus(out, force=force)
         flavours.append("pythonfmu")
