@@ -78,8 +78,12 @@ def test_native_engine_sweep_equals_the_python_loop(ssps, tmp_path):
         "defaults": {"stop_time": STOP},
         "cases": [{"variant": "6L+coulomb+do"}, {"variant": "4L", "seed": 3}],
     }
-    py = run_sweep(parse_spec(data), tmp_path / "py.parquet", workers=0)
-    nat = run_sweep(parse_spec(data), tmp_path / "native.parquet", workers=2, engine="native")
+    from flexobs.cosim.engines import default_engine
+
+    py = run_sweep(parse_spec(data), tmp_path / "py.parquet", workers=0, engine="python")
+    # the default where a C compiler is found (this suite builds the FMUs with one)
+    assert default_engine() == "native"
+    nat = run_sweep(parse_spec(data), tmp_path / "native.parquet", workers=2)
     assert nat.workers == 2
     for a, b in zip(py.rows, nat.rows, strict=True):
         assert a["status"] == b["status"] == "ok", (a["error"], b["error"])
@@ -236,7 +240,8 @@ def test_a_planted_ssp_in_the_worker_cache_is_not_run(tmp_path, monkeypatch):
     with beta_c22 x 10 gave fits of -3141 % marked ok). The full hash decides."""
     import hashlib
 
-    from flexobs.batch.runner import _materialise, _SspBlob
+    from flexobs.batch.worker import SspBlob as _SspBlob
+    from flexobs.batch.worker import materialise as _materialise
 
     monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(tmp_path))
     data = b"the genuine archive"

@@ -7,15 +7,22 @@ address to go beyond one machine. The results go to a tidy table (Parquet, one r
 keyed by a stable run key, so a rerun skips what is done and a failed run (an infeasible
 design, a refused parameter) is a row with its reason.
 
-Only the native C flavours can be swept: the pythonfmu FMUs cannot be instantiated twice in
-one process.
+The worker side (:mod:`flexobs.batch.worker`) keeps the .ssp loaded and its FMU instances
+between runs (reset, not instantiated again), so a run costs little more than its ticks; the
+native tick loop is the default engine where a C compiler is found.  Only the native C
+flavours can be swept: the pythonfmu FMUs cannot be instantiated twice in one process, so
+they are neither swept nor reused.
+
+Faults: the .ssp's bytes reach the workers as the result of a task (not scattered data), so
+the scheduler can make them again when a worker dies; the runs that worker held are run again
+on the others (dask reschedules them), and every run is recorded once.  A run that fails (in
+the FMU, in the design, or a worker that cannot load the FMUs) is a row with its reason.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import socket
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -27,8 +34,8 @@ import numpy as np
 
 from flexobs.batch.spec import Run, SweepSpec
 from flexobs.batch.trajectory import trajectory_iref2
-from flexobs.constants import FIT_START, TS
-from flexobs.errors import FlexobsError, InputError, SSPError
+from flexobs.batch.worker import SspBlob, execute_run, trajectory_task
+from flexobs.errors import InputError, SSPError
 
 __all__ = [
     "SweepOutcome",
@@ -38,98 +45,6 @@ __all__ = [
     "resolve_ssp",
     "cluster_client",
 ]
-
-
-# ---------------------------------------------------------------------------- worker side
-
-
-@dataclass(frozen=True)
-class _SspBlob:
-    """The .ssp's bytes, shipped once to every worker (no shared file system needed)."""
-
-    name: str
-    sha256: str
-    data: bytes
-
-
-#: .ssp copies a worker keeps (the newest); older ones are removed when a new one is written
-_SSP_CACHE_ENTRIES = 8
-
-
-def _materialise(blob: _SspBlob | str) -> str:
-    """The worker's file of the shipped .ssp: named by its full SHA-256 in this user's cache
-    folder and used only if its content hashes to that name (else written anew), so a stale,
-    corrupt or planted file is never run."""
-    if isinstance(blob, str):
-        return blob
-    from flexobs.toolchain import cache_dir, private_dir, sha256_file
-
-    folder = private_dir(cache_dir() / "sweep")
-    path = folder / f"{blob.sha256}-{blob.name}"
-    try:
-        intact = path.is_file() and sha256_file(path) == blob.sha256
-    except OSError:
-        intact = False
-    if not intact:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(blob.data)
-        os.replace(tmp, path)
-        kept = sorted(folder.glob("*.ssp"), key=lambda p: p.stat().st_mtime, reverse=True)
-        for old in kept[_SSP_CACHE_ENTRIES:]:
-            old.unlink(missing_ok=True)
-    return str(path)
-
-
-def execute_run(
-    run: Run, ssp: _SspBlob | str, iref2: np.ndarray | None = None, engine: str = "python"
-) -> dict[str, Any]:
-    """Run one co-simulation and return its table row; never raises for a failed run.
-
-    ``engine``: the master's tick loop, ``"python"`` or ``"native"`` (the same results to the
-    bit, so not part of the run's key; the row records it beside ``us_per_tick``)."""
-    from flexobs.model.metrics import rms
-    from flexobs.ssp.simulation import simulate_ssp
-
-    row: dict[str, Any] = run.row_inputs()
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    row["engine"] = engine
-    t0 = time.perf_counter()
-    try:
-        if run.trajectory_def is not None and iref2 is None:
-            iref2 = trajectory_iref2(run)
-        r = simulate_ssp(_materialise(ssp), engine=engine, **run.simulate_kwargs(iref2))
-        k0 = int(round(FIT_START / TS))
-        err = r.signals["dq2"][k0:] - r.signals["dq2_hat"][k0:]
-        row.update(
-            status="ok",
-            fit=r.fit,
-            err_rms=rms(err) if err.size else None,
-            ref_rms=rms(r.signals["dq2"][k0:]) if err.size else None,
-            us_per_tick=r.us_per_tick,
-            error_type=None,
-            error=None,
-        )
-    except Exception as exc:  # a failed run is a row, not a lost batch
-        row.update(
-            status="failed",
-            fit=None,
-            err_rms=None,
-            ref_rms=None,
-            us_per_tick=None,
-            error_type=type(exc).__name__,
-            error=str(exc) or repr(exc),
-        )
-        if not isinstance(exc, FlexobsError):
-            import traceback
-
-            row["error"] += " | " + traceback.format_exc(limit=-3).replace("\n", " ")[-600:]
-    row["wall_s"] = time.perf_counter() - t0
-    row["finished"] = time.time()
-    return row
-
-
-def _trajectory_task(run: Run) -> np.ndarray:
-    return trajectory_iref2(run)
 
 
 # -------------------------------------------------------------------------------- results
@@ -276,7 +191,7 @@ def run_sweep(
     progress: bool | None = None,
     on_row: Callable[[dict[str, Any]], None] | None = None,
     client: Any = None,
-    engine: str = "python",
+    engine: str | None = None,
 ) -> SweepOutcome:
     """Run the spec's runs not yet in the results table ``out`` (default ``<name>.parquet``).
 
@@ -284,11 +199,13 @@ def run_sweep(
     ``workers = 0`` runs in this process (no dask: debugging, profiling). ``ssp`` overrides
     the spec's .ssp; ``client``: an existing dask Client (see ``cluster_client``) instead of a
     new cluster. Runs already in the table are skipped (failed ones too, unless
-    ``retry_failed``). The table is rewritten as results arrive, so an interrupted sweep keeps
-    what it finished. ``engine``: the master's tick loop in every run, ``"python"`` or
-    ``"native"`` (the compiled loop; equal results, see :func:`execute_run`).
+    ``retry_failed``). The table is rewritten as results arrive (atomically, at most about
+    once a second), so an interrupted sweep keeps what it finished. ``engine``: the master's
+    tick loop in every run, ``"python"`` or ``"native"`` (the compiled loop; equal results,
+    see :func:`execute_run`); default :func:`flexobs.cosim.engines.default_engine` (native
+    where a C compiler is found).
     """
-    from flexobs.cosim.engines import ENGINES
+    from flexobs.cosim.engines import ENGINES, default_engine
     from flexobs.outputs import check_output, exclusive_lock
 
     t0 = time.perf_counter()
@@ -298,76 +215,83 @@ def run_sweep(
     )
     if workers < 0:
         raise InputError(f"workers={workers} must be >= 0")
+    if engine is None:
+        engine = default_engine()
     if engine not in ENGINES:
         raise InputError(f"engine={engine!r} must be one of {', '.join(ENGINES)}")
+    job = _Sweep(
+        spec, results, ssp, ssp_path, workers, scheduler, retry_failed, progress, on_row,
+        client, engine, t0,
+    )  # fmt: skip
     # one writer per table: a second sweep into it would replace this one's rows with its own
     with exclusive_lock(results, "the results table"):
-        return _sweep_locked(
-            spec,
-            results,
-            ssp,
-            ssp_path,
-            workers,
-            scheduler,
-            retry_failed,
-            progress,
-            on_row,
-            client,
-            engine,
-            t0,
-        )
+        return _sweep_locked(job)
 
 
-def _sweep_locked(
-    spec: SweepSpec,
-    results: Path,
-    ssp: str | os.PathLike[str] | None,
-    ssp_path: Path,
-    workers: int,
-    scheduler: str | None,
-    retry_failed: bool,
-    progress: bool | None,
-    on_row: Callable[[dict[str, Any]], None] | None,
-    client: Any,
-    engine: str,
-    t0: float,
-) -> SweepOutcome:
+@dataclass(frozen=True)
+class _Sweep:
+    """One sweep's settings, as :func:`run_sweep` resolved them."""
+
+    spec: SweepSpec
+    results: Path
+    ssp: str | os.PathLike[str] | None  # the override of the spec's .ssp (part of run keys)
+    ssp_path: Path
+    workers: int
+    scheduler: str | None
+    retry_failed: bool
+    progress: bool | None
+    on_row: Callable[[dict[str, Any]], None] | None
+    client: Any
+    engine: str
+    t0: float  # when run_sweep was called: the sweep's wall time starts there
+
+
+#: the table is rewritten at most once per this many seconds, and so that rewriting takes at
+#: most 1/_FLUSH_SHARE of the sweep's time (a large table costs more to write)
+_FLUSH_EVERY = 1.0
+_FLUSH_SHARE = 20.0
+
+
+def _sweep_locked(job: _Sweep) -> SweepOutcome:
     from flexobs.cosim.progress import Progress
 
-    table = ResultsTable(results)
+    spec = job.spec
+    table = ResultsTable(job.results)
     # an overriding .ssp is part of the runs' identity (their keys)
-    runs = spec.runs if ssp is None else [replace(r, ssp=str(ssp)) for r in spec.runs]
+    runs = spec.runs if job.ssp is None else [replace(r, ssp=str(job.ssp)) for r in spec.runs]
     todo = [
         r
         for r in runs
-        if r.key not in table or (retry_failed and table.rows[r.key]["status"] != "ok")
+        if r.key not in table or (job.retry_failed and table.rows[r.key]["status"] != "ok")
     ]
     skipped = len(runs) - len(todo)
-    bar = Progress(len(todo), progress, delay=0.5, label=f"sweep {spec.name}")
+    bar = Progress(len(todo), job.progress, delay=0.5, label=f"sweep {spec.name}")
     done = 0
-    last_flush = time.perf_counter()
+    last_flush, flush_cost = time.perf_counter(), 0.0
 
     def record(row: dict[str, Any]) -> None:
-        nonlocal done, last_flush
+        nonlocal done, last_flush, flush_cost
         row["experiment"] = spec.name
         table.add(row)
         done += 1
         bar.update(done)
-        if on_row is not None:
-            on_row(row)
-        if time.perf_counter() - last_flush > 1.0:
+        if job.on_row is not None:
+            job.on_row(row)
+        now = time.perf_counter()
+        if now - last_flush > max(_FLUSH_EVERY, _FLUSH_SHARE * flush_cost):
             table.flush()
             last_flush = time.perf_counter()
+            flush_cost = last_flush - now
 
-    n_workers = workers
+    n_workers = job.workers
     try:
-        if todo and client is not None:
-            n_workers = _run_dask(todo, ssp_path, record, client, engine)
-        elif todo and scheduler is None and workers == 0:
-            _run_inline(todo, str(ssp_path), record, engine)
+        if todo and job.client is not None:
+            n_workers = _run_dask(todo, job.ssp_path, record, job.client, job.engine)
+        elif todo and job.scheduler is None and job.workers == 0:
+            _run_inline(todo, str(job.ssp_path), record, job.engine)
         elif todo:
-            with cluster_client(workers, scheduler) as c:
-                n_workers = _run_dask(todo, ssp_path, record, c, engine)
+            with cluster_client(job.workers, job.scheduler) as c:
+                n_workers = _run_dask(todo, job.ssp_path, record, c, job.engine)
     except BaseException:
         bar.close()
         if done:  # keep what finished; a sweep that never started leaves no table behind
@@ -381,10 +305,10 @@ def _sweep_locked(
         rows,
         done,
         skipped,
-        time.perf_counter() - t0,
+        time.perf_counter() - job.t0,
         n_workers,
-        scheduler,
-        results,
+        job.scheduler,
+        job.results,
     )
 
 
@@ -447,6 +371,11 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
             cluster.close()
 
 
+def _ssp_task(blob: SspBlob) -> SspBlob:
+    """The .ssp's bytes as a task's result (see :func:`_run_dask`)."""
+    return blob
+
+
 def _run_dask(
     todo: Sequence[Run],
     ssp_path: Path,
@@ -458,25 +387,35 @@ def _run_dask(
 
     n = len(client.scheduler_info(n_workers=-1)["workers"])
     data = ssp_path.read_bytes()
-    blob = _SspBlob(ssp_path.name, hashlib.sha256(data).hexdigest(), data)
-    blob_f = client.scatter(blob, broadcast=True)
+    blob = SspBlob(ssp_path.name, hashlib.sha256(data).hexdigest(), data)
+    # a task, not client.scatter: the scheduler keeps the recipe, so when the only worker that
+    # holds the bytes dies they are made again on another; scattered data would die with it
+    # and take the sweep along ("ConnectionPool.scatter ... Stream is closed", issue 16)
+    blob_f = client.submit(_ssp_task, blob, pure=False)
     traj_f: dict[str, Any] = {}
-    futures = {}
+    deps = []
     for run in todo:
         tk = run.trajectory_key
-        dep = None
-        if tk is not None:
-            if tk not in traj_f:
-                traj_f[tk] = client.submit(_trajectory_task, run, key=tk, pure=False)
-            dep = traj_f[tk]
-        f = client.submit(execute_run, run, blob_f, dep, engine, key=f"run-{run.key}", pure=False)
-        futures[f] = run
+        if tk is not None and tk not in traj_f:
+            traj_f[tk] = client.submit(trajectory_task, run, key=tk, pure=False)
+        deps.append(traj_f[tk] if tk is not None else None)
+    # one call for all runs (client.submit per run costs ~1 ms each on the client)
+    fs = client.map(
+        execute_run,
+        todo,
+        [blob_f] * len(todo),
+        deps,
+        [engine] * len(todo),
+        key=[f"run-{run.key}" for run in todo],
+        pure=False,
+    )
+    futures = dict(zip(fs, todo, strict=True))
     try:
-        for f in as_completed(list(futures)):
-            run = futures[f]
+        for f in as_completed(fs):
+            run = futures.pop(f)
             try:
                 row = f.result()
-            except Exception as exc:  # the worker died, or the trajectory failed
+            except Exception as exc:  # the run's workers died, or its trajectory failed
                 row = run.row_inputs()
                 row.update(
                     engine=engine,
@@ -485,7 +424,8 @@ def _run_dask(
                     error=str(exc) or repr(exc),
                     finished=time.time(),
                 )
+            f.release()  # its row is here: the worker may forget it
             record(row)
     finally:
-        client.cancel(list(futures) + list(traj_f.values()))
+        client.cancel([*futures, *traj_f.values(), blob_f])
     return n

@@ -112,9 +112,9 @@ def _add_cluster_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--engine",
         choices=ENGINES,
-        default="python",
-        help="the master's tick loop in every run: python (default) or native (compiled; the "
-        "same results bit for bit)",
+        default=None,
+        help="the master's tick loop in every run: native (compiled; the default where a C "
+        "compiler is found) or python; the same results bit for bit",
     )
     p.add_argument(
         "--progress",

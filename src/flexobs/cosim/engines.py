@@ -19,7 +19,7 @@ from flexobs.errors import InputError
 if TYPE_CHECKING:
     from flexobs.cosim.plan import Plan
 
-__all__ = ["ENGINES", "Engine", "PreparedRun", "get_engine"]
+__all__ = ["ENGINES", "Engine", "PreparedRun", "default_engine", "get_engine"]
 
 # engine name -> the module whose ENGINE it is
 _MODULES = {"python": "flexobs.cosim.loop", "native": "flexobs.cosim.native"}
@@ -58,3 +58,17 @@ def get_engine(name: str) -> Engine:
     if name not in _MODULES:
         raise InputError(f"engine {name!r}: must be {' or '.join(map(repr, ENGINES))}")
     return importlib.import_module(_MODULES[name]).ENGINE
+
+
+def default_engine() -> str:
+    """The engine of batch runs unless one is chosen: ``native`` where a C compiler is found
+    (the engine compiles its loop at first use), else ``python``; the results are the same
+    bit for bit, so this choice changes only the speed."""
+    from flexobs.errors import FMUError
+    from flexobs.toolchain import find_compiler
+
+    try:
+        find_compiler()
+    except FMUError:
+        return "python"
+    return "native"

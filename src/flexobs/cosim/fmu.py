@@ -147,6 +147,7 @@ class FmuInstance:
         self.handle: ctypes.c_void_p | None = None
         self.initialized = False  # past enterInitializationMode: needs terminate
         self.fatal = False
+        self._log_categories: list[str] = []
         self._tmpdir: Path | None = None
         if Path(fmu_path).is_dir():
             self.unzipdir = Path(fmu_path)
@@ -206,10 +207,38 @@ class FmuInstance:
         if not handle:
             raise self.error(call, 3)
         self.handle = ctypes.c_void_p(handle)
+        self._log_categories = list(categories)
+        self._enable_log_categories()
+
+    def _enable_log_categories(self) -> None:
+        categories = self._log_categories
         if categories:
             cats = (ctypes.c_char_p * len(categories))(*[c.encode() for c in categories])
             name = f"fmi{self.fmi_version}SetDebugLogging"
             self._check(name, getattr(self.dll, name)(self.handle, True, len(categories), cats))
+
+    def reset(self) -> bool:
+        """Make the instance as good as a new one for the next run: terminate it (if it was
+        initialised and has not failed), then ``fmi3Reset`` / ``fmi2Reset`` (FMI 3.0 Sec.
+        2.3.1 and FMI 2.0 Sec. 2.1.6: "the FMU goes into the same state as if newly
+        instantiated", start values included), the log categories switched on again and the
+        kept log messages dropped.  False when that is not possible: no instance, a Fatal
+        status seen (only freeInstance is allowed then), or the FMU refused the reset -- the
+        caller frees it and makes a new one."""
+        if self.handle is None or self.fatal:
+            return False
+        if self.initialized:
+            self._terminate()  # its status does not matter: reset is allowed in every state
+        status = int(self.dll[f"fmi{self.fmi_version}Reset"](self.handle))
+        self.initialized = False
+        self.messages.clear()
+        if status > 1:
+            return False
+        try:
+            self._enable_log_categories()
+        except Exception:
+            return False
+        return True
 
     # -- to be provided by the FMI-version classes
 

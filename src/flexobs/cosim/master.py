@@ -40,11 +40,12 @@ from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, open_fmu
 from flexobs.cosim.parameters import (
     AppliedParameter,
     ParameterSet,
+    apply_overrides,
     parameter_set_from_mapping,
-    resolve_parameters,
     split_name,
 )
 from flexobs.cosim.plan import RECORD_DTYPES, Plan
+from flexobs.cosim.pool import InstancePool
 from flexobs.cosim.schedule import Schedule, build_schedule
 from flexobs.cosim.ssp import SSP, Endpoint, load_ssp, read_parameter_source
 from flexobs.cosim.timebase import TimeBase, time_base
@@ -110,6 +111,10 @@ class Master:
         progress bar on stderr for runs longer than ~2 s: None = only on a terminal.
     debug_logging:
         enable all of the FMUs' log categories (slow; for debugging).
+    pool:
+        an :class:`~.pool.InstancePool` (one per thread): the FMU instances are taken from it
+        (reset by ``fmi3Reset``/``fmi2Reset``) and returned to it after each run instead of
+        being unpacked, loaded, instantiated and freed every time; the results are the same.
     """
 
     def __init__(
@@ -123,17 +128,17 @@ class Master:
         progress: bool | None = None,
         debug_logging: bool = False,
         ssd: str = "SystemStructure.ssd",
+        pool: InstancePool | None = None,
     ) -> None:
+        self.pool = pool
         self._owns_ssp = not isinstance(ssp, SSP)
         self.ssp: SSP = load_ssp(ssp, ssd=ssd) if self._owns_ssp else ssp  # type: ignore[arg-type]
         try:
             self.fmus = {name: c.fmu for name, c in self.ssp.components.items()}
             self.time_base: TimeBase = time_base(self.fmus, step_size)
-            self.parameters: dict[str, dict[str, AppliedParameter]] = resolve_parameters(
-                self.fmus,
-                {name: c.bindings for name, c in self.ssp.components.items()},
-                self.ssp.system_bindings,
-                self._overrides(extra_parameters or {}),
+            # the SSD's own bindings were resolved (and checked) by load_ssp
+            self.parameters: dict[str, dict[str, AppliedParameter]] = apply_overrides(
+                self.ssp.parameters, self.fmus, self._overrides(extra_parameters or {})
             )
             self.record: tuple[Endpoint, ...] = tuple(
                 self._endpoint(n, "record", _RECORDABLE) for n in record
@@ -239,10 +244,12 @@ class Master:
         """Simulate [0, stop_time) and return ``{"time": t_k, "Comp.var": values, ...}``.
 
         ``stop_time`` defaults to the SSD's DefaultExperiment stopTime; it must be a multiple
-        of the tick.  The FMUs are instantiated afresh and always freed, also on errors.
+        of the tick.  The FMUs are instantiated afresh (or taken reset from the ``pool``) and
+        always freed (or reset and returned to the pool), also on errors.
         ``engine="native"`` runs the same tick loop compiled to C (:mod:`.native`; same
-        results bit for bit); fmpy still loads, instantiates and frees the FMUs.  ``profile``
-        (native only) times every FMI call: :attr:`last_run` ``.profile``.
+        results bit for bit); fmpy still loads, instantiates and frees the FMUs (or the
+        ``pool`` keeps them).  ``profile`` (native only) times every FMI call:
+        :attr:`last_run` ``.profile``.
         """
         strategy = get_engine(engine)
         if profile and not strategy.profiles:
@@ -267,15 +274,26 @@ class Master:
                     f"({stop_time} s at Ts = {self.tick} s)"
                 )
         instances: dict[str, FmuInstance] = {}
+        reused: set[str] = set()
+        pool = self.pool
         try:
             for name, comp in self.ssp.components.items():
-                instances[name] = open_fmu(
-                    name,
-                    comp.fmu,
-                    comp.fmu_path,
-                    debug_logging=self.debug_logging,
-                    tick_length=self.tick,
-                )
+                inst = None
+                if pool is not None:
+                    inst = pool.take(pool.key(name, comp.fmu_path, self.debug_logging))
+                if inst is not None:
+                    reused.add(name)
+                else:
+                    inst = open_fmu(
+                        name,
+                        comp.fmu,
+                        comp.fmu_path,
+                        debug_logging=self.debug_logging,
+                        tick_length=self.tick,
+                    )
+                instances[name] = inst
+                if name not in reused:
+                    self._instantiate(name, inst)
             self._initialize(instances)
             plan = Plan(
                 instances,
@@ -295,17 +313,22 @@ class Master:
             self.last_run = RunStats(n, seconds, strategy.name, prepared.profile, cpu)
             return plan.results()
         finally:
-            for inst in instances.values():
-                inst.free()
+            for name, inst in instances.items():
+                if pool is None:
+                    inst.free()
+                else:  # reset and kept for the next run, or freed if it cannot be reused
+                    key = pool.key(name, self.ssp.components[name].fmu_path, self.debug_logging)
+                    pool.give(key, inst, new=name not in reused)
+
+    def _instantiate(self, name: str, inst: FmuInstance) -> None:
+        if isinstance(inst, Fmi3Instance):
+            inst.fmi3InstantiateCoSimulation(event_mode_used=bool(self.time_base.clocks.get(name)))
+        else:
+            assert isinstance(inst, Fmi2Instance)
+            inst.fmi2Instantiate()
 
     def _initialize(self, instances: Mapping[str, FmuInstance]) -> None:
-        clocks = self.time_base.clocks
         for name, inst in instances.items():
-            if isinstance(inst, Fmi3Instance):
-                inst.fmi3InstantiateCoSimulation(event_mode_used=bool(clocks.get(name)))
-            else:
-                assert isinstance(inst, Fmi2Instance)
-                inst.fmi2Instantiate()
             inst.set_start_values(self.parameters[name].values())
         for inst in instances.values():
             # no stop time: (n-1)*Ts + Ts may exceed n*Ts by an ulp, and FMUs may refuse that

@@ -56,6 +56,7 @@ __all__ = [
     "parse_transformation",
     "parameter_set_from_mapping",
     "resolve_parameters",
+    "apply_overrides",
     "split_name",
 ]
 
@@ -309,7 +310,20 @@ def resolve_parameters(
             comp, var = _split_system_name(target, fmus, b)
             shown = _shown(target, entry, b)
             _assign(out, fmus, comp, var, pv, entry, b.values.origin, b.where, shown)
-    for comp, sets in (overrides or {}).items():
+    return apply_overrides(out, fmus, overrides or {})
+
+
+def apply_overrides(
+    resolved: Mapping[str, Mapping[str, AppliedParameter]],
+    fmus: Mapping[str, FmuDescription],
+    overrides: Mapping[str, Sequence[ParameterSet]],
+) -> dict[str, dict[str, AppliedParameter]]:
+    """``resolved`` (e.g. an SSP's own bindings, :attr:`flexobs.cosim.ssp.SSP.parameters`,
+    not changed) with the run-time ``overrides`` applied after them, checked like bindings:
+    the same result as :func:`resolve_parameters` with those overrides, without resolving
+    the SSD's bindings again."""
+    out = {c: dict(resolved.get(c, {})) for c in fmus}
+    for comp, sets in overrides.items():
         if comp not in fmus:
             raise SSPError(
                 f"extra parameters for {comp!r}: no such component (components: {', '.join(fmus)})"

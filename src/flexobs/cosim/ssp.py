@@ -163,6 +163,8 @@ class SSP:
         self.default_stop_time = default_stop_time
         #: unpacks further members of the archive on demand (None: an unpacked directory)
         self._unpacker: Unpacker | None = None
+        #: parameter sets read from the archive (:func:`read_parameter_source`)
+        self._parameter_sets: dict[str, ParameterSet] = {}
         self._finalizer = (
             weakref.finalize(self, shutil.rmtree, str(directory), True) if owned_dir else None
         )
@@ -554,9 +556,16 @@ def read_parameter_source(ssp: SSP, source: str | os.PathLike[str], component: s
     """Read a run-time .ssv: an SSP-relative reference (``resources/x.ssv``) inside the package
     if it exists there, otherwise a path on the file system."""
     if isinstance(source, str):
+        if source in ssp._parameter_sets:
+            return ssp._parameter_sets[source]
         inside = ssp.resource(source)
         if inside is not None:
-            return parse_ssv_bytes(inside.read_bytes(), f"{source} (in {ssp.path.name})")
+            ps = parse_ssv_bytes(inside.read_bytes(), f"{source} (in {ssp.path.name})")
+            if ssp._unpacker is not None:
+                # unpacked from the archive into the SSP's own folder: it cannot change, so
+                # many runs of one loaded SSP parse and validate each set once
+                ssp._parameter_sets[source] = ps
+            return ps
     p = Path(source)
     if not p.is_file():
         raise SSPError(

@@ -7,9 +7,12 @@ fit. A variant whose parameter sets are not in the .ssp is designed on the fly.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import threading
 import zipfile
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,13 +21,13 @@ from typing import Any
 import numpy as np
 
 from flexobs.constants import FIT_START, TS
-from flexobs.errors import InputError, SSPError
+from flexobs.errors import FlexobsError, InputError, SSPError
 from flexobs.memory import check_fits
 from flexobs.model.metrics import fit_percent
 from flexobs.model.params import PlantParams
 from flexobs.model.variants import Variant
 
-__all__ = ["SIGNALS", "SimulationResult", "simulate_ssp", "default_ssp"]
+__all__ = ["SIGNALS", "LoadedSystem", "SimulationResult", "simulate_ssp", "default_ssp"]
 
 #: recorded signals: column name -> SSP connector
 SIGNALS = {
@@ -97,19 +100,81 @@ def variant_parameters(
         and do in members
     ):
         return {"Observer": obs, "DisturbanceObserver": do}
-    from flexobs.design import design_observer
-    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
     from flexobs.ssp.parameters import get_params
 
     opts = dict(design_options or {})
     on_identified = isinstance(params_name, str) and params_name == "identified"
     opts.setdefault("preset", "identified" if on_identified else "simulation")
-    d = design_observer(v, get_params(params_name), **opts)
-    return {"Observer": observer_parameters(d), "DisturbanceObserver": disturbance_parameters(d)}
+    designed = _design(v, get_params(params_name), opts)
+    return {comp: dict(values) for comp, values in designed.items()}
+
+
+#: designs kept by :func:`_design` (a sweep has a few distinct ones, run many times)
+_DESIGN_CACHE_ENTRIES = 256
+_designs: OrderedDict[tuple[str, PlantParams, str], dict[str, dict[str, Any]] | FlexobsError]
+_designs = OrderedDict()
+_designs_lock = threading.Lock()
+
+
+def _design(variant: str, plant: PlantParams, opts: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The FMU parameters of the design of ``variant`` on ``plant`` with ``design_observer``
+    options ``opts``, cached by exactly these inputs (the options' numbers as their exact
+    decimal repr), refusals (:class:`~flexobs.errors.DesignError`) included: a batch worker
+    solves each distinct DARE or Diophantine equation once (ARCHITECTURE Sec. 3)."""
+    from flexobs.design import design_observer
+    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+
+    key = (variant, plant, json.dumps(opts, sort_keys=True, default=_json_array))
+    with _designs_lock:
+        hit = _designs.get(key)
+        if hit is not None:
+            _designs.move_to_end(key)
+    if hit is None:
+        try:
+            d = design_observer(variant, plant, **opts)
+            hit = {
+                "Observer": observer_parameters(d),
+                "DisturbanceObserver": disturbance_parameters(d),
+            }
+        except FlexobsError as exc:
+            hit = exc
+        with _designs_lock:
+            _designs[key] = hit
+            while len(_designs) > _DESIGN_CACHE_ENTRIES:
+                _designs.popitem(last=False)
+    if isinstance(hit, FlexobsError):
+        raise type(hit)(*hit.args)  # a new exception each time: no traceback piles up
+    return hit
+
+
+def _json_array(obj: Any) -> Any:
+    """numpy arrays and scalars in a design's options (e.g. ``kalman_G``) as JSON lists."""
+    return np.asarray(obj).tolist()
+
+
+class LoadedSystem:
+    """One .ssp loaded for many runs (a batch worker's thread, :mod:`flexobs.batch.worker`):
+    the archive validated and unpacked once, its parameter sets parsed once, its FMU
+    instances kept between runs (:class:`~flexobs.cosim.pool.InstancePool`: reset instead of
+    loaded and instantiated again).  Pass it to :func:`simulate_ssp` in place of the path;
+    the results are those of a new load.  One thread at a time; :meth:`close` frees it."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        from flexobs.cosim.pool import InstancePool
+        from flexobs.cosim.ssp import load_ssp
+
+        self.path = Path(path)
+        self.members = _ssp_members(self.path)
+        self.ssp = load_ssp(self.path)
+        self.pool = InstancePool()
+
+    def close(self) -> None:
+        self.pool.close()
+        self.ssp.close()
 
 
 def simulate_ssp(
-    ssp: str | os.PathLike[str],
+    ssp: str | os.PathLike[str] | LoadedSystem,
     *,
     variant: str = "6L+coulomb+do",
     params: str = "nominal",
@@ -144,6 +209,9 @@ def simulate_ssp(
 
     ``engine``: ``"python"`` (the master's loop) or ``"native"`` (the same loop compiled to C,
     same results bit for bit; see ``flexobs.cosim.native``).
+
+    ``ssp`` may be a :class:`LoadedSystem` (many runs of one .ssp: loaded once, FMU instances
+    reused); the results are the same.
     """
     from flexobs.cosim import Master, read_csv_columns
     from flexobs.cosim.timebase import TimeBase
@@ -155,8 +223,11 @@ def simulate_ssp(
         8.0 * n_run * (len(SIGNALS) + 4),  # + time, the fit's temporaries
         f"a run of {stop_time:g} s ({n_run} ticks, {len(SIGNALS)} recorded signals)",
     )
-    path = Path(ssp)
-    members = _ssp_members(path)
+    if isinstance(ssp, LoadedSystem):
+        path, members, system, pool = ssp.path, ssp.members, ssp.ssp, ssp.pool
+    else:
+        path, system, pool = Path(ssp), None, None
+        members = _ssp_members(path)
     extra: dict[str, Any] = {}
     if params in ("nominal", "identified"):
         extra["Plant"] = f"resources/{params}.ssv"
@@ -202,11 +273,12 @@ def simulate_ssp(
             )
         override["Excitation.Iref2"] = cols["Iref2"][:n]
     with Master(
-        path,
+        system if system is not None else path,
         extra_parameters=extra,
         record=list(SIGNALS.values()),
         input_override=override or None,
         progress=progress,
+        pool=pool,
     ) as m:
         raw = m.run(stop_time, engine=engine)
         stats = m.last_run

@@ -77,10 +77,11 @@ def make_report(
     fresh: bool = False,
     progress: bool | None = None,
     experiments_dir: str | os.PathLike[str] | None = None,
-    engine: str = "python",
+    engine: str | None = None,
 ) -> ReportResult:
     """Run the experiments (resumable), make the figures, write ``out/report.md``.
-    ``engine``: the master's tick loop of the sweeps (:func:`flexobs.batch.runner.run_sweep`)."""
+    ``engine``: the master's tick loop of the sweeps (:func:`flexobs.batch.runner.run_sweep`;
+    default native where a C compiler is found)."""
     from flexobs.batch.runner import cluster_client, resolve_ssp, run_sweep
     from flexobs.batch.spec import load_spec
 
