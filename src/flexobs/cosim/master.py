@@ -138,7 +138,11 @@ class Master:
             self.time_base: TimeBase = time_base(self.fmus, step_size)
             # the SSD's own bindings were resolved (and checked) by load_ssp
             self.parameters: dict[str, dict[str, AppliedParameter]] = apply_overrides(
-                self.ssp.parameters, self.fmus, self._overrides(extra_parameters or {})
+                self.ssp.parameters,
+                self.fmus,
+                self._overrides(extra_parameters or {}),
+                memo=self.ssp._applied_sets,
+                lasting={id(ps) for ps in self.ssp._parameter_sets.values()},
             )
             self.record: tuple[Endpoint, ...] = tuple(
                 self._endpoint(n, "record", _RECORDABLE) for n in record
@@ -146,9 +150,14 @@ class Master:
             self.input_override: dict[Endpoint, np.ndarray] = dict(
                 self._samples(n, v) for n, v in (input_override or {}).items()
             )
-            self.schedule: Schedule = build_schedule(
-                self.fmus, self.ssp.connections, self.input_override
-            )
+            # a function of the system and of which endpoints are overridden: kept on the SSP
+            # for its next runs (batch runs of one loaded SSP)
+            over = frozenset(self.input_override)
+            schedule = self.ssp._schedules.get(over)
+            if schedule is None:
+                schedule = build_schedule(self.fmus, self.ssp.connections, over)
+                self.ssp._schedules[over] = schedule
+            self.schedule: Schedule = schedule
         except BaseException:
             self.close()
             raise

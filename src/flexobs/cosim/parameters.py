@@ -33,8 +33,9 @@ may not be set before initialisation (outputs, calculated parameters, constants,
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Container, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from lxml import etree
 
@@ -317,11 +318,16 @@ def apply_overrides(
     resolved: Mapping[str, Mapping[str, AppliedParameter]],
     fmus: Mapping[str, FmuDescription],
     overrides: Mapping[str, Sequence[ParameterSet]],
+    *,
+    memo: dict[tuple[str, int], Any] | None = None,
+    lasting: Container[int] = (),
 ) -> dict[str, dict[str, AppliedParameter]]:
     """``resolved`` (e.g. an SSP's own bindings, :attr:`flexobs.cosim.ssp.SSP.parameters`,
     not changed) with the run-time ``overrides`` applied after them, checked like bindings:
     the same result as :func:`resolve_parameters` with those overrides, without resolving
-    the SSD's bindings again."""
+    the SSD's bindings again.  ``memo`` keeps the sets whose ``id`` is in ``lasting`` (objects
+    that live as long as the memo, e.g. an SSP's parsed .ssv files) checked against their
+    component for later calls with the same set (the many runs of one system)."""
     out = {c: dict(resolved.get(c, {})) for c in fmus}
     for comp, sets in overrides.items():
         if comp not in fmus:
@@ -329,8 +335,16 @@ def apply_overrides(
                 f"extra parameters for {comp!r}: no such component (components: {', '.join(fmus)})"
             )
         for ps in sets:
+            hit = memo.get((comp, id(ps))) if memo is not None else None
+            if hit is not None and hit[0] is ps:  # the very set (it is kept alive here)
+                out[comp].update(hit[1])
+                continue
+            one: dict[str, dict[str, AppliedParameter]] = {comp: {}}
             for name, pv in ps.values.items():
-                _assign(out, fmus, comp, name, pv, None, ps.origin, f"component {comp}")
+                _assign(one, fmus, comp, name, pv, None, ps.origin, f"component {comp}")
+            out[comp].update(one[comp])
+            if memo is not None and id(ps) in lasting:
+                memo[(comp, id(ps))] = (ps, one[comp])
     return out
 
 

@@ -35,6 +35,7 @@ import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 from urllib.parse import unquote, urlparse
 
 from lxml import etree
@@ -165,6 +166,11 @@ class SSP:
         self._unpacker: Unpacker | None = None
         #: parameter sets read from the archive (:func:`read_parameter_source`)
         self._parameter_sets: dict[str, ParameterSet] = {}
+        #: what runs of this system compute again and again, kept for the next ones: the
+        #: parameter sets checked against a component (``apply_overrides(memo=...)``) and the
+        #: tick's schedule by the set of overridden endpoints
+        self._applied_sets: dict[tuple[str, int], Any] = {}
+        self._schedules: dict[frozenset[Endpoint], Any] = {}
         self._finalizer = (
             weakref.finalize(self, shutil.rmtree, str(directory), True) if owned_dir else None
         )

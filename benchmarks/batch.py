@@ -1,0 +1,228 @@
+"""Batch runs: sweep throughput against the native tick loop's limit, scaling over workers,
+and the end-to-end cost of one `flexobs simulate --engine native` (issue 16).
+
+Prints, in one run (the machine's speed drifts up to ~2x within minutes, so every figure is
+a median over interleaved repeats, and each ratio compares figures of the same minutes):
+
+1. the native loop's time for one 2-s run of the sweep's mix (in this process, medians) and
+   the limit it sets: workers / loop time per run;
+2. sweeps of N 2-s runs on a LocalCluster of 1 and of 2 workers (the cluster's start
+   included: `run_sweep(workers=W)` starts it), 1- and 2-worker repeats interleaved: runs/s,
+   the ratio to the limit (goal >= 50 %) and the efficiency rate(2) / (2 rate(1)) (goal
+   >= 90 %);
+3. the same with 4-s runs on workers started by dask's CLI (`dask scheduler`, `dask worker
+   ... --nthreads 1`; one cluster of 1 worker and one of 2, already running);
+4. `flexobs simulate SSP --variant 6L+do --stop-time 10 --engine native` from process start
+   against its loop time plus `python3 -c "import numpy, fmpy"` (goal: <= loop + 0.3 s over
+   that baseline).
+
+    python benchmarks/batch.py [--runs N] [--reps R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # no BLAS threads spinning on the other core
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = ["4L", "5L", "6L", "5K", "6K", "7K"]
+COMPENSATIONS = ["none", "coulomb", "do", "coulomb+do"]
+
+
+def spec(ssp: Path, n: int, stop: float):
+    """n runs of ``stop`` s: the feasible Table 7 variants (18 of the 24), seeds 0, 1, ..."""
+    from flexobs.batch.spec import parse_spec
+
+    cases = [
+        {"variant": v, "compensation": c}
+        for v in VARIANTS
+        for c in COMPENSATIONS
+        if not (v in ("5L", "5K", "7K") and "do" in c)  # the infeasible DO designs
+    ]
+    seeds = list(range(-(-n // len(cases))))
+    s = parse_spec(
+        {
+            "experiment": {"name": "bench", "ssp": str(ssp)},
+            "defaults": {"stop_time": stop, "excitation": "multisine"},
+            "grid": {"seed": seeds},
+            "cases": cases,
+        }
+    )
+    s.runs = s.runs[:n]
+    return s
+
+
+def loop_seconds(ssp: Path, sweep, sample: int = 36) -> float:
+    """Median native loop time [s] of one run of the sweep's mix, in this process."""
+    from flexobs.ssp.simulation import LoadedSystem, simulate_ssp
+
+    system = LoadedSystem(ssp)
+    try:
+        times = []
+        runs = sweep.runs[:: max(1, len(sweep.runs) // sample)]
+        for r in runs:
+            times.append(simulate_ssp(system, engine="native", **r.simulate_kwargs()).wall_seconds)
+        return statistics.median(times)
+    finally:
+        system.close()
+
+
+def sweep_rate(sweep, folder: Path, **where) -> float:
+    """Executed runs per second of the sweep's wall time (run_sweep's own clock)."""
+    from flexobs.batch.runner import run_sweep
+
+    out = Path(tempfile.mkdtemp(dir=folder)) / "r.parquet"
+    o = run_sweep(sweep, out, engine="native", progress=False, **where)
+    bad = [r for r in o.rows if r["status"] != "ok"]
+    if bad:
+        raise SystemExit(f"benchmark sweep failed: {bad[0]['error']}")
+    return o.executed / o.wall_seconds
+
+
+def start_cli_cluster(folder: Path, n_workers: int) -> tuple[str, list[subprocess.Popen]]:
+    dask = Path(sys.executable).with_name("dask")
+    folder.mkdir(parents=True)
+    info = folder / "scheduler.json"
+    log = open(folder / "log", "wb")  # noqa: SIM115
+    common = {"stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", str(info)], cwd=folder, **common,
+        )
+    ]  # fmt: skip
+    while not info.is_file():
+        time.sleep(0.1)
+    address = json.loads(info.read_text())["address"]
+    for i in range(n_workers):
+        wdir = folder / f"w{i}"
+        wdir.mkdir()
+        env = {**os.environ, "FLEXOBS_CACHE_DIR": str(wdir / "cache")}
+        procs.append(
+            subprocess.Popen(
+                [dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
+                cwd=wdir, env=env, **common,
+            )
+        )  # fmt: skip
+    from dask.distributed import Client
+
+    with Client(address, timeout=60) as c:
+        c.wait_for_workers(n_workers, timeout=120)
+    return address, procs
+
+
+def e2e(ssp: Path, reps: int) -> tuple[float, float, float]:
+    """Medians: `flexobs simulate` wall time, its loop time, the import baseline [s]."""
+    exe = shutil.which("flexobs")
+    argv = [exe, "simulate", str(ssp), "--variant", "6L+do", "--stop-time", "10",
+            "--engine", "native"]  # fmt: skip
+    base = [sys.executable, "-c", "import numpy, fmpy"]
+    subprocess.run(argv, capture_output=True, check=True)  # warm: the native loop compiled
+    walls, loops, bases = [], [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        subprocess.run(base, check=True)
+        bases.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        out = subprocess.run(argv, capture_output=True, check=True, text=True).stdout
+        walls.append(time.perf_counter() - t0)
+        us = float(re.search(r"([\d.]+) us per tick", out).group(1))
+        loops.append(us * 1e-6 * 25000)
+    return statistics.median(walls), statistics.median(loops), statistics.median(bases)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=600, help="2-s runs per sweep (>= 100)")
+    ap.add_argument("--cli-runs", type=int, default=300, help="4-s runs per CLI sweep")
+    ap.add_argument("--reps", type=int, default=3, help="interleaved repeats per figure")
+    args = ap.parse_args()
+    from flexobs.ssp.product import build_all
+
+    build = ROOT / "build"
+    build_all(build, pythonfmu=False)
+    ssp = build / "flexobs-fmi3.ssp"
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    print(f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"load average {os.getloadavg()[0]:.1f} at start")  # fmt: skip
+    tmp = Path(tempfile.mkdtemp(prefix="flexobs-bench-"))
+    procs: list[subprocess.Popen] = []
+    try:
+        two = spec(ssp, args.runs, 2.0)
+        rates: dict[int, list[float]] = {1: [], 2: []}
+        loops = []
+        for _ in range(args.reps):
+            loops.append(loop_seconds(ssp, two))
+            for w in (1, 2):
+                rates[w].append(sweep_rate(two, tmp, workers=w))
+        loop = statistics.median(loops)
+        print(f"\n2-s runs ({len(two.runs)} per sweep; LocalCluster started by each sweep; "
+              f"medians of {args.reps} interleaved repeats)")  # fmt: skip
+        print(f"  native loop per run          {1e3 * loop:7.1f} ms   "
+              f"(limit {1 / loop:6.1f} runs/s per worker)")  # fmt: skip
+        r1, r2 = statistics.median(rates[1]), statistics.median(rates[2])
+        for w, r in ((1, r1), (2, r2)):
+            print(f"  {w} worker{'s' if w > 1 else ' '}  {r:7.1f} runs/s   "
+                  f"{100 * r * loop / w:5.1f} % of the limit (goal >= 50 %)   "
+                  f"[{', '.join(f'{x:.1f}' for x in rates[w])}]")  # fmt: skip
+        print(f"  efficiency {100 * r2 / (2 * r1):5.1f} %  (2-worker / 2 x 1-worker; goal >= 90 %)")
+
+        four = spec(ssp, args.cli_runs, 4.0)
+        a1, p1 = start_cli_cluster(tmp / "cli1", 1)
+        procs += p1
+        a2, p2 = start_cli_cluster(tmp / "cli2", 2)
+        procs += p2
+        for address in (a1, a2):  # first contact: the workers load the .ssp, compile the loop
+            sweep_rate(spec(ssp, 4, 0.4), tmp, scheduler=address)
+        cli: dict[int, list[float]] = {1: [], 2: []}
+        loops4 = []
+        for _ in range(args.reps):
+            loops4.append(loop_seconds(ssp, four))
+            cli[1].append(sweep_rate(four, tmp, scheduler=a1))
+            cli[2].append(sweep_rate(four, tmp, scheduler=a2))
+        loop4 = statistics.median(loops4)
+        c1, c2 = statistics.median(cli[1]), statistics.median(cli[2])
+        print(f"\n4-s runs ({len(four.runs)} per sweep; workers started by `dask worker "
+              f"--nthreads 1`, already running; medians of {args.reps} interleaved)")  # fmt: skip
+        print(f"  native loop per run          {1e3 * loop4:7.1f} ms")
+        for w, r in ((1, c1), (2, c2)):
+            print(f"  {w} worker{'s' if w > 1 else ' '}  {r:7.1f} runs/s   "
+                  f"{100 * r * loop4 / w:5.1f} % of the limit   "
+                  f"[{', '.join(f'{x:.1f}' for x in cli[w])}]")  # fmt: skip
+        print(f"  efficiency {100 * c2 / (2 * c1):5.1f} %")
+
+        wall, loop10, base = e2e(ssp, 2 * args.reps + 1)
+        over = wall - loop10 - base
+        print(f"\nflexobs simulate --stop-time 10 --engine native, from process start "
+              f"(medians of {2 * args.reps + 1})")  # fmt: skip
+        print(f"  end to end {wall:.3f} s = loop {loop10:.3f} s + import baseline "
+              f"{base:.3f} s + {over:.3f} s (goal <= 0.3 s)")  # fmt: skip
+        print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
