@@ -14,6 +14,7 @@ co-simulation:
 
 from __future__ import annotations
 
+import functools
 import math
 import zipfile
 from collections.abc import Mapping
@@ -159,7 +160,7 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
     if not fmu.is_dir():  # fmpy reads the member straight from the archive: bound it first
         check_member(fmu, "modelDescription.xml", f"FMU {label}", MAX_DESCRIPTION_BYTES)
     try:
-        md = read_model_description(str(fmu), validate=True)
+        md = _read_validated(fmu)
     except ValidationError as exc:
         raise FMUError(f"FMU {label}: invalid modelDescription.xml: {exc}") from None
     except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError) as exc:
@@ -172,6 +173,65 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
         raise FMUError(f"FMU {label} has no Co-Simulation interface")
     version = int(md.fmiVersion.split(".")[0])
     return _digest(md, version, label, _clock_attributes(fmu) if version == 3 else {})
+
+
+@functools.cache
+def _fmpy_schema(relative: str) -> etree.XMLSchema:
+    """One of the FMI XSDs fmpy ships, compiled once per process."""
+    import fmpy
+
+    return etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / relative))
+
+
+def _member_root(fmu: Path, name: str) -> etree._Element | None:
+    if fmu.is_dir():
+        path = fmu / name
+        return etree.parse(str(path)).getroot() if path.is_file() else None
+    with zipfile.ZipFile(fmu) as zf:
+        if name not in zf.namelist():
+            return None
+        with zf.open(name) as f:
+            return etree.parse(f).getroot()
+
+
+def _read_validated(fmu: Path) -> ModelDescription:
+    """``fmpy.read_model_description(fmu, validate=True)``, the same checks in the same order
+    (the FMI XSD, an FMI 3 buildDescription's XSD, fmpy's own rules), with the XSDs compiled
+    once per process: fmpy compiles them on every call, ~10 ms each, twice per FMI 3 source
+    FMU -- the largest part of loading the SSP of a short run."""
+    from fmpy import validation
+
+    root = _member_root(fmu, "modelDescription.xml")
+    version = (root.get("fmiVersion") if root is not None else None) or ""
+    xsd = {"2.0": "fmi2/fmi2ModelDescription.xsd"}.get(version)
+    if version.startswith("3."):
+        xsd = "fmi3/fmi3ModelDescription.xsd"
+    if root is not None and xsd is not None:
+        schema = _fmpy_schema(xsd)
+        if not schema.validate(root):
+            raise ValidationError(
+                [
+                    f"{e.level_name} (line {e.line}, column {e.column}): {e.message}"
+                    for e in schema.error_log
+                ]
+            )
+        build = (
+            _member_root(fmu, "sources/buildDescription.xml") if xsd.startswith("fmi3") else None
+        )
+        if build is not None and (build.get("fmiVersion") or "").startswith("3.0"):
+            schema = _fmpy_schema("fmi3/fmi3BuildDescription.xsd")
+            if not schema.validate(build):
+                message = "Failed to validate buildDescription.xml:"
+                for e in schema.error_log:
+                    message += f"\n{e.level_name} (line {e.line}, column {e.column}): {e.message}"
+                raise Exception(message)  # as fmpy raises it
+    md = read_model_description(str(fmu), validate=False)
+    problems = validation.validate_model_description(
+        md, validate_variable_names=False, validate_model_structure=False
+    )
+    if problems:
+        raise ValidationError(problems)
+    return md
 
 
 def _digest(

@@ -154,7 +154,16 @@ class FmuInstance:
         else:
             self._tmpdir = Path(tempfile.mkdtemp(prefix=f"flexobs-{name}-"))
             try:
-                Unpacker(Path(fmu_path), self._tmpdir, description.label, what="FMU").extract()
+                unpacker = Unpacker(Path(fmu_path), self._tmpdir, description.label, what="FMU")
+                # what running needs (FMI 3.0 Sec. 2.5.1, FMI 2.0 Sec. 2.4.4): the model
+                # description, this platform's binaries and the resources handed to the FMU;
+                # not the other platforms' binaries, the sources or the documentation
+                unpacker.extract(
+                    k
+                    for k in unpacker.members
+                    if k == "modelDescription.xml"
+                    or k.startswith((f"binaries/{self.PLATFORM}/", "resources/"))
+                )
             except Exception as exc:
                 self._cleanup_dir()
                 raise FMUError(f"FMU {name} ({description.label}): cannot unpack: {exc}") from None
