@@ -298,3 +298,25 @@ def test_sweep_exit_status_tells_errors_from_refusals(ssps, tmp_path, capsys):
             )
         else:
             assert captured.err == ""
+
+
+def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
+    """Issue 16: dask's cost per task (~1-10 ms) is paid per chunk, not per 12-ms run."""
+    from flexobs.batch.runner import CHUNK_SIMULATED_SECONDS, chunks
+
+    base = {"experiment": {"name": "c"}, "defaults": {"variant": "6L", "stop_time": 2.0}}
+    runs = parse_spec({**base, "grid": {"seed": list(range(400))}}).runs
+    got = chunks(runs, 2)
+    assert [r.key for c in got for r in c] == [r.key for r in runs]  # each run once, in order
+    assert max(len(c) for c in got) == CHUNK_SIMULATED_SECONDS / 2.0  # 20 s simulated
+    assert len(chunks(runs[:32], 2)) == 16  # every worker gets at least 8 tasks
+    assert [len(c) for c in chunks(runs[:3], 4)] == [1, 1, 1]
+    traj = {
+        **base,
+        "defaults": {"variant": "6L", "stop_time": 0.4, "trajectory": "t"},
+        "trajectories": {"t": {"speeds": [0.4]}},
+        "grid": {"seed": [0, 1, 0, 1], "variant": ["4L", "6L"]},
+    }
+    truns = parse_spec(traj).runs  # seeds 0 and 1: two generated inputs, two runs each
+    for c in chunks(truns, 1):
+        assert len({r.trajectory_key for r in c}) == 1  # a chunk shares one input (or none)

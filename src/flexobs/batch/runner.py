@@ -34,7 +34,7 @@ import numpy as np
 
 from flexobs.batch.spec import Run, SweepSpec
 from flexobs.batch.trajectory import trajectory_iref2
-from flexobs.batch.worker import SspBlob, execute_run, trajectory_task
+from flexobs.batch.worker import SspBlob, execute_run, execute_runs, trajectory_task
 from flexobs.errors import InputError, SSPError
 
 __all__ = [
@@ -376,6 +376,34 @@ def _ssp_task(blob: SspBlob) -> SspBlob:
     return blob
 
 
+#: a task of a sweep simulates at most this many seconds (about 0.1 s of native ticks) ...
+CHUNK_SIMULATED_SECONDS = 20.0
+#: ... and every worker gets at least this many tasks (balance; little to redo if one dies)
+CHUNKS_PER_WORKER = 8
+
+
+def chunks(todo: Sequence[Run], workers: int) -> list[list[Run]]:
+    """The runs grouped into the tasks of a sweep, in order: dask's cost per task (scheduling,
+    messages: ~1 ms on an idle machine, ~10 ms on a busy one) is paid once per chunk instead
+    of once per run, whose ticks may take only ~12 ms. A chunk holds runs of one generated
+    input (or of none), at most :data:`CHUNK_SIMULATED_SECONDS` simulated and at most
+    1/:data:`CHUNKS_PER_WORKER` of a worker's share."""
+    cap = max(1, -(-len(todo) // (CHUNKS_PER_WORKER * max(1, workers))))
+    out: list[list[Run]] = []
+    open_: dict[str | None, tuple[list[Run], float]] = {}
+    for run in todo:
+        tk = run.trajectory_key
+        chunk, seconds = open_.get(tk, ([], 0.0))
+        t = float(run.inputs["stop_time"])
+        if chunk and (len(chunk) >= cap or seconds + t > CHUNK_SIMULATED_SECONDS):
+            chunk, seconds = [], 0.0
+        if not chunk:
+            out.append(chunk)
+        chunk.append(run)
+        open_[tk] = (chunk, seconds + t)
+    return out
+
+
 def _run_dask(
     todo: Sequence[Run],
     ssp_path: Path,
@@ -393,39 +421,44 @@ def _run_dask(
     # and take the sweep along ("ConnectionPool.scatter ... Stream is closed", issue 16)
     blob_f = client.submit(_ssp_task, blob, pure=False)
     traj_f: dict[str, Any] = {}
+    groups = chunks(todo, n)
     deps = []
-    for run in todo:
-        tk = run.trajectory_key
+    for group in groups:
+        tk = group[0].trajectory_key
         if tk is not None and tk not in traj_f:
-            traj_f[tk] = client.submit(trajectory_task, run, key=tk, pure=False)
+            traj_f[tk] = client.submit(trajectory_task, group[0], key=tk, pure=False)
         deps.append(traj_f[tk] if tk is not None else None)
-    # one call for all runs (client.submit per run costs ~1 ms each on the client)
+    # one call for all chunks (client.submit per task costs ~1 ms each on the client)
     fs = client.map(
-        execute_run,
-        todo,
-        [blob_f] * len(todo),
+        execute_runs,
+        groups,
+        [blob_f] * len(groups),
         deps,
-        [engine] * len(todo),
-        key=[f"run-{run.key}" for run in todo],
+        [engine] * len(groups),
+        key=[f"runs-{g[0].key}-{len(g)}" for g in groups],
         pure=False,
     )
-    futures = dict(zip(fs, todo, strict=True))
+    futures = dict(zip(fs, groups, strict=True))
     try:
         for f in as_completed(fs):
-            run = futures.pop(f)
+            group = futures.pop(f)
             try:
-                row = f.result()
-            except Exception as exc:  # the run's workers died, or its trajectory failed
-                row = run.row_inputs()
-                row.update(
-                    engine=engine,
-                    status="failed",
-                    error_type=type(exc).__name__,
-                    error=str(exc) or repr(exc),
-                    finished=time.time(),
-                )
-            f.release()  # its row is here: the worker may forget it
-            record(row)
+                rows = f.result()
+            except Exception as exc:  # the chunk's workers died, or its trajectory failed
+                rows = []
+                for run in group:
+                    row = run.row_inputs()
+                    row.update(
+                        engine=engine,
+                        status="failed",
+                        error_type=type(exc).__name__,
+                        error=str(exc) or repr(exc),
+                        finished=time.time(),
+                    )
+                    rows.append(row)
+            f.release()  # its rows are here: the worker may forget them
+            for row in rows:
+                record(row)
     finally:
         client.cancel([*futures, *traj_f.values(), blob_f])
     return n

@@ -26,6 +26,7 @@ import socket
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -39,7 +40,14 @@ from flexobs.errors import FlexobsError, SSPError
 if TYPE_CHECKING:
     from flexobs.ssp.simulation import LoadedSystem
 
-__all__ = ["SspBlob", "execute_run", "loaded_system", "materialise", "trajectory_task"]
+__all__ = [
+    "SspBlob",
+    "execute_run",
+    "execute_runs",
+    "loaded_system",
+    "materialise",
+    "trajectory_task",
+]
 
 
 @dataclass(frozen=True)
@@ -158,6 +166,17 @@ def execute_run(
     row["wall_s"] = time.perf_counter() - t0
     row["finished"] = time.time()
     return row
+
+
+def execute_runs(
+    runs: Sequence[Run],
+    ssp: SspBlob | str,
+    iref2: np.ndarray | None = None,
+    engine: str = "python",
+) -> list[dict[str, Any]]:
+    """:func:`execute_run` for each of ``runs`` (one task of a sweep: a chunk of runs that
+    share the generated input ``iref2``, or need none), their rows in order."""
+    return [execute_run(run, ssp, iref2, engine) for run in runs]
 
 
 def trajectory_task(run: Run) -> np.ndarray:
