@@ -189,6 +189,12 @@ class SSP:
                 self._unpacker.extract([key])
         return p if p.is_file() else None
 
+    def unpack_all(self) -> None:
+        """Unpack the rest of the archive now (within the same limits), so that later runs read
+        nothing more from the archive file, whatever becomes of it."""
+        if self._unpacker is not None:
+            self._unpacker.extract(list(self._unpacker.members))  # skips what is unpacked
+
     def close(self) -> None:
         """Remove the unpacked archive (a no-op for an unpacked directory)."""
         if self._finalizer is not None:

@@ -166,6 +166,11 @@ class LoadedSystem:
         self.path = Path(path)
         self.members = _ssp_members(self.path)
         self.ssp = load_ssp(self.path)
+        try:
+            self.ssp.unpack_all()  # the parameter sets of every variant, read from here on
+        except BaseException:
+            self.ssp.close()
+            raise
         self.pool = InstancePool()
 
     def close(self) -> None:
