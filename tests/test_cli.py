@@ -185,3 +185,21 @@ def test_the_executable_exits_with_the_commands_status(pythonfmu_ran):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "infeasible" in r.stderr
+
+
+def test_the_executable_runs_the_exit_handlers_before_it_ends(tmp_path):
+    """Issue 16: the console script skips the interpreter's teardown (0.1-0.25 s), not the
+    exit handlers: a weakref finalizer (how an SSP removes its unpacked folder) still runs."""
+    flag = tmp_path / "cleaned"
+    code = (
+        "import sys, weakref\n"
+        "class Box: pass\n"
+        "box = Box()\n"
+        f"weakref.finalize(box, open({str(flag)!r}, 'w').close)\n"
+        "sys.argv = ['flexobs', 'design', '--model', '6', '--observer', 'luenberger']\n"
+        "from flexobs.cli import run\n"
+        "run()\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "L" in r.stdout and flag.is_file()
