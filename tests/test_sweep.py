@@ -78,8 +78,12 @@ def test_native_engine_sweep_equals_the_python_loop(ssps, tmp_path):
         "defaults": {"stop_time": STOP},
         "cases": [{"variant": "6L+coulomb+do"}, {"variant": "4L", "seed": 3}],
     }
-    py = run_sweep(parse_spec(data), tmp_path / "py.parquet", workers=0)
-    nat = run_sweep(parse_spec(data), tmp_path / "native.parquet", workers=2, engine="native")
+    from flexobs.cosim.engines import default_engine
+
+    py = run_sweep(parse_spec(data), tmp_path / "py.parquet", workers=0, engine="python")
+    # the default where a C compiler is found (this suite builds the FMUs with one)
+    assert default_engine() == "native"
+    nat = run_sweep(parse_spec(data), tmp_path / "native.parquet", workers=2)
     assert nat.workers == 2
     for a, b in zip(py.rows, nat.rows, strict=True):
         assert a["status"] == b["status"] == "ok", (a["error"], b["error"])
@@ -237,7 +241,8 @@ def test_a_planted_ssp_in_the_worker_cache_is_not_run(tmp_path, monkeypatch):
     with beta_c22 x 10 gave fits of -3141 % marked ok). The full hash decides."""
     import hashlib
 
-    from flexobs.batch.runner import _materialise, _SspBlob
+    from flexobs.batch.worker import SspBlob as _SspBlob
+    from flexobs.batch.worker import materialise as _materialise
 
     monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(tmp_path))
     data = b"the genuine archive"
@@ -346,3 +351,25 @@ def test_report_exits_1_when_a_run_errored(monkeypatch, tmp_path, capsys):
             )
         else:
             assert err == ""
+
+
+def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
+    """Issue 16: dask's cost per task (~1-10 ms) is paid per chunk, not per 12-ms run."""
+    from flexobs.batch.runner import CHUNK_SIMULATED_SECONDS, chunks
+
+    base = {"experiment": {"name": "c"}, "defaults": {"variant": "6L", "stop_time": 2.0}}
+    runs = parse_spec({**base, "grid": {"seed": list(range(400))}}).runs
+    got = chunks(runs, 2)
+    assert [r.key for c in got for r in c] == [r.key for r in runs]  # each run once, in order
+    assert max(len(c) for c in got) == CHUNK_SIMULATED_SECONDS / 2.0  # 20 s simulated
+    assert len(chunks(runs[:32], 2)) == 16  # every worker gets at least 8 tasks
+    assert [len(c) for c in chunks(runs[:3], 4)] == [1, 1, 1]
+    traj = {
+        **base,
+        "defaults": {"variant": "6L", "stop_time": 0.4, "trajectory": "t"},
+        "trajectories": {"t": {"speeds": [0.4]}},
+        "grid": {"seed": [0, 1, 0, 1], "variant": ["4L", "6L"]},
+    }
+    truns = parse_spec(traj).runs  # seeds 0 and 1: two generated inputs, two runs each
+    for c in chunks(truns, 1):
+        assert len({r.trajectory_key for r in c}) == 1  # a chunk shares one input (or none)
