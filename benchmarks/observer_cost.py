@@ -14,13 +14,7 @@ spent inside the Observer's and DO's FMI 3 calls per tick (setClock, set/get, up
 enterStepMode, doStep, enterEventMode) in the full clocked co-simulation with the native
 engine's profile (which adds ~2 timer reads per call).
 
-Multiply-add count (MAC), read off the C code:
-  observer  outputs  y_hat = C x_hat                                        n
-            update   x+ = Phi x + G1 u1 + G2 u2 + Gd d + Gp tp + L e        n^2 + 5n
-            (+ Coulomb: d -= Cw atan(x_i): 1 MAC + fx_atan, ~10 MAC and one division)
-  DO        outputs  d_hat = C_do z                                         n_do
-            update   z+ = A_do z + B_do e                                   n_do^2 + n_do
-so n^2 + 6n for the observer and n_do^2 + 2 n_do for the DO (n_do = n + m).
+The multiply-add counts (MAC) are read off the C code: see ``flexobs.fmu.step_cost``.
 
 Run from the repository: ``python benchmarks/observer_cost.py [--iterations 2000000]``.
 """
