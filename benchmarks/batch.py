@@ -130,14 +130,19 @@ def e2e(ssp: Path, reps: int) -> tuple[float, float, float]:
     argv = [exe, "simulate", str(ssp), "--variant", "6L+do", "--stop-time", "10",
             "--engine", "native"]  # fmt: skip
     base = [sys.executable, "-c", "import numpy, fmpy"]
-    subprocess.run(argv, capture_output=True, check=True)  # warm: the native loop compiled
+    # Python's default: bytecode cached in __pycache__ (pip compiles a wheel's at install). With
+    # PYTHONDONTWRITEBYTECODE set, an editable install recompiles flexobs's ~35 modules in every
+    # process (~0.1 s here), which no user's installed flexobs pays; numpy's and fmpy's .pyc
+    # came with their install either way.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run(argv, capture_output=True, check=True, env=env)  # warm: loop built, .pyc
     walls, loops, bases = [], [], []
     for _ in range(reps):
         t0 = time.perf_counter()
-        subprocess.run(base, check=True)
+        subprocess.run(base, check=True, env=env)
         bases.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        out = subprocess.run(argv, capture_output=True, check=True, text=True).stdout
+        out = subprocess.run(argv, capture_output=True, check=True, text=True, env=env).stdout
         walls.append(time.perf_counter() - t0)
         us = float(re.search(r"([\d.]+) us per tick", out).group(1))
         loops.append(us * 1e-6 * 25000)
