@@ -130,12 +130,15 @@ def iref2():
     [
         {"encoder_bits": 0},
         {"encoder_bits": 0, "noise_std": 2e-5, "seed": 11},
+        {"encoder_bits": 0, "torque_noise_std": 0.05, "seed": 11},
         {"encoder_bits": 0, "g_sin22": 20.0, "g_cos22": 3.0, "beta_s22": 0.2, "beta_lc22": 0.5},
     ],
 )
 def test_plant_equals_reference(fmu, version, options, iref2):
     phys = {k: v for k, v in options.items() if k in ("g_sin22", "g_cos22")}
-    extra = {k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22")}
+    extra = {
+        k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22", "torque_noise_std")
+    }
     plant = Plant(
         NOMINAL.replace(**phys),
         encoder_bits=options["encoder_bits"],

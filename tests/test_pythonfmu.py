@@ -71,7 +71,12 @@ def test_excitation_equals_reference(built_fmus, kind):
 
 
 @pytest.mark.parametrize(
-    "options", [{"encoder_bits": 0}, {"encoder_bits": 0, "noise_std": 2e-5, "seed": 11}]
+    "options",
+    [
+        {"encoder_bits": 0},
+        {"encoder_bits": 0, "noise_std": 2e-5, "seed": 11},
+        {"encoder_bits": 0, "torque_noise_std": 0.05, "seed": 11},
+    ],
 )
 def test_plant_equals_reference(built_fmus, options):
     got = np.array(case(built_fmus, "plant", json.dumps(options)))
@@ -79,6 +84,7 @@ def test_plant_equals_reference(built_fmus, options):
         NOMINAL,
         encoder_bits=0,
         noise_std=options.get("noise_std", 0.0),
+        torque_noise_std=options.get("torque_noise_std", 0.0),
         seed=options.get("seed", 0),
     )
     ref = run_plant(plant, Excitation().current(np.arange(K)))

@@ -15,6 +15,7 @@ from flexobs.reference import (
     Plant,
     run_observer,
     run_plant,
+    rng,
     simulate,
 )
 
@@ -36,6 +37,23 @@ def test_linear_plant_equals_delayed_zoh_model():
     # RK4 truncation at h = 50 us: (|lambda| h)^5 / 120 per step with |lambda| <= 2 pi 41 Hz
     # gives ~1e-12 per tick; it accumulates over 600 ticks
     assert err <= 1e-9 * scale
+
+
+def test_torque_noise_enters_through_gamma_d():
+    """The torque noise is constant over the tick and undelayed, so the tick map gains exactly
+    Gamma_d w(k)/Kt2: the process noise Q = (std/Kt2)^2 Gamma_d Gamma_d^T that tuning estimates."""
+    p = NOMINAL.replace(beta_c22=0.0)
+    plant = Plant(p, encoder_bits=0, torque_noise_std=0.2, seed=5)
+    dm = discretize(build_model(6, p))
+    s = plant.initial_state()
+    x = np.zeros(6)
+    err = scale = 0.0
+    for k in range(300):
+        plant.update(s, 0.0)
+        x = dm.Phi @ x + dm.Gamma_d * (plant.torque_noise(k) / p.Kt2)
+        err = max(err, np.abs(s.x - x).max())
+        scale = max(scale, np.abs(x).max())
+    assert scale > 0 and err <= 1e-9 * scale
 
 
 def test_delay_reaches_motor_after_650_us():
@@ -61,6 +79,26 @@ def test_encoder_quantisation_and_noise():
         Plant(NOMINAL, delay=6.6e-4)
     with pytest.raises(ParameterError, match="not finite"):
         plant.update(s, float("nan"))
+
+
+def test_torque_noise_is_seeded_per_tick_and_off_by_default():
+    """w(k) comes from its own stream (not the encoder's), is constant over the tick, and a
+    plant without it runs exactly as before (std 0: the noise term is not even added)."""
+    iref2 = Excitation().current(np.arange(500))
+    quiet = run_plant(Plant(NOMINAL, encoder_bits=0), iref2)
+    noisy = Plant(NOMINAL, encoder_bits=0, torque_noise_std=0.05, seed=3)
+    assert noisy.torque_noise(7) == 0.05 * rng.normal(3, rng.STREAM_TORQUE, 7)
+    assert noisy.torque_noise(7) != 0.05 * rng.normal(3, rng.STREAM_ENCODER, 7)
+    assert Plant(NOMINAL).torque_noise(7) == 0.0
+    a = run_plant(noisy, iref2)
+    assert np.array_equal(a.q2m, run_plant(noisy, iref2).q2m)
+    # the noise moves the motor, and the encoder (no encoder noise) reads that motion
+    assert not np.array_equal(a.dq2m, quiet.dq2m)
+    assert np.array_equal(a.q2m, a.q2m_true)
+    with pytest.raises(ParameterError, match="torque_noise_std"):
+        Plant(NOMINAL, torque_noise_std=-1.0)
+    with pytest.raises(ParameterError, match="torque_noise_std"):
+        Plant(NOMINAL, torque_noise_std=float("nan"))
 
 
 def test_multisine_rms_and_seed():

@@ -13,6 +13,7 @@
 #define FX_STREAM_ENCODER 1u
 #define FX_STREAM_PHASE 2u
 #define FX_STREAM_EXCITATION 3u
+#define FX_STREAM_TORQUE 4u /* the plant's motor-torque (process) noise */
 
 static inline uint64_t fx__mix64(uint64_t z) {
     z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);

@@ -15,7 +15,8 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     const struct { const char *name; double v; } nonneg[] = {
         {"beta_l22", m->beta_l22},   {"beta_l33", m->beta_l33}, {"beta_ml22", m->beta_ml22},
         {"beta_ml33", m->beta_ml33}, {"beta_m22", m->beta_m22}, {"beta_c22", m->beta_c22},
-        {"beta_s22", m->beta_s22},   {"beta_lc22", m->beta_lc22}, {"noise_std", m->noise_std}};
+        {"beta_s22", m->beta_s22},   {"beta_lc22", m->beta_lc22}, {"noise_std", m->noise_std},
+        {"torque_noise_std", m->torque_noise_std}};
     size_t i;
     for (i = 0; i < sizeof pos / sizeof pos[0]; i++)
         if (!(pos[i].v > 0.0 && pos[i].v < INFINITY))
@@ -87,7 +88,9 @@ static double motor_friction(const ModelData *m, double dq2m) {
     return c * fx_atan(dq2m) + m->beta_m22 * dq2m;
 }
 
-static void derivative(const ModelData *m, const double *x, double current, double *dx) {
+/* tau_w: the motor-torque noise [N m], added only when the plant has some (bit for bit without) */
+static void derivative(const ModelData *m, const double *x, double current, double tau_w,
+                       double *dx) {
     const double dq2 = x[0], dq3 = x[1], dq2m = x[2], q2 = x[3], q3 = x[4], q2m = x[5];
     const double N = m->Ntr2, iN = m->inv_Ntr2;
     const double tau_l2 = m->K22 * (q2m * iN - q2) + m->beta_ml22 * (dq2m * iN - dq2);
@@ -101,7 +104,9 @@ static void derivative(const ModelData *m, const double *x, double current, doub
     if (m->beta_lc22 != 0.0) r2 = r2 - m->beta_lc22 * fx_atan(N * dq2);
     dx[0] = m->minv[0] * r2 + m->minv[1] * r3;
     dx[1] = m->minv[1] * r2 + m->minv[2] * r3;
-    dx[2] = (m->Kt2 * current - motor_friction(m, dq2m) - tau_l2 * iN) * m->inv_Jm2;
+    double tau_m = m->Kt2 * current;
+    if (m->torque_noise_std > 0.0) tau_m = tau_m + tau_w;
+    dx[2] = (tau_m - motor_friction(m, dq2m) - tau_l2 * iN) * m->inv_Jm2;
     dx[3] = dq2;
     dx[4] = dq3;
     dx[5] = dq2m;
@@ -135,16 +140,21 @@ const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg) {
 const char *model_continuous_step(ModelData *m, const FmuTime *now, double h, FmuMsg *msg) {
     const int j = (m->delay_substeps - now->substep + MODEL_SUBSTEPS - 1) / MODEL_SUBSTEPS;
     const double u = m->hist[j];
+    /* torque noise w(k): constant over the tick, drawn from its own stream (reference Plant) */
+    const double w = m->torque_noise_std > 0.0
+                         ? m->torque_noise_std * fx_rng_normal((uint64_t)m->seed, FX_STREAM_TORQUE,
+                                                               (uint64_t)now->tick)
+                         : 0.0;
     double k1[6], k2[6], k3[6], k4[6], y[6];
     int i;
     (void)msg;
-    derivative(m, m->x, u, k1);
+    derivative(m, m->x, u, w, k1);
     for (i = 0; i < 6; i++) y[i] = m->x[i] + 0.5 * h * k1[i];
-    derivative(m, y, u, k2);
+    derivative(m, y, u, w, k2);
     for (i = 0; i < 6; i++) y[i] = m->x[i] + 0.5 * h * k2[i];
-    derivative(m, y, u, k3);
+    derivative(m, y, u, w, k3);
     for (i = 0; i < 6; i++) y[i] = m->x[i] + h * k3[i];
-    derivative(m, y, u, k4);
+    derivative(m, y, u, w, k4);
     for (i = 0; i < 6; i++)
         m->x[i] = m->x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     if (!(fabs(m->x[0]) < 1e12 && fabs(m->x[2]) < 1e12))

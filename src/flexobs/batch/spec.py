@@ -45,14 +45,16 @@ Run keys (``RUN_KEYS``; lists and tables in TOML syntax):
   observers are designed on (default: as ``params``); ``preset``: gain preset ``simulation``
   (Tables 5/6) or ``identified`` (Tables 8/9), default following ``design``;
 * ``seed``: drives everything seeded in the run: the Excitation's phases and noise, a
-  trajectory's dither, and the plant's encoder noise when the plant has ``noise_std > 0``;
+  trajectory's dither, and the plant's encoder and torque noise (``noise_std``,
+  ``torque_noise_std`` > 0);
 * ``excitation`` (``multisine|slow``) or ``trajectory`` (a name in ``[trajectories]``);
   ``stop_time`` [s];
 * design knobs: ``poles_hz`` (Luenberger), ``kalman_g`` (a name in ``[matrices]`` or a list of
   rows), ``kalman_bits``/``kalman_noise_std`` (the Kalman R), ``do_order``, ``do_pole_hz``;
 * plant knobs: ``friction_scale`` (multiplies the set's beta_c22 and beta_m22), ``plant`` (a
   table of Plant FMU parameters: ``beta_s22``, ``v_s22``, ``beta_lc22``, ``g_sin22``,
-  ``g_cos22``, ``encoder_bits``, ``noise_std``, ``delay``, any physical parameter);
+  ``g_cos22``, ``encoder_bits``, ``noise_std``, ``torque_noise_std``, ``delay``, any physical
+  parameter);
   ``observer``: a table of Observer FMU parameters applied after the design (``g_sin22``,
   ``g_cos22``: the gravity model of the observer's tau_pred predictor).
 
@@ -139,7 +141,16 @@ TRAJECTORY_KEYS: dict[str, Any] = {
 }
 
 #: reference.Plant keyword options (the rest of a run's ``plant`` table are PlantParams names)
-PLANT_OPTIONS = ("delay", "encoder_bits", "noise_std", "seed", "beta_s22", "v_s22", "beta_lc22")
+PLANT_OPTIONS = (
+    "delay",
+    "encoder_bits",
+    "noise_std",
+    "seed",
+    "beta_s22",
+    "v_s22",
+    "beta_lc22",
+    "torque_noise_std",
+)
 
 _SPEC_SECTIONS = ("experiment", "defaults", "grid", "cases", "matrices", "trajectories", "quick")
 _EXPERIMENT_KEYS = ("name", "title", "description", "ssp", "paper")

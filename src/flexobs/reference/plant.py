@@ -39,6 +39,13 @@ class Plant:
     Options richer than every observer model (off by default; the "robot" experiments): a
     Stribeck bump beta_s22 exp(-(dq2m/v_s22)^2) atan(dq2m) on the motor friction and a link-side
     Coulomb friction beta_lc22 atan(Ntr2 dq2) on link 2 (f_l of Eq. (1)).
+
+    Process noise (off by default): a seeded motor-torque noise w(k) = ``torque_noise_std``
+    [N m] times normal(seed, STREAM_TORQUE, k), added to Kt2 Iref2 on the motor, undelayed and
+    constant over the whole tick [t_k, t_k+1) (all 8 sub-steps). Constant per tick, because then
+    the discrete process noise of every observer model is exactly Gamma_d w(k)/Kt2 (Gamma_d =
+    int_0^Ts e^As ds B, ARCHITECTURE Sec. 3): Q = (torque_noise_std/Kt2)^2 Gamma_d Gamma_d^T,
+    the truth that ``flexobs tune`` must recover.
     """
 
     def __init__(
@@ -52,6 +59,7 @@ class Plant:
         beta_s22: float = 0.0,
         v_s22: float = 5.0,
         beta_lc22: float = 0.0,
+        torque_noise_std: float = 0.0,
     ) -> None:
         self.params = p = params
         for name, v in (("beta_s22", beta_s22), ("beta_lc22", beta_lc22)):
@@ -72,6 +80,9 @@ class Plant:
             raise ParameterError(f"seed={seed} must be an integer in 0..{INT32_MAX} (Int32)")
         if not (math.isfinite(noise_std) and noise_std >= 0):
             raise ParameterError(f"noise_std={noise_std} must be >= 0")
+        if not (math.isfinite(torque_noise_std) and torque_noise_std >= 0):
+            raise ParameterError(f"torque_noise_std={torque_noise_std} must be >= 0")
+        self.torque_noise_std = float(torque_noise_std)
         self.delay_substeps = int(round(d))
         self.encoder_bits = int(encoder_bits)
         self.noise_std = float(noise_std)
@@ -99,8 +110,11 @@ class Plant:
             c = c + self.beta_s22 * fxmath.exp(-(r * r))
         return c * fxmath.atan(dq2m) + p.beta_m22 * dq2m
 
-    def derivative(self, x: Sequence[float], current: float) -> tuple[float, ...]:
-        """dx/dt for motor current ``current`` [A] (already delayed)."""
+    def derivative(
+        self, x: Sequence[float], current: float, tau_w: float = 0.0
+    ) -> tuple[float, ...]:
+        """dx/dt for motor current ``current`` [A] (already delayed) and motor-torque noise
+        ``tau_w`` [N m] (added only when the plant has torque noise: bit for bit without)."""
         p = self.params
         dq2, dq3, dq2m, q2, q3, q2m = x
         N, iN = p.Ntr2, self._inv_N
@@ -119,15 +133,18 @@ class Plant:
         a, b, c = self._mi
         ddq2 = a * r2 + b * r3
         ddq3 = b * r2 + c * r3
-        ddq2m = (p.Kt2 * current - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
+        tau_m = p.Kt2 * current
+        if self.torque_noise_std > 0.0:
+            tau_m = tau_m + tau_w
+        ddq2m = (tau_m - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
         return (ddq2, ddq3, ddq2m, dq2, dq3, dq2m)
 
-    def _rk4(self, x: list[float], u: float, h: float) -> list[float]:
+    def _rk4(self, x: list[float], u: float, h: float, w: float) -> list[float]:
         f = self.derivative
-        k1 = f(x, u)
-        k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True)], u)
-        k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True)], u)
-        k4 = f([xi + h * ki for xi, ki in zip(x, k3, strict=True)], u)
+        k1 = f(x, u, w)
+        k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True)], u, w)
+        k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True)], u, w)
+        k4 = f([xi + h * ki for xi, ki in zip(x, k3, strict=True)], u, w)
         return [
             xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
             for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)
@@ -143,6 +160,12 @@ class Plant:
             v = math.floor(v / self.quantum + 0.5) * self.quantum
         return v
 
+    def torque_noise(self, k: int) -> float:
+        """w(k) [N m]: the motor-torque noise over tick k (0 without torque noise)."""
+        if self.torque_noise_std > 0.0:
+            return self.torque_noise_std * rng.normal(self.seed, rng.STREAM_TORQUE, k)
+        return 0.0
+
     def update(self, state: PlantState, current: float) -> None:
         """Advance from t_k to t_k+1 with Iref2(k) = ``current`` set at t_k."""
         if not math.isfinite(current):
@@ -150,9 +173,10 @@ class Plant:
         hist = [current] + state.history  # hist[j] = u(k - j)
         x = [float(v) for v in state.x]
         D = self.delay_substeps
+        w = self.torque_noise(state.k)
         for s in range(SUBSTEPS):
             j = (D - s + SUBSTEPS - 1) // SUBSTEPS  # command index: u(k - j) at sub-step s
-            x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h)
+            x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h, w)
         state.x = np.array(x)
         state.history = hist[: self._hist_len]
         state.k += 1

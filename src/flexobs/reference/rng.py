@@ -16,11 +16,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["block", "uniform", "normal", "STREAM_ENCODER", "STREAM_PHASE", "STREAM_EXCITATION"]
+__all__ = [
+    "block",
+    "uniform",
+    "normal",
+    "STREAM_ENCODER",
+    "STREAM_PHASE",
+    "STREAM_EXCITATION",
+    "STREAM_TORQUE",
+]
 
 STREAM_ENCODER = 1
 STREAM_PHASE = 2
 STREAM_EXCITATION = 3
+STREAM_TORQUE = 4  # the plant's motor-torque (process) noise
 
 _M = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15

@@ -183,7 +183,14 @@ class PlantSlave(_ReferenceSlave):
         self.plant = ref.Plant(
             params,
             **self.values(
-                "delay", "encoder_bits", "noise_std", "seed", "beta_s22", "v_s22", "beta_lc22"
+                "delay",
+                "encoder_bits",
+                "noise_std",
+                "seed",
+                "beta_s22",
+                "v_s22",
+                "beta_lc22",
+                "torque_noise_std",
             ),
         )
         self.state = self.plant.initial_state()
