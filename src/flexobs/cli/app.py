@@ -264,8 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
     from flexobs.cli import batch as cli_batch
     from flexobs.cli import identify as cli_identify
     from flexobs.cli import sim as cli_sim
+    from flexobs.cli import tune as cli_tune
 
     cli_identify.register(sub)
+    cli_tune.register(sub)
     cli_sim.register(sub)
     cli_batch.register(sub)
     return parser

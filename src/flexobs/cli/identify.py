@@ -157,8 +157,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     )
     from flexobs.ssp.parameters import get_params
 
+    if args.kind in ("multisine", "slow"):
+        return _cmd_excitation_experiment(args)
     if args.kind != "friction":  # argparse's choices guard this; kept for direct callers
-        raise ParameterError(f"unknown experiment {args.kind!r}: only 'friction'")
+        raise ParameterError(f"unknown experiment {args.kind!r}: friction, multisine or slow")
+    for flag in ("stop_time", "torque_noise_std"):
+        if getattr(args, flag) is not None:
+            raise ParameterError(
+                f"--{flag.replace('_', '-')} applies to the multisine and slow experiments only"
+            )
     kw = {
         k: getattr(args, k)
         for k in ("stroke", "hold", "accel", "dwell", "g_sin22", "g_cos22", "noise_std")
@@ -206,6 +213,53 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             f"Kt2={p.Kt2:g} N m/A, Ntr2={p.Ntr2:g}"
         )
         print(f"identify with: {summary['identify']}")
+    return 0
+
+
+def _cmd_excitation_experiment(args: argparse.Namespace) -> int:
+    """The simulation scenario with known noise, logged for ``flexobs tune``."""
+    import time
+
+    from flexobs.identify.experiment import run_excitation_experiment, write_csv
+    from flexobs.ssp.parameters import get_params
+
+    friction_only = ("speeds", "stroke", "hold", "accel", "dwell", "g_sin22", "g_cos22")
+    given = [f"--{k.replace('_', '-')}" for k in friction_only if getattr(args, k) is not None]
+    if given:
+        raise ParameterError(f"{', '.join(given)}: friction experiment options, not {args.kind}")
+    t0 = time.perf_counter()
+    cols = run_excitation_experiment(
+        get_params(args.params),
+        args.kind,
+        stop_time=4.0 if args.stop_time is None else args.stop_time,
+        encoder_bits=args.encoder_bits,
+        noise_std=args.noise_std or 0.0,
+        torque_noise_std=args.torque_noise_std or 0.0,
+        seed=args.seed,
+    )
+    elapsed = time.perf_counter() - t0
+    write_csv(args.out, cols)
+    summary = {
+        "out": str(args.out),
+        "samples": int(cols["time"].size),
+        "elapsed_s": elapsed,
+        "excitation": args.kind,
+        "params": str(args.params),
+        "encoder_bits": args.encoder_bits,
+        "noise_std": args.noise_std or 0.0,
+        "torque_noise_std": args.torque_noise_std or 0.0,
+        "seed": args.seed,
+        "columns": list(cols),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"wrote {args.out}: {cols['time'].size} ticks ({elapsed:.1f} s), {args.kind} "
+            f"excitation, plant {args.params}, encoder {args.encoder_bits} bits + noise "
+            f"{summary['noise_std']:g} rad, torque noise {summary['torque_noise_std']:g} N m, "
+            f"seed {args.seed}; columns {', '.join(cols)} (dq2: the gyroscope)"
+        )
     return 0
 
 
@@ -278,15 +332,21 @@ def register(subparsers) -> None:
 
     e = subparsers.add_parser(
         "experiment",
-        help="simulate the Sec. 5.3 friction experiment and write its CSV log",
+        help="simulate an experiment on the plant and write its CSV log",
         description=(
-            "Runs the plant (gravity on) under a PD position loop on the motor encoder along "
-            "trapezoidal back-and-forth strokes, one pair per speed, and writes a CSV with "
-            "columns time, q2m (encoder, rad motor side), Iref2 (A), and the truth dq2m, "
-            "tau_f, q2m_ref."
+            "friction: runs the plant (gravity on) under a PD position loop on the motor "
+            "encoder along trapezoidal back-and-forth strokes, one pair per speed, and writes "
+            "a CSV with columns time, q2m (encoder, rad motor side), Iref2 (A), and the truth "
+            "dq2m, tau_f, q2m_ref. multisine, slow: the open-loop scenario of Sec. 6 with "
+            "known encoder and torque noise, columns time, Iref2, q2m, dq2 (the gyroscope), "
+            "dq2m: a log for `flexobs tune`."
         ),
     )
-    e.add_argument("kind", choices=("friction",), help="the experiment (only 'friction')")
+    e.add_argument(
+        "kind",
+        choices=("friction", "multisine", "slow"),
+        help="friction (Sec. 5.3), or the open-loop multisine/slow scenario (Sec. 6) for tune",
+    )
     e.add_argument("--axis", type=int, default=2, help="only 2: the plant brakes motor 3")
     e.add_argument(
         "--speeds",
@@ -296,7 +356,9 @@ def register(subparsers) -> None:
         help="link speeds [rad/s] (default 0.04 0.1 0.2 0.4 0.8: motor 4.8 to 96 rad/s)",
     )
     e.add_argument("--params", default="nominal", help="nominal | identified | FILE.json/.ssv")
-    e.add_argument("--seed", type=types.seed, default=0, help="encoder-noise seed")
+    e.add_argument(
+        "--seed", type=types.seed, default=0, help="seed of the noise (and the multisine)"
+    )
     e.add_argument(
         "--g-sin22", type=float, help="link-2 gravity sine coefficient [N m] (default 25)"
     )
@@ -311,6 +373,14 @@ def register(subparsers) -> None:
     e.add_argument("--dwell", type=float, help="rest after each stroke [s] (default 0.25)")
     e.add_argument("--encoder-bits", type=types.encoder_bits, default=20, help="0 = ideal encoder")
     e.add_argument("--noise-std", type=float, help="encoder noise [rad] (default 0)")
+    e.add_argument(
+        "--torque-noise-std",
+        type=types.finite_float,
+        help="multisine/slow: motor-torque noise [N m] per tick (default 0)",
+    )
+    e.add_argument(
+        "--stop-time", type=types.finite_float, help="multisine/slow: simulated time [s] (4)"
+    )
     e.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     e.add_argument("--out", required=True, metavar="LOG.csv")
     e.set_defaults(func=cmd_experiment, outputs={"out": "file"})

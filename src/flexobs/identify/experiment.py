@@ -44,6 +44,8 @@ __all__ = [
     "write_csv",
     "read_csv",
     "LOG_COLUMNS",
+    "EXCITATION_LOG_COLUMNS",
+    "run_excitation_experiment",
 ]
 
 #: Column order of the experiment's CSV log.
@@ -184,6 +186,41 @@ def run_friction_experiment(
         "inertia": J,
     }
     return ExperimentLog(t, y, u, dq2m, tau_f, r, p, c, truth)
+
+
+# --------------------------------------------------------------- the observer's log (tune)
+
+#: Column order of the excitation experiment's CSV log (dq2: the link's gyroscope).
+EXCITATION_LOG_COLUMNS: tuple[str, ...] = ("time", "Iref2", "q2m", "dq2", "dq2m")
+
+
+def run_excitation_experiment(
+    params: PlantParams = NOMINAL,
+    excitation: str = "multisine",
+    *,
+    stop_time: float = 4.0,
+    encoder_bits: int = 20,
+    noise_std: float = 0.0,
+    torque_noise_std: float = 0.0,
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
+    """The paper's simulation scenario (Sec. 6: open-loop ``excitation`` current, gravity as in
+    ``params``) on the plant with known noise: the encoder's quantisation and ``noise_std``
+    [rad] (R = q^2/12 + sigma^2) and the seeded motor-torque noise ``torque_noise_std`` [N m]
+    per tick (Q = (std/Kt2)^2 Gamma_d Gamma_d^T): the log on which ``flexobs tune`` must recover
+    them. Columns ``EXCITATION_LOG_COLUMNS``; ``seed`` drives excitation and noise alike."""
+    from flexobs.reference import Excitation, ExcitationConfig, run_plant
+
+    plant = Plant(
+        params,
+        encoder_bits=encoder_bits,
+        noise_std=noise_std,
+        torque_noise_std=torque_noise_std,
+        seed=seed,
+    )
+    ex = Excitation(ExcitationConfig(kind=excitation, seed=seed))
+    r = run_plant(plant, stop_time=stop_time, excitation=ex)
+    return {"time": r.t, "Iref2": r.Iref2, "q2m": r.q2m, "dq2": r.dq2, "dq2m": r.dq2m}
 
 
 # ------------------------------------------------------------------------------- CSV logs
