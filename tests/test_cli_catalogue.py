@@ -25,6 +25,10 @@ def files(tmp_path_factory, ssps):
     (d / "file.txt").write_text("a file\n")
     (d / "log.csv").write_text("time,Iref2\n" + "".join(f"{k * 4e-4!r},0.1\n" for k in range(2000)))
     (d / "text.csv").write_text("time,Iref2\n0.0,abc\n")
+    rows = "".join(f"{k * 4e-4!r},0.1,{k * 1e-6!r},0.0\n" for k in range(2500))
+    (d / "tune.csv").write_text("time,Iref2,q2m,dq2\n" + rows)
+    (d / "tune_short.csv").write_text("time,Iref2,q2m,dq2\n" + "".join(rows.splitlines(True)[:100]))
+    (d / "tune_nan.csv").write_text("time,Iref2,q2m\n0.0,0.1,0.0\n0.0004,0.1,nan\n")
     (d / "nocol.csv").write_text("time,x\n0.0,1.0\n")
     (d / "offgrid.csv").write_text("time,Iref2\n0.0,1.0\n0.5,1.0\n")
     (d / "bad.ssv").write_text("<ParameterSet")
@@ -50,6 +54,11 @@ def _fill(argv, d, ssps):
 
 
 SIM = ["simulate", "{ssp}", "--stop-time", STOP]
+
+
+def TUNE(log: str, model: str = "6") -> list[str]:  # noqa: N802 (reads like SIM)
+    return ["tune", "{d}/" + log, "--model", model, "--observer", "kalman"]
+
 
 # (id, argv, exit status, a word stderr must hold, output path that must not exist afterwards)
 CASES = [
@@ -237,6 +246,34 @@ CASES = [
     ),
     ("workers-negative", ["sweep", "{d}/ok.toml", "--workers", "-1"], 2, "--workers", None),
     ("bad-engine", [*SIM, "--engine", "bogus"], 2, "invalid choice", None),
+    # flexobs tune (issue 17 item 3): bad logs and requests, before any tuning
+    ("tune-missing-column", [*TUNE("log.csv"), "--out", "{d}/g1.json"], 2, "q2m", "{d}/g1.json"),
+    (
+        "tune-missing-gyro",
+        [*TUNE("tune.csv"), "--gyro", "gyro", "--out", "{d}/g2.json"],
+        2,
+        "gyro",
+        "{d}/g2.json",
+    ),
+    ("tune-short-log", [*TUNE("tune_short.csv"), "--out", "{d}/g3.json"], 2, "ticks", None),
+    ("tune-nan", [*TUNE("tune_nan.csv"), "--out", "{d}/g4.json"], 2, "NaN", "{d}/g4.json"),
+    (
+        "tune-luenberger",
+        ["tune", "{d}/tune.csv", "--model", "6", "--observer", "luenberger", "--out", "{d}/g.j"],
+        2,
+        "invalid choice",
+        None,
+    ),
+    ("tune-4K-no-start", [*TUNE("tune.csv", "4"), "--out", "{d}/g5.json"], 2, "start G", None),
+    ("tune-out-dir", [*TUNE("tune.csv"), "--out", "{d}/dir"], 2, "is a folder", None),
+    (
+        "tune-train-fraction",
+        [*TUNE("tune.csv"), "--gyro", "dq2", "--train-fraction", "0.95", "--out", "{d}/g6.json"],
+        2,
+        "0.1..0.9",
+        "{d}/g6.json",
+    ),
+    ("tune-lags", [*TUNE("tune.csv"), "--lags", "0", "--out", "{d}/g7.json"], 2, "positive", None),
     ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
     ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),
 ]

@@ -136,9 +136,7 @@ def iref2():
 )
 def test_plant_equals_reference(fmu, version, options, iref2):
     phys = {k: v for k, v in options.items() if k in ("g_sin22", "g_cos22")}
-    extra = {
-        k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22", "torque_noise_std")
-    }
+    extra = {k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22", "torque_noise_std")}
     plant = Plant(
         NOMINAL.replace(**phys),
         encoder_bits=options["encoder_bits"],

@@ -13,9 +13,9 @@ from flexobs.reference import (
     Excitation,
     ExcitationConfig,
     Plant,
+    rng,
     run_observer,
     run_plant,
-    rng,
     simulate,
 )
 
