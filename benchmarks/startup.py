@@ -30,6 +30,7 @@ COMMANDS = (
     ["report"],
     ["identify"],
     ["experiment"],
+    ["tune"],
 )
 
 

@@ -139,7 +139,9 @@ def test_demo_builds_runs_the_ssp_and_writes(tmp_path, capsys):
     assert "through our master" in out and "6L" in out
 
 
-@pytest.mark.parametrize("sub", [[], ["design"], ["table"], ["demo"], ["identify"], ["experiment"]])
+@pytest.mark.parametrize(
+    "sub", [[], ["design"], ["table"], ["demo"], ["identify"], ["experiment"], ["tune"]]
+)
 def test_help_texts_render(sub):
     """Regression: a bare '%' in a help string made 'flexobs --help' crash."""
     r = subprocess.run(
@@ -151,7 +153,7 @@ def test_help_texts_render(sub):
 HEAVY = ("numpy", "scipy", "fmpy", "dask", "matplotlib", "lxml", "pyarrow")
 
 
-@pytest.mark.parametrize("sub", [[], ["simulate"], ["sweep"], ["identify"], ["build"]])
+@pytest.mark.parametrize("sub", [[], ["simulate"], ["sweep"], ["identify"], ["build"], ["tune"]])
 def test_help_imports_no_heavy_library(sub):
     """`flexobs [cmd] --help` parses arguments only: numpy, scipy, fmpy, dask and matplotlib
     are imported where they are used (their import is most of a second of start-up)."""
