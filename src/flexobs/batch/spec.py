@@ -85,6 +85,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.errors import InputError, unknown_name
+from flexobs.reference.plant import PLANT_OPTIONS  # the rest of a ``plant`` table: PlantParams
 
 __all__ = [
     "RUN_KEYS",
@@ -139,18 +140,6 @@ TRAJECTORY_KEYS: dict[str, Any] = {
     "dither_f_max": 50.0,
     "description": "",
 }
-
-#: reference.Plant keyword options (the rest of a run's ``plant`` table are PlantParams names)
-PLANT_OPTIONS = (
-    "delay",
-    "encoder_bits",
-    "noise_std",
-    "seed",
-    "beta_s22",
-    "v_s22",
-    "beta_lc22",
-    "torque_noise_std",
-)
 
 _SPEC_SECTIONS = ("experiment", "defaults", "grid", "cases", "matrices", "trajectories", "quick")
 _EXPERIMENT_KEYS = ("name", "title", "description", "ssp", "paper")

@@ -18,6 +18,18 @@ from flexobs.reference import fxmath, rng
 #: the FMUs' Int32 parameters (seed) hold at most this
 INT32_MAX = 2**31 - 1
 
+#: the Plant's keyword options beyond the physical set: the Plant FMU's other parameters
+PLANT_OPTIONS: tuple[str, ...] = (
+    "delay",
+    "encoder_bits",
+    "noise_std",
+    "seed",
+    "beta_s22",
+    "v_s22",
+    "beta_lc22",
+    "torque_noise_std",
+)
+
 
 @dataclass
 class PlantState:

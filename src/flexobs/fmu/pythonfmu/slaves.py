@@ -28,6 +28,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from flexobs import reference as ref
 from flexobs.constants import TS
 from flexobs.model.params import PlantParams
+from flexobs.reference.plant import PLANT_OPTIONS
 
 __all__ = ["PlantSlave", "ObserverSlave", "DisturbanceObserverSlave", "ExcitationSlave"]
 
@@ -180,19 +181,7 @@ class PlantSlave(_ReferenceSlave):
 
     def setup(self) -> None:
         params = PlantParams(**self.values(*PlantParams.__dataclass_fields__))
-        self.plant = ref.Plant(
-            params,
-            **self.values(
-                "delay",
-                "encoder_bits",
-                "noise_std",
-                "seed",
-                "beta_s22",
-                "v_s22",
-                "beta_lc22",
-                "torque_noise_std",
-            ),
-        )
+        self.plant = ref.Plant(params, **self.values(*PLANT_OPTIONS))
         self.state = self.plant.initial_state()
 
     def output(self, name: str) -> float:
