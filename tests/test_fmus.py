@@ -6,6 +6,7 @@ must reproduce flexobs.reference to 1e-12 relative to the signal's range.
 
 from __future__ import annotations
 
+import inspect
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.plant import PLANT_OPTIONS
 from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
 
 if sys.version_info >= (3, 11):
@@ -215,6 +217,10 @@ def test_description_defaults_follow_the_design_code():
     plant = starts("plant")
     for k, v in NOMINAL.to_dict().items():
         assert plant[k] == v, k
+    # the options (encoder, noise, torque noise, ...) start where reference.Plant's defaults are
+    defaults = inspect.signature(Plant.__init__).parameters
+    for k in PLANT_OPTIONS:
+        assert plant[k] == defaults[k].default, k
     exc = starts("excitation")
     for k, v in excitation_parameters(ExcitationConfig()).items():
         if "[" in k:
