@@ -139,9 +139,10 @@ def robot_log():
     "params, preset", [(NOMINAL, "simulation"), (IDENTIFIED, "identified")], ids=["T6", "T9"]
 )
 def test_tuned_6k_beats_tables_6_and_9_on_the_robot(robot_log, params, preset):
-    """Held-out fit of dq2, measured (2 s, 60 designs): Table 6's G 96.411 -> 96.546 %,
-    Table 9's G -511.7 -> 87.7 % (the 6K without DO collapses with Table 9's G already). The
-    observer predicts gravity with the identified model, as robot.toml's observers do."""
+    """Held-out fit of dq2, measured (2 s, 60 designs): Table 6's G 96.411 -> 96.546 %
+    (searched from the preset), Table 9's G -511.7 -> 94.68 % (the 6K without DO collapses with
+    Table 9's G already; searched from the innovations' estimate, better on the training part).
+    The observer predicts gravity with the identified model, as robot.toml's observers do."""
     log, opts = robot_log
     obs = params.replace(g_sin22=25.0622, g_cos22=4.98587)
     r = tune_from_gyro(
@@ -156,7 +157,8 @@ def test_tuned_6k_beats_tables_6_and_9_on_the_robot(robot_log, params, preset):
         max_evaluations=60,
     )
     assert r.after["held_out"] > r.before["held_out"]
-    assert r.after["held_out"] > 85.0
+    assert r.after["held_out"] > 90.0
+    assert r.start == ("preset" if preset == "simulation" else "innovations")
 
 
 def test_innovation_statistics_of_white_noise():

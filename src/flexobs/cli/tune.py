@@ -31,7 +31,8 @@ def format_tuning(result, log: str, ticks: int, design_cmd: str) -> str:
     """The tuning's before/after table, its estimate and how to use the G file, as text."""
     b, a = result.before, result.after
     lines = [f"flexobs tune: {result.variant} from {log} ({ticks} ticks), {result.method}"]
-    head = f"  {'':<34}{'start G':>16}{'tuned G':>16}"
+    start = "start G" if result.start == "given" else "preset G"
+    head = f"  {'':<34}{start:>16}{'tuned G':>16}"
     if result.method == "gyro":
         t0, t1 = b["train_ticks"]
         h0, h1 = b["held_out_ticks"]
@@ -39,8 +40,8 @@ def format_tuning(result, log: str, ticks: int, design_cmd: str) -> str:
             head,
             _row(f"fit of dq2 %, train  (ticks {t0}-{t1})", b["train"], a["train"], ".3f"),
             _row(f"fit of dq2 %, held out ({h0}-{h1})", b["held_out"], a["held_out"], ".3f"),
-            f"  Nelder-Mead: {result.evaluations} evaluations, log row scales of G: "
-            + " ".join(f"{v:+.3f}" for v in result.estimate.values()),
+            f"  Nelder-Mead from the {result.start} G: {result.evaluations} evaluations, "
+            "log row scales: " + " ".join(f"{v:+.3f}" for v in result.estimate.values()),
         ]
     else:
         est = result.estimate

@@ -100,11 +100,11 @@ class TuningResult:
     """A tuned Kalman design and the evidence for it.
 
     ``G``: the tuned G of Q = G G^T, normalised to ``R_design`` (what ``--kalman-g`` takes).
-    ``method``: "gyro" or "innovations". ``before``/``after``: the start and the tuned
-    design's statistics: fits of dq2 [%] ("train", "held_out") with a gyroscope, else the
-    innovation statistics. ``estimate`` (innovations): the ALS variances per channel
-    (``motor_torque`` in N^2 m^2 per tick, the additional state's in its unit^2) and ``R``
-    [rad^2]; ``theta`` (gyro): the log row scales.
+    ``method``: "gyro" or "innovations". ``before``/``after``: the statistics of the given
+    (or preset) G and of the tuned one: fits of dq2 [%] ("train", "held_out") with a
+    gyroscope, else the innovation statistics. ``estimate`` (innovations): the ALS variances
+    per channel (``motor_torque`` in N^2 m^2 per tick, the additional state's in its unit^2),
+    ``R`` [rad^2]; (gyro): ``theta``, the log row scales of the search's ``start`` G.
     """
 
     variant: str
@@ -116,6 +116,7 @@ class TuningResult:
     after: dict[str, object]
     estimate: dict[str, float] = field(default_factory=dict)
     evaluations: int = 0
+    start: str = "preset"  # gyro: the search's start G, "preset", "given" or "innovations"
 
 
 def _check_log(Iref2: np.ndarray, q2m: np.ndarray, dq2: np.ndarray | None) -> int:
@@ -314,6 +315,7 @@ def tune_from_innovations(
         innovation_statistics(e0, start, lags).to_dict(),
         innovation_statistics(e, start, lags).to_dict(),
         estimate,
+        start="given" if G0 is not None else "preset",
     )
 
 
@@ -388,8 +390,12 @@ def tune_from_gyro(
     train_fraction: float = 0.5,
     max_evaluations: int = 300,
 ) -> TuningResult:
-    """Row scales of ``G0`` (default: the preset) that maximise the dq2 fit [%] on the first
-    ``train_fraction`` of the log after FIT_START; the fits before/after on both parts."""
+    """Row scales of a start G that maximise the dq2 fit [%] on the first ``train_fraction``
+    of the log after FIT_START; the fits of ``G0`` (default: the preset) and of the tuned G on
+    both parts. The start is ``G0`` if given, else the better on the training part of the
+    preset and the innovations' estimate on the training part (``tune_from_innovations``):
+    Nelder-Mead is a local search, and a preset far off (Table 9's G on the robot: -512 %)
+    leaves it in a poor basin."""
     from scipy.optimize import minimize
 
     v = _kalman_variant(variant)
@@ -428,6 +434,19 @@ def tune_from_gyro(
         y = fast.dq2_hat(d.L)[start:split]
         return 1e6 if not np.all(np.isfinite(y)) else -fit_percent(dq2[start:split], y)
 
+    start_from = "given" if G0 is not None else "preset"
+    if G0 is None:
+        try:
+            als = tune_from_innovations(
+                v, params, Iref2[:split], q2m[:split], G0=G_start, preset=preset,
+                encoder_bits=encoder_bits, noise_std=noise_std,
+            )  # fmt: skip
+        except (DesignError, InputError):  # no estimate from this log: the preset alone
+            als = None
+        if als is not None:
+            y = fast.dq2_hat(als.design.L)[start:split]
+            if np.all(np.isfinite(y)) and -fit_percent(dq2[start:split], y) < cost(np.zeros(v.n)):
+                G_start, start_from = als.G, "innovations"
     theta0 = np.zeros(v.n)
     res = minimize(
         cost,
@@ -459,4 +478,5 @@ def tune_from_gyro(
         after,
         {f"theta[{i + 1}]": float(t) for i, t in enumerate(theta)},
         int(res.nfev),
+        start_from,
     )
