@@ -270,6 +270,7 @@ def tune_from_innovations(
     d0 = _design(v, params, _start_g(v, params, G0, preset), encoder_bits, noise_std)
     fast = _FastObserver(d0, np.asarray(Iref2, dtype=float), np.asarray(q2m, dtype=float))
     channels = noise_channels(d0)
+    torque_gain = abs(float(d0.dm.C @ channels["motor_torque"]))  # q2m after a tick per N m
     d, e = d0, fast.innovations(d0.L)
     q: dict[str, float] = {}
     R = math.nan
@@ -282,15 +283,20 @@ def tune_from_innovations(
             and abs(R_new - R) <= 0.01 * R
         )
         q, R = q_new, R_new
-        if q["motor_torque"] <= 0:
+        if not any(val > 0 for val in q.values()):
             raise DesignError(
                 f"the innovations show no process noise (ALS estimate q = {q}, R = {R:.3g} "
                 "rad^2): the log cannot tune Q"
             )
         # far from the optimal filter, the ALS may put all of lag 0 into Q (R = 0): the next
         # filter is then designed with the design's R; the final estimate must have R > 0
-        G_phys = np.column_stack([math.sqrt(q[k]) * g for k, g in channels.items()])
-        G = G_phys * math.sqrt(R_design / (R if R > 0 else R_design))  # Q/R under R_design
+        R_used = R if R > 0 else R_design
+        # a motor-torque variance of 0 leaves the rigid-body modes unexcited (no stabilising
+        # Riccati solution): design with a floor whose one-tick effect on q2m is 1e-3 of the
+        # encoder's rms, which changes nothing else
+        q_design = dict(q, motor_torque=max(q["motor_torque"], 1e-6 * R_used / torque_gain**2))
+        G_phys = np.column_stack([math.sqrt(q_design[k]) * g for k, g in channels.items()])
+        G = G_phys * math.sqrt(R_design / R_used)  # the same Q/R under the design's R
         d = replace(d0, L=kalman_gain(d0.dm, G, R_design)[0], G=G)
         e = fast.innovations(d.L)
         if done:
@@ -305,7 +311,7 @@ def tune_from_innovations(
     e = run_observer(d, Iref2, q2m).e
     estimate = {k: val for k, val in q.items()}
     estimate["R"] = R
-    estimate["torque_noise_std"] = math.sqrt(q["motor_torque"])
+    estimate["torque_noise_std"] = math.sqrt(q["motor_torque"])  # may be 0: 5-/7-state
     return TuningResult(
         str(v),
         "innovations",
