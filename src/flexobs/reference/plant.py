@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -151,12 +152,14 @@ class Plant:
         ddq2m = (tau_m - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
         return (ddq2, ddq3, ddq2m, dq2, dq3, dq2m)
 
-    def _rk4(self, x: list[float], u: float, h: float, w: float) -> list[float]:
-        f = self.derivative
-        k1 = f(x, u, w)
-        k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True)], u, w)
-        k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True)], u, w)
-        k4 = f([xi + h * ki for xi, ki in zip(x, k3, strict=True)], u, w)
+    def _rk4(self, x: list[float], u: float, h: float, w: float = 0.0) -> list[float]:
+        """One RK4 step of ``derivative``; the torque noise ``w`` reaches it only when non-zero
+        (w = 0 adds nothing either way), so a derivative without the argument still works."""
+        f = self.derivative if w == 0.0 else partial(self.derivative, tau_w=w)
+        k1 = f(x, u)
+        k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True)], u)
+        k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True)], u)
+        k4 = f([xi + h * ki for xi, ki in zip(x, k3, strict=True)], u)
         return [
             xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
             for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)
