@@ -1,5 +1,6 @@
 """The Excitation: Iref2(k), the paper's seeded multisine + white noise (Sec. 6) or a slow
-back-and-forth profile with stops, where friction matters most (ARCHITECTURE Sec. 3)."""
+back-and-forth profile with stops, where friction matters most (ARCHITECTURE Sec. 3); as an
+option, Iref3(k) driving axis 3 through a slow seeded sweep (the two-axis scenario, issue 18)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import numpy as np
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
-from flexobs.model.params import NOMINAL
+from flexobs.model.params import NOMINAL, check_bounds
 from flexobs.reference import fxmath, rng
+from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
 from flexobs.reference.profile import sample_profile, stroke_pieces
 
 
@@ -59,14 +61,8 @@ class ExcitationConfig:
                 f"excitation seed={self.seed} must be an integer in 0..{2**31 - 1} (the FMU's "
                 f"Int32)"
             )
-        for name in ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"excitation parameter {name}={v} must be >= 0")
-        for name in ("accel", "Ntr_ff", "Kt_ff"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"excitation parameter {name}={v} must be > 0")
+        nonneg = ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell")
+        check_bounds(self, "excitation", nonneg, ("accel", "Ntr_ff", "Kt_ff"))
         if self.kind == "slow" and (
             not self.speeds or any(not (math.isfinite(s) and s > 0) for s in self.speeds)
         ):
@@ -78,10 +74,14 @@ MULTISINE_BLOCK = 16
 
 
 class Excitation:
-    """Iref2(k) as a pure function of the tick (no state but a cache)."""
+    """Iref2(k) as a pure function of the tick (no state but a cache); with ``axis3`` also
+    Iref3(k) of the axis-3 sweep (else Iref3 = 0: the one-axis scenario)."""
 
-    def __init__(self, config: ExcitationConfig | None = None) -> None:
+    def __init__(
+        self, config: ExcitationConfig | None = None, axis3: Axis3SweepConfig | None = None
+    ) -> None:
         self.config = c = config or ExcitationConfig()
+        self.axis3 = Axis3Sweep(axis3) if axis3 is not None else None
         n = c.n_components
         i = np.arange(n)
         ratio = c.f_max / c.f_min
@@ -147,6 +147,12 @@ class Excitation:
         ):
             s = s + (sa * cb + ca * sb)
         return self.amplitude * s + noise
+
+    def current3(self, k: np.ndarray | int) -> np.ndarray:
+        """Iref3 at ticks ``k`` [A]: the axis-3 sweep's feed-forward, or 0 without it."""
+        if self.axis3 is None:
+            return np.zeros(np.atleast_1d(np.asarray(k)).shape)
+        return self.axis3.current(k)
 
     def profile(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Link speed [rad/s] and acceleration [rad/s^2] of the slow profile at times t."""

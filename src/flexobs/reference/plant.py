@@ -55,10 +55,14 @@ class Plant:
 
     Process noise (off by default): a seeded motor-torque noise w(k) = ``torque_noise_std``
     [N m] times normal(seed, STREAM_TORQUE, k), added to Kt2 Iref2 on the motor, undelayed and
-    constant over the whole tick [t_k, t_k+1) (all 8 sub-steps). Constant per tick, because then
+    constant over the whole tick [t_k, t_k+1) (all its sub-steps). Constant per tick, because then
     the discrete process noise of every observer model is exactly Gamma_d w(k)/Kt2 (Gamma_d =
     int_0^Ts e^As ds B, ARCHITECTURE Sec. 3): Q = (torque_noise_std/Kt2)^2 Gamma_d Gamma_d^T,
     the truth that ``flexobs tune`` must recover.
+
+    ``substeps``: RK4 sub-steps per tick, h = Ts/substeps. The default (8, h = 50 us) is the
+    semantics every FMU reproduces bit for bit; finer ones (>= 16) give the accurate solution
+    the Model Exchange plant is checked against (tests/test_model_exchange.py).
     """
 
     def __init__(
@@ -73,6 +77,7 @@ class Plant:
         v_s22: float = 5.0,
         beta_lc22: float = 0.0,
         torque_noise_std: float = 0.0,
+        substeps: int = SUBSTEPS,
     ) -> None:
         self.params = p = params
         for name, v in (("beta_s22", beta_s22), ("beta_lc22", beta_lc22)):
@@ -81,7 +86,10 @@ class Plant:
         if not (math.isfinite(v_s22) and v_s22 > 0):
             raise ParameterError(f"Stribeck velocity v_s22={v_s22} must be > 0")
         self.beta_s22, self.v_s22, self.beta_lc22 = float(beta_s22), float(v_s22), float(beta_lc22)
-        self.h = TS / SUBSTEPS
+        if not (isinstance(substeps, int) and 1 <= substeps <= 4096):
+            raise ParameterError(f"substeps={substeps} must be an integer in 1..4096")
+        self.substeps = substeps
+        self.h = TS / substeps
         d = delay / self.h
         if not (math.isfinite(delay) and delay >= 0 and abs(d - round(d)) < 1e-9):
             raise ParameterError(
@@ -107,7 +115,7 @@ class Plant:
         # products, not quotients, in the derivative: a division's latency is on the RK4
         # stages' critical path (the Plant FMU does the same)
         self._inv_N, self._inv_Jm2 = 1.0 / p.Ntr2, 1.0 / p.Jm2
-        self._hist_len = self.delay_substeps // SUBSTEPS + 2
+        self._hist_len = self.delay_substeps // substeps + 2
 
     def initial_state(self) -> PlantState:
         return PlantState(np.zeros(6), 0, [0.0] * self._hist_len)
@@ -187,10 +195,10 @@ class Plant:
             raise ParameterError(f"Iref2 = {current} at tick {state.k} is not finite")
         hist = [current] + state.history  # hist[j] = u(k - j)
         x = [float(v) for v in state.x]
-        D = self.delay_substeps
+        D, n = self.delay_substeps, self.substeps
         w = self.torque_noise(state.k)
-        for s in range(SUBSTEPS):
-            j = (D - s + SUBSTEPS - 1) // SUBSTEPS  # command index: u(k - j) at sub-step s
+        for s in range(n):
+            j = (D - s + n - 1) // n  # command index: u(k - j) at sub-step s
             x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h, w)
         state.x = np.array(x)
         state.history = hist[: self._hist_len]
