@@ -92,6 +92,14 @@ def test_als_5_state_recovers_the_torque_noise(linear_log):
     assert r.G.shape == (5, 2)
 
 
+def test_als_7_state_is_refused_with_the_reason(linear_log):
+    """Measured: the estimate puts all the process noise on x7; the filter it designs is
+    unstable, which tune says instead of writing a G."""
+    p, log = linear_log
+    with pytest.raises(DesignError, match="innovations' estimate.*gives no Kalman filter"):
+        tune_from_innovations("7K", p, log["Iref2"], log["q2m"], encoder_bits=BITS, noise_std=SIGMA)
+
+
 @pytest.mark.parametrize("variant", ["6K", "6K+coulomb", "5K"])
 def test_fast_observer_equals_the_reference(nominal_log, variant):
     """The search's observer (modal lfilter / matrix loop) is the reference's equations."""

@@ -297,7 +297,13 @@ def tune_from_innovations(
         q_design = dict(q, motor_torque=max(q["motor_torque"], 1e-6 * R_used / torque_gain**2))
         G_phys = np.column_stack([math.sqrt(q_design[k]) * g for k, g in channels.items()])
         G = G_phys * math.sqrt(R_design / R_used)  # the same Q/R under the design's R
-        d = replace(d0, L=kalman_gain(d0.dm, G, R_design)[0], G=G)
+        try:
+            d = replace(d0, L=kalman_gain(d0.dm, G, R_design)[0], G=G)
+        except DesignError as exc:
+            raise DesignError(
+                f"the innovations' estimate (q = {q}, R = {R:.3g} rad^2) gives no Kalman "
+                f"filter: {exc}"
+            ) from None
         e = fast.innovations(d.L)
         if done:
             break
