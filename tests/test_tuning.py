@@ -148,8 +148,8 @@ def robot_log():
 )
 def test_tuned_6k_beats_tables_6_and_9_on_the_robot(robot_log, params, preset):
     """Held-out fit of dq2, measured (2 s, 60 designs): Table 6's G 96.411 -> 96.546 %
-    (searched from the preset), Table 9's G -511.7 -> 94.68 % (the 6K without DO collapses with
-    Table 9's G already; searched from the innovations' estimate, better on the training part).
+    (searched from the preset), the "identified" preset (Table 6 with Table 9's link-3 weight)
+    23.31 -> 94.68 % (searched from the innovations' estimate, better on the training part).
     The observer predicts gravity with the identified model, as robot.toml's observers do."""
     log, opts = robot_log
     obs = params.replace(g_sin22=25.0622, g_cos22=4.98587)

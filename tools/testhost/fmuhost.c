@@ -6,15 +6,16 @@
  * Float64 outputs as the 16 hex digits of their IEEE-754 bits.  The tick follows ARCHITECTURE Sec. 4
  * (tests/fmu_driver.py): FMI 2: set inputs, get outputs, doStep(k*Ts, Ts); FMI 3: (k > 0:
  * enterEventMode), setClock(tick), set inputs, get outputs, updateDiscreteStates,
- * enterStepMode, doStep(k*Ts, Ts).  All doubles cross the command line as hex bits, so no
- * decimal conversion of the C library is involved.
+ * enterStepMode, doStep(k*Ts, Ts); FMI 3 without clocks ("3f", the fmi3-fixed flavour, made
+ * with eventModeUsed = false): set inputs, get outputs, doStep(k*Ts, Ts).  All doubles cross
+ * the command line as hex bits, so no decimal conversion of the C library is involved.
  *
  * Model Exchange (version "2meNX" / "3meNX", NX continuous states): the host integrates the
  * states with RK4 at h = Ts/8 -- the CS plant's integrator, in its order of operations -- and
  * handles every time event the FMU announces (all on that grid); it prints the outputs after
  * each tick's event, so that an ME plant prints the CS plant's bits.
  *
- *   fmuhost 2|3|2meNX|3meNX LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
+ *   fmuhost 2|3|3f|2meNX|3meNX LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]
  *     TOKEN    the GUID (FMI 2) / instantiationToken (FMI 3) of modelDescription.xml
  *     TS_BITS  Ts as 16 hex digits, e.g. 3f3a36e2eb1c432d for 0.0004
  *     INPUTS   "-" (none) or VR,VR,...:FILE -- FILE holds TICKS rows of one little-endian
@@ -205,7 +206,7 @@ static void me_tick(long k, double ts, const unsigned int *in_vr, int n_in, cons
 int main(int argc, char **argv) {
     unsigned int in_vr[MAX_VARS], out_vr[MAX_VARS];
     double in[MAX_VARS], out[MAX_VARS];
-    int n_in = 0, n_out, i;
+    int n_in = 0, n_out, clocks, i;
     long k = -1, ticks;
     double ts;
     FILE *inputs = NULL;
@@ -213,12 +214,16 @@ int main(int argc, char **argv) {
 #ifdef _WIN32
     _setmode(_fileno(stdout), _O_BINARY); /* "\n", not "\r\n": the same bytes as on Linux */
 #endif
-    if (argc < 8) die("usage: fmuhost 2|3 LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]");
+    if (argc < 8)
+        die("usage: fmuhost 2|3|3f|2meNX|3meNX LIBRARY TOKEN TICKS TS_BITS INPUTS OUTPUTS [SET ...]");
     version = argv[1][0] - '0';
     me = strncmp(argv[1] + 1, "me", 2) == 0;
     nx = me ? atoi(argv[1] + 3) : 0;
-    if ((version != 2 && version != 3) || (me ? nx < 1 || nx > MAX_VARS : argv[1][1] != '\0'))
-        die("the first argument must be 2, 3, 2meNX or 3meNX");
+    clocks = strcmp(argv[1], "3") == 0;
+    if ((version != 2 && version != 3) ||
+        !(me ? nx >= 1 && nx <= MAX_VARS
+             : strcmp(argv[1], "2") == 0 || clocks || strcmp(argv[1], "3f") == 0))
+        die("the first argument must be 2, 3, 3f (FMI 3 without clocks), 2meNX or 3meNX");
     lib = LOAD(argv[2]);
     if (!lib) die("cannot load %s", argv[2]);
     ticks = strtol(argv[4], NULL, 10);
@@ -242,8 +247,8 @@ int main(int argc, char **argv) {
             "host", argv[3], "", fmi3False, fmi3False, NULL, logger3);
     } else {
         c = F(fmi3InstantiateCoSimulationTYPE *, fmi3InstantiateCoSimulation)(
-            "host", argv[3], "", fmi3False, fmi3False, fmi3True, fmi3False, NULL, 0, NULL, logger3,
-            NULL);
+            "host", argv[3], "", fmi3False, fmi3False, clocks ? fmi3True : fmi3False, fmi3False,
+            NULL, 0, NULL, logger3, NULL);
     }
     if (!c) die("instantiation failed");
 
@@ -298,15 +303,17 @@ int main(int argc, char **argv) {
             const fmi3Clock active = fmi3ClockActive;
             fmi3Boolean b1, b2, b3, b4, b5, b6;
             fmi3Float64 next, last;
-            if (k > 0) CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
-            CHECK(F(fmi3SetClockTYPE *, fmi3SetClock)(c, &tick, 1, &active));
+            if (clocks && k > 0) CHECK(F(fmi3EnterEventModeTYPE *, fmi3EnterEventMode)(c));
+            if (clocks) CHECK(F(fmi3SetClockTYPE *, fmi3SetClock)(c, &tick, 1, &active));
             CHECK(F(fmi3SetFloat64TYPE *, fmi3SetFloat64)(c, in_vr, (size_t)n_in, in,
                                                          (size_t)n_in));
             CHECK(F(fmi3GetFloat64TYPE *, fmi3GetFloat64)(c, out_vr, (size_t)n_out, out,
                                                          (size_t)n_out));
-            CHECK(F(fmi3UpdateDiscreteStatesTYPE *, fmi3UpdateDiscreteStates)(
-                c, &b1, &b2, &b3, &b4, &b5, &next));
-            CHECK(F(fmi3EnterStepModeTYPE *, fmi3EnterStepMode)(c));
+            if (clocks) {
+                CHECK(F(fmi3UpdateDiscreteStatesTYPE *, fmi3UpdateDiscreteStates)(
+                    c, &b1, &b2, &b3, &b4, &b5, &next));
+                CHECK(F(fmi3EnterStepModeTYPE *, fmi3EnterStepMode)(c));
+            }
             CHECK(F(fmi3DoStepTYPE *, fmi3DoStep)(c, t, ts, fmi3True, &b1, &b2, &b6, &last));
         }
         for (i = 0; i < n_out; i++) {

@@ -35,6 +35,7 @@ import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 from urllib.parse import unquote, urlparse
 
 from lxml import etree
@@ -163,6 +164,13 @@ class SSP:
         self.default_stop_time = default_stop_time
         #: unpacks further members of the archive on demand (None: an unpacked directory)
         self._unpacker: Unpacker | None = None
+        #: parameter sets read from the archive (:func:`read_parameter_source`)
+        self._parameter_sets: dict[str, ParameterSet] = {}
+        #: what runs of this system compute again and again, kept for the next ones: the
+        #: parameter sets checked against a component (``apply_overrides(memo=...)``) and the
+        #: tick's schedule by the set of overridden endpoints
+        self._applied_sets: dict[tuple[str, int], Any] = {}
+        self._schedules: dict[frozenset[Endpoint], Any] = {}
         self._finalizer = (
             weakref.finalize(self, shutil.rmtree, str(directory), True) if owned_dir else None
         )
@@ -180,6 +188,12 @@ class SSP:
             if self._unpacker.has(key):
                 self._unpacker.extract([key])
         return p if p.is_file() else None
+
+    def unpack_all(self) -> None:
+        """Unpack the rest of the archive now (within the same limits), so that later runs read
+        nothing more from the archive file, whatever becomes of it."""
+        if self._unpacker is not None:
+            self._unpacker.extract(list(self._unpacker.members))  # skips what is unpacked
 
     def close(self) -> None:
         """Remove the unpacked archive (a no-op for an unpacked directory)."""
@@ -554,9 +568,16 @@ def read_parameter_source(ssp: SSP, source: str | os.PathLike[str], component: s
     """Read a run-time .ssv: an SSP-relative reference (``resources/x.ssv``) inside the package
     if it exists there, otherwise a path on the file system."""
     if isinstance(source, str):
+        if source in ssp._parameter_sets:
+            return ssp._parameter_sets[source]
         inside = ssp.resource(source)
         if inside is not None:
-            return parse_ssv_bytes(inside.read_bytes(), f"{source} (in {ssp.path.name})")
+            ps = parse_ssv_bytes(inside.read_bytes(), f"{source} (in {ssp.path.name})")
+            if ssp._unpacker is not None:
+                # unpacked from the archive into the SSP's own folder: it cannot change, so
+                # many runs of one loaded SSP parse and validate each set once
+                ssp._parameter_sets[source] = ps
+            return ps
     p = Path(source)
     if not p.is_file():
         raise SSPError(

@@ -1,9 +1,12 @@
 """Builds the native FMUs: FMI 3.0 and FMI 2.0 Co-Simulation, binary and source, per model.
 
-Each ``fmus/<name>/`` with a ``description.toml`` and a ``model.c`` becomes
-``<out>/fmi3/<Name>.fmu`` and ``<out>/fmi2/<Name>.fmu``.  Both are compiled from the same model
-file and the shared framework in ``fmus/common/``; only the FMI front end differs
-(``fmi3_api.c`` or ``fmi2_api.c``), so the two flavours compute bit-identical numbers.
+Each ``fmus/<name>/`` with a ``description.toml`` and a ``model.c`` becomes one FMU per flavour
+of :data:`FLAVOURS`: ``<out>/fmi3/<Name>.fmu`` (FMI 3.0, input Clock ``tick``),
+``<out>/fmi2/<Name>.fmu`` (FMI 2.0, fixed step Ts) and ``<out>/fmi3-fixed/<Name>.fmu`` (FMI 3.0
+without clocks, fixed step of whole ticks, for importers that drive no clocks).  All are compiled
+from the same model file and the shared framework in ``fmus/common/``; only the FMI front end
+differs (``fmi3_api.c``, with or without clocks, or ``fmi2_api.c``), so the flavours compute
+bit-identical numbers.
 
 Portable by default: when the ``ziglang`` package is installed, every FMU carries binaries for
 all of :data:`CROSS_TARGETS` (Linux x86_64 against glibc 2.17, Windows x86_64, macOS x86_64 and
@@ -64,6 +67,9 @@ from flexobs.toolchain import (
 __all__ = [
     "COMPILE_FLAGS",
     "CROSS_TARGETS",
+    "FLAVOURS",
+    "FMI3_FIXED",
+    "Flavour",
     "Target",
     "binary_cache_dir",
     "build_fmus",
@@ -127,6 +133,32 @@ CROSS_TARGETS: tuple[Target, ...] = (
 #: zig emits DWARF by default, with the build directory in it: off, like gcc without -g.
 _ZIG_FLAGS = ("-g0",)
 _CACHE_MAX_ENTRIES = 600  # about 100 MB of binaries; the least recently used go first
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """One native flavour: a folder of the build, its FMI version and front end."""
+
+    folder: str  #: under the output folder, e.g. ``fmi3``
+    fmi_version: int  #: 2 or 3: the front end ``fmi<v>_api.c`` and the ``binaries/`` folders
+    clocks: bool  #: FMI 3 with the input Clock ``tick``; False: no clocks, a step of whole ticks
+
+    @property
+    def token_salt(self) -> bytes:
+        """Mixed into the instantiation token, so that an FMI 3 binary refuses the description
+        (and the FMU states) of the other FMI 3 flavour; FMI 3 with clocks and FMI 2 share theirs
+        (their states differ by FMI version)."""
+        return b"" if self.clocks or self.fmi_version == 2 else self.folder.encode()
+
+
+#: The key of the FMI 3.0 flavour without clocks in :data:`FLAVOURS` and :func:`build_fmus`.
+FMI3_FIXED = "fmi3-fixed"
+#: The native flavours by their key in :func:`build_fmus` (its ``fmi_versions`` and result).
+FLAVOURS: dict[int | str, Flavour] = {
+    3: Flavour("fmi3", 3, clocks=True),
+    2: Flavour("fmi2", 2, clocks=False),
+    FMI3_FIXED: Flavour(FMI3_FIXED, 3, clocks=False),
+}
 
 _FRAMEWORK_FILES = ("fmu_model.h", "fmu_core.h", "fmu_core.c")
 _GENERATED_FILES = ("model_vars.h", "model_vars.c")
@@ -307,11 +339,14 @@ def _sources(spec: ModelSpec, fmi_version: int) -> dict[str, bytes]:
     return files
 
 
-def _token(spec: ModelSpec) -> str:
-    """The instantiation token: a hash of the description and of every source file."""
+def _token(spec: ModelSpec, flavour: Flavour | None = None) -> str:
+    """The instantiation token: a hash of the description, of every source file and of the
+    flavour's :attr:`~Flavour.token_salt` (none without a flavour)."""
     parts = [(spec.directory / "description.toml").read_bytes()]
     for p in (*spec.source_files, *sorted(common_dir().glob("*.[ch]"))):
         parts += [p.name.encode(), p.read_bytes()]
+    if flavour is not None and flavour.token_salt:
+        parts.append(flavour.token_salt)
     return make_token(parts)
 
 
@@ -462,7 +497,7 @@ def _plan(
     for name, content in sources.items():
         (src / name).write_bytes(content)
     (root / "fmu" / "modelDescription.xml").write_bytes(model_description)
-    label = f"{spec.name} (FMI {fmi_version})"
+    label = f"{spec.name} ({folder})"
     # compile exactly the shipped sources/, so that the source FMU is known to build
     if cross:
         manifest, jobs, binaries = _cross_compiles(
@@ -503,17 +538,19 @@ def _package(plan: _Plan) -> Path:
 def build_fmus(
     out_dir: str | os.PathLike[str],
     models: Iterable[str | os.PathLike[str]] | None = None,
-    fmi_versions: Sequence[int] = (3, 2),
+    fmi_versions: Sequence[int | str] = (3, 2, FMI3_FIXED),
     force: bool = False,
     cross: bool | None = None,
-) -> dict[str, dict[int, Path]]:
-    """Builds ``out_dir/fmi3/<Name>.fmu`` and ``out_dir/fmi2/<Name>.fmu`` per model.
+) -> dict[str, dict[int | str, Path]]:
+    """Builds ``out_dir/<flavour folder>/<Name>.fmu`` per model and flavour.
 
     Args:
-        out_dir: where the ``fmi3/`` and ``fmi2/`` folders go (created if needed).
+        out_dir: where the ``fmi3/``, ``fmi2/`` and ``fmi3-fixed/`` folders go (created if
+            needed).
         models: model directories, or names of directories under ``fmus/``; ``None`` builds
             every ``fmus/<name>/`` with a ``description.toml``.
-        fmi_versions: any of 3 and 2.
+        fmi_versions: flavours, any keys of :data:`FLAVOURS`: 3 (FMI 3.0 with the input Clock
+            ``tick``), 2 (FMI 2.0) and ``"fmi3-fixed"`` (FMI 3.0 without clocks).
         force: rebuild (and recompile, bypassing the binary cache) even if the stored input
             hash says the FMU is up to date.
         cross: ``True``: binaries for every platform of :data:`CROSS_TARGETS`, cross-compiled
@@ -522,36 +559,42 @@ def build_fmus(
             installed.
 
     Returns:
-        ``{model name: {fmi version: path of the .fmu}}``.
+        ``{model name: {flavour key: path of the .fmu}}``.
 
     Raises:
         FMUError: an invalid description (all problems listed), a missing file, a missing
             ziglang with ``cross=True``, or a compiler error (with the compiler's message).
     """
-    versions = tuple(dict.fromkeys(int(v) for v in fmi_versions))
-    if not versions or any(v not in (2, 3) for v in versions):
-        raise FMUError(f"fmi_versions must be drawn from (3, 2), got {tuple(fmi_versions)}")
+    versions = tuple(dict.fromkeys(fmi_versions))
+    if not versions or any(v not in FLAVOURS for v in versions):
+        raise FMUError(
+            f"fmi_versions must be drawn from {tuple(FLAVOURS)}, got {tuple(fmi_versions)}"
+        )
     plans: list[FlavourPlan] = []
     for directory in _resolve_models(models):
         spec = load_model(directory)
         if any(p[0].name == spec.name for p in plans):
             raise FMUError(f"{directory}: a second model named {spec.name!r}")
-        token = _token(spec)
-        generated = {
-            "model_vars.h": c_header(spec, token).encode(),
-            "model_vars.c": c_table(spec).encode(),
-        }
         for v in versions:
+            flavour = FLAVOURS[v]
+            token = _token(spec, flavour)
+            generated = {
+                "model_vars.h": c_header(spec, token, fmi3_clocks=flavour.clocks).encode(),
+                "model_vars.c": c_table(spec).encode(),
+            }
 
-            def describe(files: Sequence[str], spec=spec, v=v, token=token) -> bytes:
-                return model_description_xml(spec, v, token, files)
+            def describe(files: Sequence[str], spec=spec, f=flavour, token=token) -> bytes:
+                return model_description_xml(spec, f.fmi_version, token, files, f.clocks)
 
-            plans.append((spec, v, token, generated, f"fmi{v}", describe))
+            plans.append((spec, v, token, generated, flavour.folder, describe))
     return execute_plans(out_dir, plans, force=force, cross=cross)
 
 
-#: (spec, FMI version, token, generated sources, folder of out_dir, modelDescription writer)
-FlavourPlan = tuple[ModelSpec, int, str, dict[str, bytes], str, Callable[[Sequence[str]], bytes]]
+#: (spec, key of the result (a :data:`FLAVOURS` key or an FMI version), token, generated
+#: sources, folder of out_dir, modelDescription writer)
+FlavourPlan = tuple[
+    ModelSpec, int | str, str, dict[str, bytes], str, Callable[[Sequence[str]], bytes]
+]
 
 
 def execute_plans(
@@ -559,9 +602,9 @@ def execute_plans(
     flavours: Sequence[FlavourPlan],
     force: bool = False,
     cross: bool | None = None,
-) -> dict[str, dict[int, Path]]:
+) -> dict[str, dict[int | str, Path]]:
     """Compiles (in parallel) and packages the FMUs of ``flavours`` that are not up to date;
-    ``{model name: {fmi version: path}}``.  Shared by every flavour (CS, Model Exchange)."""
+    ``{model name: {key: path}}``.  Shared by every flavour (CS, Model Exchange)."""
     cross = cross_available() if cross is None else bool(cross)
     if cross and not cross_available():
         raise FMUError(
@@ -569,14 +612,15 @@ def execute_plans(
             "build_fmus(..., cross=False) builds for this platform only"
         )
     out = Path(out_dir)
-    results: dict[str, dict[int, Path]] = {}
+    results: dict[str, dict[int | str, Path]] = {}
     with ExitStack() as stack:
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
-        plans: list[tuple[str, int, _Plan | Path]] = []
-        for spec, v, token, generated, folder, describe in flavours:
+        plans: list[tuple[str, int | str, _Plan | Path]] = []
+        for spec, key, token, generated, folder, describe in flavours:
             results.setdefault(spec.name, {})
-            plan = _plan(spec, v, token, generated, out, force, cross, work, folder, describe)
-            plans.append((spec.name, v, plan))
+            version = key if isinstance(key, int) else FLAVOURS[key].fmi_version
+            plan = _plan(spec, version, token, generated, out, force, cross, work, folder, describe)
+            plans.append((spec.name, key, plan))
         jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
         if jobs:
             workers = max(1, min(len(jobs), os.cpu_count() or 1, 8))

@@ -406,8 +406,8 @@ def tune_from_gyro(
     of the log after FIT_START; the fits of ``G0`` (default: the preset) and of the tuned G on
     both parts. The start is ``G0`` if given, else the better on the training part of the
     preset and the innovations' estimate on the training part (``tune_from_innovations``):
-    Nelder-Mead is a local search, and a preset far off (Table 9's G on the robot: -512 %)
-    leaves it in a poor basin."""
+    Nelder-Mead is a local search, and a preset far off (Table 9's printed G on the robot:
+    -512 % held out) leaves it in a poor basin (87.7 %; 94.7 % from the estimate)."""
     from scipy.optimize import minimize
 
     v = _kalman_variant(variant)
