@@ -7,6 +7,7 @@ reproduce flexobs.reference to 1e-12 relative to the signal's range.
 
 from __future__ import annotations
 
+import inspect
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +24,7 @@ from flexobs.design.fmu_parameters import disturbance_parameters, observer_param
 from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.plant import PLANT_OPTIONS
 from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
 
 if sys.version_info >= (3, 11):
@@ -133,12 +135,13 @@ def iref2():
     [
         {"encoder_bits": 0},
         {"encoder_bits": 0, "noise_std": 2e-5, "seed": 11},
+        {"encoder_bits": 0, "torque_noise_std": 0.05, "seed": 11},
         {"encoder_bits": 0, "g_sin22": 20.0, "g_cos22": 3.0, "beta_s22": 0.2, "beta_lc22": 0.5},
     ],
 )
 def test_plant_equals_reference(fmu, version, options, iref2):
     phys = {k: v for k, v in options.items() if k in ("g_sin22", "g_cos22")}
-    extra = {k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22")}
+    extra = {k: v for k, v in options.items() if k in ("beta_s22", "beta_lc22", "torque_noise_std")}
     plant = Plant(
         NOMINAL.replace(**phys),
         encoder_bits=options["encoder_bits"],
@@ -217,6 +220,10 @@ def test_description_defaults_follow_the_design_code():
     plant = starts("plant")
     for k, v in NOMINAL.to_dict().items():
         assert plant[k] == v, k
+    # the options (encoder, noise, torque noise, ...) start where reference.Plant's defaults are
+    defaults = inspect.signature(Plant.__init__).parameters
+    for k in PLANT_OPTIONS:
+        assert plant[k] == defaults[k].default, k
     exc = starts("excitation")
     for k, v in excitation_parameters(ExcitationConfig()).items():
         if "[" in k:

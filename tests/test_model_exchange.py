@@ -170,6 +170,7 @@ OPTIONS = {
         "delay": 0.0006,
     },
     "delay 800 us, encoder noise": {"delay": 0.0008, "noise_std": 2e-5, "seed": 7},
+    "torque noise": {"torque_noise_std": 0.05, "seed": 7},
 }
 
 
@@ -184,7 +185,9 @@ def test_rk4_at_50us_over_the_me_fmu_gives_the_cs_plant_bits(me_fmus, tmp_path, 
     n = 250
     u = _signal(n)["Iref2"]
     ref_kwargs = {k: v for k, v in params.items() if k in ("beta_s22", "v_s22", "beta_lc22")}
-    ref_kwargs |= {k: v for k, v in params.items() if k in ("delay", "noise_std", "seed")}
+    ref_kwargs |= {
+        k: v for k, v in params.items() if k in ("delay", "noise_std", "torque_noise_std", "seed")
+    }
     gravity = {k: v for k, v in params.items() if k.startswith("g_")}
     ref = run_plant(Plant(NOMINAL.replace(**gravity), **ref_kwargs), u[:n])
     me = _ME(me_fmus[version], tmp_path, params)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -17,6 +18,18 @@ from flexobs.reference import fxmath, rng
 
 #: the FMUs' Int32 parameters (seed) hold at most this
 INT32_MAX = 2**31 - 1
+
+#: the Plant's keyword options beyond the physical set: the Plant FMU's other parameters
+PLANT_OPTIONS: tuple[str, ...] = (
+    "delay",
+    "encoder_bits",
+    "noise_std",
+    "seed",
+    "beta_s22",
+    "v_s22",
+    "beta_lc22",
+    "torque_noise_std",
+)
 
 
 @dataclass
@@ -40,6 +53,13 @@ class Plant:
     Stribeck bump beta_s22 exp(-(dq2m/v_s22)^2) atan(dq2m) on the motor friction and a link-side
     Coulomb friction beta_lc22 atan(Ntr2 dq2) on link 2 (f_l of Eq. (1)).
 
+    Process noise (off by default): a seeded motor-torque noise w(k) = ``torque_noise_std``
+    [N m] times normal(seed, STREAM_TORQUE, k), added to Kt2 Iref2 on the motor, undelayed and
+    constant over the whole tick [t_k, t_k+1) (all its sub-steps). Constant per tick, because then
+    the discrete process noise of every observer model is exactly Gamma_d w(k)/Kt2 (Gamma_d =
+    int_0^Ts e^As ds B, ARCHITECTURE Sec. 3): Q = (torque_noise_std/Kt2)^2 Gamma_d Gamma_d^T,
+    the truth that ``flexobs tune`` must recover.
+
     ``substeps``: RK4 sub-steps per tick, h = Ts/substeps. The default (8, h = 50 us) is the
     semantics every FMU reproduces bit for bit; finer ones (>= 16) give the accurate solution
     the Model Exchange plant is checked against (tests/test_model_exchange.py).
@@ -56,6 +76,7 @@ class Plant:
         beta_s22: float = 0.0,
         v_s22: float = 5.0,
         beta_lc22: float = 0.0,
+        torque_noise_std: float = 0.0,
         substeps: int = SUBSTEPS,
     ) -> None:
         self.params = p = params
@@ -80,6 +101,9 @@ class Plant:
             raise ParameterError(f"seed={seed} must be an integer in 0..{INT32_MAX} (Int32)")
         if not (math.isfinite(noise_std) and noise_std >= 0):
             raise ParameterError(f"noise_std={noise_std} must be >= 0")
+        if not (math.isfinite(torque_noise_std) and torque_noise_std >= 0):
+            raise ParameterError(f"torque_noise_std={torque_noise_std} must be >= 0")
+        self.torque_noise_std = float(torque_noise_std)
         self.delay_substeps = int(round(d))
         self.encoder_bits = int(encoder_bits)
         self.noise_std = float(noise_std)
@@ -107,8 +131,11 @@ class Plant:
             c = c + self.beta_s22 * fxmath.exp(-(r * r))
         return c * fxmath.atan(dq2m) + p.beta_m22 * dq2m
 
-    def derivative(self, x: Sequence[float], current: float) -> tuple[float, ...]:
-        """dx/dt for motor current ``current`` [A] (already delayed)."""
+    def derivative(
+        self, x: Sequence[float], current: float, tau_w: float = 0.0
+    ) -> tuple[float, ...]:
+        """dx/dt for motor current ``current`` [A] (already delayed) and motor-torque noise
+        ``tau_w`` [N m] (added only when the plant has torque noise: bit for bit without)."""
         p = self.params
         dq2, dq3, dq2m, q2, q3, q2m = x
         N, iN = p.Ntr2, self._inv_N
@@ -127,11 +154,16 @@ class Plant:
         a, b, c = self._mi
         ddq2 = a * r2 + b * r3
         ddq3 = b * r2 + c * r3
-        ddq2m = (p.Kt2 * current - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
+        tau_m = p.Kt2 * current
+        if self.torque_noise_std > 0.0:
+            tau_m = tau_m + tau_w
+        ddq2m = (tau_m - self.motor_friction(dq2m) - tau_l2 * iN) * self._inv_Jm2
         return (ddq2, ddq3, ddq2m, dq2, dq3, dq2m)
 
-    def _rk4(self, x: list[float], u: float, h: float) -> list[float]:
-        f = self.derivative
+    def _rk4(self, x: list[float], u: float, h: float, w: float = 0.0) -> list[float]:
+        """One RK4 step of ``derivative``; the torque noise ``w`` reaches it only when non-zero
+        (w = 0 adds nothing either way), so a derivative without the argument still works."""
+        f = self.derivative if w == 0.0 else partial(self.derivative, tau_w=w)
         k1 = f(x, u)
         k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=True)], u)
         k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=True)], u)
@@ -151,6 +183,12 @@ class Plant:
             v = math.floor(v / self.quantum + 0.5) * self.quantum
         return v
 
+    def torque_noise(self, k: int) -> float:
+        """w(k) [N m]: the motor-torque noise over tick k (0 without torque noise)."""
+        if self.torque_noise_std > 0.0:
+            return self.torque_noise_std * rng.normal(self.seed, rng.STREAM_TORQUE, k)
+        return 0.0
+
     def update(self, state: PlantState, current: float) -> None:
         """Advance from t_k to t_k+1 with Iref2(k) = ``current`` set at t_k."""
         if not math.isfinite(current):
@@ -158,9 +196,10 @@ class Plant:
         hist = [current] + state.history  # hist[j] = u(k - j)
         x = [float(v) for v in state.x]
         D, n = self.delay_substeps, self.substeps
+        w = self.torque_noise(state.k)
         for s in range(n):
             j = (D - s + n - 1) // n  # command index: u(k - j) at sub-step s
-            x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h)
+            x = self._rk4(x, hist[j] if j < len(hist) else 0.0, self.h, w)
         state.x = np.array(x)
         state.history = hist[: self._hist_len]
         state.k += 1

@@ -59,6 +59,11 @@ class TwoAxisPlant(Plant):
         self.arm, self.motor3, self.axis3_moving = arm, motor3, bool(axis3_moving)
         if not self.axis3_moving:
             return
+        if self.torque_noise_std > 0.0:
+            raise ParameterError(
+                "torque_noise_std: the motor-torque noise exists for the braked axis 3 only "
+                "(the one-axis Plant), not with axis 3 moving"
+            )
         arm.check_matches(params)
         if params.g_sin22 != 0.0 or params.g_cos22 != 0.0:
             raise ParameterError(
