@@ -48,6 +48,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from flexobs.data import shipped_folder
 from flexobs.errors import FMUError
@@ -69,6 +70,7 @@ __all__ = [
     "CROSS_TARGETS",
     "FLAVOURS",
     "FMI3_FIXED",
+    "FlavourPlan",
     "Flavour",
     "Target",
     "binary_cache_dir",
@@ -465,7 +467,6 @@ def _cross_compiles(
 def _plan(
     spec: ModelSpec,
     fmi_version: int,
-    token: str,
     generated: dict[str, bytes],
     out_dir: Path,
     force: bool,
@@ -573,7 +574,7 @@ def build_fmus(
     plans: list[FlavourPlan] = []
     for directory in _resolve_models(models):
         spec = load_model(directory)
-        if any(p[0].name == spec.name for p in plans):
+        if any(p.spec.name == spec.name for p in plans):
             raise FMUError(f"{directory}: a second model named {spec.name!r}")
         for v in versions:
             flavour = FLAVOURS[v]
@@ -586,15 +587,21 @@ def build_fmus(
             def describe(files: Sequence[str], spec=spec, f=flavour, token=token) -> bytes:
                 return model_description_xml(spec, f.fmi_version, token, files, f.clocks)
 
-            plans.append((spec, v, token, generated, flavour.folder, describe))
+            plans.append(
+                FlavourPlan(spec, v, flavour.fmi_version, generated, flavour.folder, describe)
+            )
     return execute_plans(out_dir, plans, force=force, cross=cross)
 
 
-#: (spec, key of the result (a :data:`FLAVOURS` key or an FMI version), token, generated
-#: sources, folder of out_dir, modelDescription writer)
-FlavourPlan = tuple[
-    ModelSpec, int | str, str, dict[str, bytes], str, Callable[[Sequence[str]], bytes]
-]
+class FlavourPlan(NamedTuple):
+    """What :func:`execute_plans` builds of one model in one flavour."""
+
+    spec: ModelSpec
+    key: int | str  #: its key in the result: a :data:`FLAVOURS` key, or an FMI version (ME)
+    fmi_version: int  #: 2 or 3: the FMI headers and the ``binaries/`` folders
+    generated: dict[str, bytes]  #: the generated sources (``model_vars.[ch]``)
+    folder: str  #: under the output folder, e.g. ``fmi3-fixed``
+    describe: Callable[[Sequence[str]], bytes]  #: modelDescription.xml from the C file names
 
 
 def execute_plans(
@@ -616,11 +623,12 @@ def execute_plans(
     with ExitStack() as stack:
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
         plans: list[tuple[str, int | str, _Plan | Path]] = []
-        for spec, key, token, generated, folder, describe in flavours:
-            results.setdefault(spec.name, {})
-            version = key if isinstance(key, int) else FLAVOURS[key].fmi_version
-            plan = _plan(spec, version, token, generated, out, force, cross, work, folder, describe)
-            plans.append((spec.name, key, plan))
+        for f in flavours:
+            results.setdefault(f.spec.name, {})
+            plan = _plan(
+                f.spec, f.fmi_version, f.generated, out, force, cross, work, f.folder, f.describe
+            )
+            plans.append((f.spec.name, f.key, plan))
         jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
         if jobs:
             workers = max(1, min(len(jobs), os.cpu_count() or 1, 8))

@@ -317,10 +317,10 @@ def build_me_fmus(
         generated = _generated(me, token)
         for version in fmi_versions:
             plans.append(
-                (
+                _build.FlavourPlan(
                     me.spec,
                     version,
-                    token,
+                    version,
                     generated,
                     ME_FOLDERS[version],
                     lambda files, v=version, me=me, token=token: me_model_description_xml(
