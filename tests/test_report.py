@@ -37,7 +37,7 @@ def test_quick_report_writes_figures_and_tables(quick_report):
     for heading in ("Table 7", "Table 10 analogue", "Table 13 analogue", "Figs. 7 and 8"):
         assert heading in md
     assert "| 6K | " in md and "refused" in md and "85.64" in md  # ours beside the paper's
-    assert len(quick_report.figures) == 8
+    assert len(quick_report.figures) == 9
     for png in quick_report.figures:
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
         assert f"]({png.relative_to(quick_report.markdown.parent).as_posix()})" in md
@@ -46,6 +46,11 @@ def test_quick_report_writes_figures_and_tables(quick_report):
     # Table 1 (issue 17): measured per feasible variant, the paper's labels checked
     assert "## Table 1" in md and "| 4-state | Low | 4L |" in md
     assert all(f.passed for f in quick_report.findings["cost"])
+    # beyond the paper (issue 18): the two-axis table per variant and seed, its statements
+    assert "## Beyond the paper: both axes moving" in md
+    for v in ("4L+coulomb", "6L+coulomb", "6K+coulomb"):
+        assert all(f"| {v} | {s} |" in md for s in (0, 1, 2))
+    assert [f.passed for f in quick_report.findings["two-axis"]] == [True, True]
     # every robot row the paper reports is computed; one below 80 % says why, with numbers
     paper = [
         r

@@ -15,9 +15,10 @@ the output folder, so a second report reuses them), makes the figures:
   model driven by the measured motor motion, Sec. 7);
 
 measures Table 1's computational burden (MACs and C ns per observer tick,
-``flexobs.fmu.step_cost``), and writes ``report.md`` with every table next to the paper's
-numbers and the paper's qualitative findings checked on ours; a robot statement that differs
-says why, with numbers (``diagnosis``).
+``flexobs.fmu.step_cost``), runs the two-axis scenario beyond the paper (``two_axis``: the q0
+design against the LPV design while axis 3 sweeps, with its figure), and writes ``report.md``
+with every table next to the paper's numbers and the paper's qualitative findings checked on
+ours; a robot statement that differs says why, with numbers (``diagnosis``).
 """
 
 from __future__ import annotations
@@ -164,15 +165,36 @@ def make_report(
         "MAC read off the C code (Coulomb: +1 and ~10 for fx_atan). The 5- and 7-state DO "
         "variants are infeasible and left out."
     )
+    from flexobs.batch.report.two_axis import (
+        fig_two_axis,
+        reference_traces,
+        two_axis_findings,
+        two_axis_markdown,
+    )
+
+    t_two = time.perf_counter()
+    two_stop = 2.0 if quick else 4.0
+    traces = reference_traces(stop_time=two_stop)
+    png, note = fig_two_axis(fig_dir, traces)
+    figures.append((png, "Two axes moving: dq2 against the q0 and the LPV design", note))
+    two_md = two_axis_markdown(
+        traces,
+        f"{two_stop:g} s per run, nominal parameters; axis 2 the multisine (seed s), axis 3 the "
+        "seeded +-60 deg sweep (seed s); LPV tables on a 5-deg grid over +-70 deg, linear, "
+        f"re-scheduled every 10 ms from q3m ({time.perf_counter() - t_two:.1f} s).",
+    )
     sim_rows = outcomes["simulation"].rows
     rob_rows = outcomes["robot"].rows
     findings = {
         "simulation": simulation_findings(sim_rows),
         "robot": robot_findings(rob_rows, {r.key: r for r in specs["robot"].runs}),
         "cost": cost_findings(costs),
+        "two-axis": two_axis_findings(traces),
     }
     table1 = table1_markdown(costs, cost_note)
-    md = _markdown(specs, outcomes, figures, findings, table1, out, quick, time.perf_counter() - t0)
+    md = _markdown(
+        specs, outcomes, figures, findings, table1, two_md, out, quick, time.perf_counter() - t0
+    )
     path = out / "report.md"
     write_atomic(path, md.encode())
     return ReportResult(
@@ -181,7 +203,15 @@ def make_report(
 
 
 def _markdown(
-    specs, outcomes, figures, findings, table1: str, out: Path, quick: bool, seconds: float
+    specs,
+    outcomes,
+    figures,
+    findings,
+    table1: str,
+    two_axis: str,
+    out: Path,
+    quick: bool,
+    seconds: float,
 ) -> str:
     sim, rob = specs["simulation"], specs["robot"]
     so, ro = outcomes["simulation"], outcomes["robot"]
@@ -244,6 +274,19 @@ def _markdown(
         "Paper's labels, checked:",
         "",
         _findings_md(findings["cost"]),
+        "",
+        "## Beyond the paper: both axes moving (its future work 1)",
+        "",
+        "The paper brakes axis 3. Here it sweeps while axis 2 gets the multisine; the observer "
+        "designed at q0 is compared with the LPV observer whose matrices and gain switch every "
+        "10 ms to those designed for the measured q3 (the fixed + q3m column: the q0 design "
+        "with the 6-state model's link-3 spring anchored at the measured motor 3).",
+        "",
+        two_axis,
+        "",
+        "Expected results, checked:",
+        "",
+        _findings_md(findings["two-axis"]),
         "",
         "## Figures",
         "",

@@ -1,0 +1,227 @@
+"""The report's two-axis section (issue 18, item 3; the paper's future work 1): with axis 3
+sweeping, the fit of dq2 for the observer designed at q0 ("fixed") against the LPV observer
+re-scheduled every 10 ms ("lpv"), for 4L, 6L and 6K with Coulomb compensation, seeds 0-2; the
+fit per band of |q3 - q0| (does the fixed design degrade as q3 moves away, does the LPV design
+hold its one-axis fit?); and the figure of dq2 against both estimates while q3 moves.
+
+The traces come from :func:`reference_traces` (the numpy reference: ``TwoAxisPlant``,
+``Excitation`` with the axis-3 sweep, ``run_observer`` / ``run_lpv_observer``); everything else
+here works on them and does not care where they came from.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flexobs.batch.report.findings import Finding
+from flexobs.batch.report.tables import _md_table
+from flexobs.constants import FIT_START, TS
+from flexobs.model.metrics import fit_percent
+
+__all__ = [
+    "TWO_AXIS_VARIANTS",
+    "BANDS_DEG",
+    "Trace",
+    "reference_traces",
+    "band_fits",
+    "two_axis_markdown",
+    "two_axis_findings",
+    "fig_two_axis",
+]
+
+#: the issue's variants: Coulomb compensation on (the one-axis scenario's best friction handling)
+TWO_AXIS_VARIANTS = ("4L+coulomb", "6L+coulomb", "6K+coulomb")
+#: the designs compared on the two-axis run: today's q0 design (its 6-state model's motor 3
+#: braked), the q0 design with the link-3 spring anchored at the measured q3m (what is left is
+#: M(q3) alone), the LPV design
+DESIGNS = ("fixed", "fixed+q3m", "lpv")
+#: bands of |q3 - q0| [deg]: near the design pose, halfway, far
+BANDS_DEG = (0.0, 20.0, 40.0, 90.0)
+#: "holds its one-axis fit within a point" (the issue's expected result)
+HOLD_POINTS = 1.0
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One observer run at the ticks: time [s], the truth dq2 and its estimate [rad/s], the link-3
+    angle q3 relative to q0 [rad] (zeros on the one-axis run)."""
+
+    t: np.ndarray
+    dq2: np.ndarray
+    dq2_hat: np.ndarray
+    q3: np.ndarray
+
+    def fit(self) -> float:
+        """Fit % after FIT_START (Sec. 6.2)."""
+        k0 = int(round(FIT_START / TS))
+        return fit_percent(self.dq2[k0:], self.dq2_hat[k0:])
+
+
+#: (variant, design, seed) -> Trace; design "one-axis" is the same observer on today's scenario
+Traces = Mapping[tuple[str, str, int], Trace]
+
+
+def reference_traces(
+    variants: Sequence[str] = TWO_AXIS_VARIANTS,
+    seeds: Sequence[int] = (0, 1, 2),
+    stop_time: float = 4.0,
+) -> dict[tuple[str, str, int], Trace]:
+    """The numpy reference's runs: per seed the one-axis plant and the two-axis plant under the
+    same multisine (seed s) and, on the latter, the axis-3 sweep (seed s); per variant the q0
+    design on both and the LPV design (linear tables) on the two-axis run. Nominal parameters."""
+    from flexobs.design import design_observer
+    from flexobs.design.lpv import design_lpv
+    from flexobs.model.params import NOMINAL
+    from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+    from flexobs.reference.axis3_sweep import Axis3SweepConfig
+    from flexobs.reference.lpv_observer import LPVObserver
+    from flexobs.reference.two_axis_plant import TwoAxisPlant
+    from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
+
+    fixed = {v: design_observer(v, NOMINAL) for v in variants}
+    anchored = {v: design_lpv(v, NOMINAL, scheduled=False) for v in variants}
+    lpv = {v: design_lpv(v, NOMINAL) for v in variants}
+    out: dict[tuple[str, str, int], Trace] = {}
+    for seed in seeds:
+        cfg = ExcitationConfig(seed=seed)
+        one = run_plant(Plant(NOMINAL), stop_time=stop_time, excitation=Excitation(cfg))
+        two = run_two_axis_plant(
+            TwoAxisPlant(NOMINAL, axis3_moving=True),
+            stop_time=stop_time,
+            excitation=Excitation(cfg, axis3=Axis3SweepConfig(seed=seed)),
+        )
+        zeros = np.zeros_like(one.t)
+        for v in variants:
+            r1 = run_observer(fixed[v], one.Iref2, one.q2m)
+            out[v, "one-axis", seed] = Trace(one.t, one.dq2, r1.dq2_hat, zeros)
+            rf = run_observer(fixed[v], two.Iref2, two.q2m)
+            out[v, "fixed", seed] = Trace(two.t, two.dq2, rf.dq2_hat, two.q3)
+            for d, design in (("fixed+q3m", anchored[v]), ("lpv", lpv[v])):
+                r = run_lpv_observer(LPVObserver(design, "linear"), two.Iref2, two.q2m, two.q3m)
+                out[v, d, seed] = Trace(two.t, two.dq2, r.dq2_hat, two.q3)
+    return out
+
+
+def band_fits(trace: Trace, bands_deg: Sequence[float] = BANDS_DEG) -> list[float]:
+    """Fit % over the ticks after FIT_START whose |q3 - q0| lies in each band [lo, hi) deg;
+    NaN for a band with fewer than 2 ticks."""
+    k0 = int(round(FIT_START / TS))
+    a = np.degrees(np.abs(trace.q3[k0:]))
+    y, yh = trace.dq2[k0:], trace.dq2_hat[k0:]
+    out = []
+    for lo, hi in zip(bands_deg[:-1], bands_deg[1:], strict=True):
+        m = (a >= lo) & (a < hi)
+        out.append(fit_percent(y[m], yh[m]) if m.sum() >= 2 else float("nan"))
+    return out
+
+
+def _seeds(traces: Traces) -> list[int]:
+    return sorted({s for _, _, s in traces})
+
+
+def _variants(traces: Traces) -> list[str]:
+    return [v for v in dict.fromkeys(v for v, _, _ in traces)]
+
+
+def _mean_fit(traces: Traces, v: str, d: str) -> float:
+    return float(np.mean([traces[v, d, s].fit() for s in _seeds(traces)]))
+
+
+def _mean_bands(traces: Traces, v: str, d: str) -> np.ndarray:
+    return np.nanmean([band_fits(traces[v, d, s]) for s in _seeds(traces)], axis=0)
+
+
+def two_axis_markdown(traces: Traces, note: str = "") -> str:
+    """The table of item 3: per variant and seed the one-axis fit, the fixed and the LPV fit on
+    the two-axis run; then the fits per |q3 - q0| band, means over the seeds."""
+    body = []
+    for v in _variants(traces):
+        for s in _seeds(traces):
+            one, fx, fa, lp = (traces[v, d, s].fit() for d in ("one-axis", *DESIGNS))
+            body.append([v, str(s), *(f"{x:.2f}" for x in (one, fx, fa, lp)), f"{lp - one:+.2f}"])
+    head = ["variant", "seed", "one-axis (axis 3 braked)", "fixed q0 design", "fixed + q3m",
+            "LPV", "LPV - one-axis"]  # fmt: skip
+    bands = [f"{lo:g}-{hi:g} deg" for lo, hi in zip(BANDS_DEG[:-1], BANDS_DEG[1:], strict=True)]
+    band_rows = []
+    for v in _variants(traces):
+        for d in DESIGNS:
+            band_rows.append([v, d, *(f"{x:.2f}" for x in _mean_bands(traces, v, d))])
+    parts = [
+        _md_table(head, body),
+        "",
+        "Fit % of dq2 after 0.2 s. Fit per band of |q3 - q0| (the ticks whose link-3 angle lies "
+        f"in the band), mean over seeds {_seeds(traces)}:",
+        "",
+        _md_table(["variant", "design", *bands], band_rows),
+    ]
+    if note:
+        parts += ["", note]
+    return "\n".join(parts)
+
+
+def two_axis_findings(traces: Traces) -> list[Finding]:
+    """The issue's expected result, checked: the fixed design degrades as q3 moves away from q0
+    (judged on the q0 design with the q3m anchor, which isolates M(q3): its fit in the far band
+    below the near band's, for the 6-state variants; the 4-state model has no link-3 spring to
+    anchor and is reported, not judged); the LPV design holds its one-axis fit within a
+    point (every variant, mean over the seeds)."""
+    out = []
+    details, ok = [], True
+    for v in _variants(traces):
+        b = _mean_bands(traces, v, "fixed+q3m")
+        if v.startswith("6"):
+            ok &= bool(b[-1] < b[0])
+        details.append(f"{v} {b[0]:.2f} -> {b[-1]:.2f}")
+    out.append(
+        Finding(
+            "the q0 design (q3m anchor) degrades as q3 moves away from q0 (6-state models)",
+            ok,
+            f"fit for |q3 - q0| < {BANDS_DEG[1]:g} deg -> >= {BANDS_DEG[-2]:g} deg: "
+            + ", ".join(details),
+        )
+    )
+    details, ok = [], True
+    for v in _variants(traces):
+        one, lp = _mean_fit(traces, v, "one-axis"), _mean_fit(traces, v, "lpv")
+        ok &= bool(lp >= one - HOLD_POINTS)
+        details.append(f"{v} {one:.2f} -> {lp:.2f}")
+    out.append(
+        Finding(
+            f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point",
+            ok,
+            "one-axis -> LPV on the two-axis run: " + ", ".join(details),
+        )
+    )
+    return out
+
+
+def fig_two_axis(out: Path, traces: Traces, variant: str = "6K+coulomb", seed: int = 0):
+    """dq2 against the fixed and the LPV estimate while q3 moves (upper panel), q3 (lower)."""
+    from flexobs.batch.report.figures import _plt, _save
+
+    plt = _plt()
+    fx, lp = traces[variant, "fixed", seed], traces[variant, "lpv", seed]
+    k0 = int(round(FIT_START / TS))
+    fig, (ax, ax3) = plt.subplots(
+        2, 1, figsize=(11, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
+    )
+    ax.plot(fx.t[k0:], fx.dq2[k0:], lw=1.3, label="dq2 (truth)")
+    ax.plot(fx.t[k0:], fx.dq2_hat[k0:], "--", lw=1.0, label=f"fixed q0 design ({fx.fit():.2f} %)")
+    ax.plot(lp.t[k0:], lp.dq2_hat[k0:], ":", lw=1.2, label=f"LPV design ({lp.fit():.2f} %)")
+    ax.set_ylabel("rad/s")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"two-axis run: {variant}, seed {seed}, link-2 velocity while axis 3 sweeps")
+    ax3.plot(fx.t[k0:], np.degrees(fx.q3[k0:]), lw=1.0, color="k")
+    ax3.set_ylabel("q3 - q0 [deg]")
+    ax3.set_xlabel("time [s]")
+    ax3.grid(alpha=0.3)
+    png = _save(fig, out / f"fig_two_axis_{variant.replace('+', '_')}.png")
+    return png, (
+        f"{variant}, seed {seed}: fit {fx.fit():.2f} % (fixed) and {lp.fit():.2f} % (LPV, "
+        "tables on a 5-deg grid, linear, re-scheduled every 10 ms from q3m)."
+    )

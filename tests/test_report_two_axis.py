@@ -1,0 +1,75 @@
+"""flexobs.batch.report.two_axis: band fits, the table and the expected-result findings on
+synthetic traces (each statement made to pass and to fail), and the report's section."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexobs.batch.report.two_axis import (
+    BANDS_DEG,
+    Trace,
+    band_fits,
+    two_axis_findings,
+    two_axis_markdown,
+)
+from flexobs.constants import TS
+
+K = 5000
+T = np.arange(K) * TS
+DQ2 = np.sin(2 * np.pi * 3.0 * T)
+Q3 = np.radians(60.0) * np.sin(2 * np.pi * 0.5 * T)  # sweeps every band
+
+
+def _trace(err_near: float, err_far: float, q3: np.ndarray = Q3) -> Trace:
+    """dq2_hat = dq2 plus an error that grows with |q3| from err_near to err_far."""
+    w = np.abs(np.degrees(q3)) / 60.0
+    noise = np.cos(2 * np.pi * 37.0 * T)
+    return Trace(T, DQ2, DQ2 + ((1 - w) * err_near + w * err_far) * noise, q3)
+
+
+def _traces(lpv_err: float, anchored_far: float) -> dict:
+    out = {}
+    for v in ("4L+coulomb", "6K+coulomb"):
+        for s in (0, 1):
+            out[v, "one-axis", s] = _trace(0.01, 0.01, np.zeros(K))
+            out[v, "fixed", s] = _trace(0.5, 0.5)
+            out[v, "fixed+q3m", s] = _trace(0.05, anchored_far)
+            out[v, "lpv", s] = _trace(lpv_err, lpv_err)
+    return out
+
+
+def test_band_fits_follow_the_error_per_band():
+    fits = band_fits(_trace(0.0, 0.3))
+    assert len(fits) == len(BANDS_DEG) - 1
+    assert fits[0] > fits[1] > fits[2]
+    assert fits[0] > 90.0 and fits[2] < 80.0
+    # a band the angle never reaches has no fit
+    assert np.isnan(band_fits(_trace(0.0, 0.3, 0.1 * Q3))[-1])
+
+
+def test_findings_pass_and_fail_on_the_numbers():
+    good = two_axis_findings(_traces(lpv_err=0.012, anchored_far=0.3))
+    assert [f.passed for f in good] == [True, True]
+    assert "6K+coulomb" in good[0].detail and "->" in good[1].detail
+    # the LPV estimate 5 points worse than the one-axis fit, the anchored q0 design not degrading
+    bad = two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.02))
+    assert [f.passed for f in bad] == [False, False]
+
+
+def test_markdown_has_a_row_per_variant_and_seed_and_the_bands():
+    md = two_axis_markdown(_traces(0.012, 0.3), "note")
+    assert md.count("| 6K+coulomb | 0 |") == 1 and md.count("| 4L+coulomb | 1 |") == 1
+    assert "| 6K+coulomb | fixed+q3m |" in md and "40-90 deg" in md and md.endswith("note")
+
+
+@pytest.mark.parametrize("seed", [0])
+def test_reference_traces_lpv_holds_where_the_q0_design_does_not(seed):
+    """The shipped scenario (1 s: a stroke of axis 3), 6K: the LPV design stays within a point
+    of the one-axis fit, the q0 design loses more than ten."""
+    from flexobs.batch.report.two_axis import reference_traces
+
+    tr = reference_traces(("6K+coulomb",), (seed,), stop_time=1.0)
+    one, fixed, lpv = (tr["6K+coulomb", d, seed].fit() for d in ("one-axis", "fixed", "lpv"))
+    assert lpv >= one - 1.0
+    assert fixed < one - 10.0
