@@ -62,6 +62,23 @@ def test_lpv_observer_on_a_grid_angle_is_that_grid_design_bit_for_bit(lpvs, mult
     assert abs(got.fit(pr) - fixed.fit(pr)) < 1e-6
 
 
+def test_a_q0_disturbance_observer_closes_the_loop_as_in_run_observer(lpvs, multisine_run):
+    """With axis 3 braked (q3m = 0) the centre row and the q0 DO give run_observer's +do run
+    bit for bit: d_hat(k) before the tick, the DO's update with e(k) after it."""
+    lpv = lpvs["6L+coulomb"]
+    pr = multisine_run
+    centre = lpv.designs[lpv.grid.count // 2]
+    with_do = design_observer("6L+coulomb+do", centre.params)
+    zeros = np.zeros(len(pr.t))
+    got = run_lpv_observer(
+        LPVObserver(lpv, "nearest"), pr.Iref2, pr.q2m, zeros, with_do.disturbance
+    )
+    want = run_observer(with_do, pr.Iref2, pr.q2m)
+    np.testing.assert_array_equal(got.d_hat, want.d_hat)
+    np.testing.assert_array_equal(got.x_hat, want.x_hat)
+    assert np.abs(got.d_hat).max() > 0  # the outer loop did act
+
+
 def test_lpv_beats_the_fixed_design_when_q3_moves(lpvs, two_axis_run, fits):
     """Measured on these 2 s (seed 0): 4L 95.14 -> 95.41, 6L 95.15 -> 99.09, 6K 59.71 -> 99.21 %;
     fed the wrong side of the sweep (-q3m) the LPV design is worse than fixed."""

@@ -50,7 +50,7 @@ def test_quick_report_writes_figures_and_tables(quick_report):
     assert "## Beyond the paper: both axes moving" in md
     for v in ("4L+coulomb", "6L+coulomb", "6K+coulomb"):
         assert all(f"| {v} | {s} |" in md for s in (0, 1, 2))
-    assert [f.passed for f in quick_report.findings["two-axis"]] == [True, True]
+    assert [f.passed for f in quick_report.findings["two-axis"]] == [True, True, True]
     # every robot row the paper reports is computed; one below 80 % says why, with numbers
     paper = [
         r

@@ -36,6 +36,8 @@ def _traces(lpv_err: float, anchored_far: float) -> dict:
             out[v, "fixed", s] = _trace(0.5, 0.5)
             out[v, "fixed+q3m", s] = _trace(0.05, anchored_far)
             out[v, "lpv", s] = _trace(lpv_err, lpv_err)
+            out[v, "one-axis+do", s] = _trace(0.01, 0.01, np.zeros(K))
+            out[v, "lpv+do", s] = _trace(lpv_err, lpv_err)
     return out
 
 
@@ -50,11 +52,11 @@ def test_band_fits_follow_the_error_per_band():
 
 def test_findings_pass_and_fail_on_the_numbers():
     good = two_axis_findings(_traces(lpv_err=0.012, anchored_far=0.3))
-    assert [f.passed for f in good] == [True, True]
+    assert [f.passed for f in good] == [True, True, True]
     assert "6K+coulomb" in good[0].detail and "->" in good[1].detail
     # the LPV estimate 5 points worse than the one-axis fit, the anchored q0 design not degrading
     bad = two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.02))
-    assert [f.passed for f in bad] == [False, False]
+    assert [f.passed for f in bad] == [False, False, False]
 
 
 def test_markdown_has_a_row_per_variant_and_seed_and_the_bands():
@@ -66,10 +68,12 @@ def test_markdown_has_a_row_per_variant_and_seed_and_the_bands():
 @pytest.mark.parametrize("seed", [0])
 def test_reference_traces_lpv_holds_where_the_q0_design_does_not(seed):
     """The shipped scenario (1 s: a stroke of axis 3), 6K: the LPV design stays within a point
-    of the one-axis fit, the q0 design loses more than ten."""
+    of the one-axis fit, the q0 design loses more than ten; the same with the q0 DO."""
     from flexobs.batch.report.two_axis import reference_traces
 
     tr = reference_traces(("6K+coulomb",), (seed,), stop_time=1.0)
     one, fixed, lpv = (tr["6K+coulomb", d, seed].fit() for d in ("one-axis", "fixed", "lpv"))
     assert lpv >= one - 1.0
     assert fixed < one - 10.0
+    one_do, lpv_do = (tr["6K+coulomb", d, seed].fit() for d in ("one-axis+do", "lpv+do"))
+    assert lpv_do >= one_do - 1.0

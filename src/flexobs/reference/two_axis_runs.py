@@ -5,6 +5,7 @@ observer on its 10 ms schedule from the encoder q3m."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,8 +13,12 @@ from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.reference.excitation import Excitation
 from flexobs.reference.lpv_observer import LPVObserver
+from flexobs.reference.observer import DisturbanceObserver
 from flexobs.reference.runs import ObserverRun, PlantRun, n_ticks
 from flexobs.reference.two_axis_plant import TwoAxisPlant
+
+if TYPE_CHECKING:  # scipy-free at run time
+    from flexobs.design.disturbance import DisturbanceObserverDesign
 
 __all__ = ["TwoAxisRun", "run_two_axis_plant", "run_lpv_observer"]
 
@@ -51,17 +56,31 @@ def run_two_axis_plant(
 
 
 def run_lpv_observer(
-    observer: LPVObserver, Iref2: np.ndarray, q2m: np.ndarray, q3m: np.ndarray
+    observer: LPVObserver,
+    Iref2: np.ndarray,
+    q2m: np.ndarray,
+    q3m: np.ndarray,
+    disturbance: DisturbanceObserverDesign | None = None,
 ) -> ObserverRun:
-    """Run an LPV observer (no DO) over recorded Iref2, q2m and q3m."""
+    """Run an LPV observer over recorded Iref2, q2m and q3m; with ``disturbance`` (a DO
+    designed at q0, not scheduled) its d_hat closes the outer loop as in ``run_observer``:
+    d_hat(k) from the DO's state, then the observer's tick, then the DO's update with e(k)."""
     K = len(Iref2)
     if not (len(q2m) == K and len(q3m) == K):
         raise ParameterError("Iref2, q2m and q3m must have the same length")
     s = observer.initial_state()
+    do = None
+    if disturbance is not None:
+        do = DisturbanceObserver(disturbance.A, disturbance.B, disturbance.C)
+        z = do.initial_state()
     Xh = np.zeros((K, observer.n))
-    yh, e = np.zeros(K), np.zeros(K)
+    yh, e, dh = np.zeros(K), np.zeros(K), np.zeros(K)
     for k in range(K):
         Xh[k] = s.x_hat
         yh[k] = observer.output_estimate(s)
-        e[k] = observer.step(s, k, float(Iref2[k]), float(q2m[k]), float(q3m[k]))
-    return ObserverRun(Xh[:, observer.dq2_index], yh, e, np.zeros(K), Xh)
+        d = do.output(z) if do is not None else 0.0
+        dh[k] = d
+        e[k] = observer.step(s, k, float(Iref2[k]), float(q2m[k]), float(q3m[k]), d)
+        if do is not None:
+            z = do.update(z, e[k])
+    return ObserverRun(Xh[:, observer.dq2_index], yh, e, dh, Xh)

@@ -4,6 +4,13 @@ re-scheduled every 10 ms ("lpv"), for 4L, 6L and 6K with Coulomb compensation, s
 fit per band of |q3 - q0| (does the fixed design degrade as q3 moves away, does the LPV design
 hold its one-axis fit?); and the figure of dq2 against both estimates while q3 moves.
 
+The disturbance observer is not scheduled: the one designed at q0 closes the loop around the
+LPV observer ("lpv+do"). Why that suffices: the Luenberger pole rule puts the inner observer's
+poles at the same places at every q3 (they differ by < 1e-9 over the grid), so the DO's
+cancellation of them holds everywhere, and only the d_hat -> e gain Pv(1) moves with M22(q3)
+(+13 % for 6L over +-70 deg), which the integral action absorbs; the check is measured, not
+assumed: the +do variant's LPV fit against its one-axis fit (``two_axis_findings``).
+
 The traces come from :func:`reference_traces` (the numpy reference: ``TwoAxisPlant``,
 ``Excitation`` with the axis-3 sweep, ``run_observer`` / ``run_lpv_observer``); everything else
 here works on them and does not care where they came from.
@@ -41,6 +48,8 @@ TWO_AXIS_VARIANTS = ("4L+coulomb", "6L+coulomb", "6K+coulomb")
 DESIGNS = ("fixed", "fixed+q3m", "lpv")
 #: bands of |q3 - q0| [deg]: near the design pose, halfway, far
 BANDS_DEG = (0.0, 20.0, 40.0, 90.0)
+#: the +do runs: the variant with its DO on the one-axis run, the LPV observer with the q0 DO
+DO_DESIGNS = ("one-axis+do", "lpv+do")
 #: "holds its one-axis fit within a point" (the issue's expected result)
 HOLD_POINTS = 1.0
 
@@ -83,6 +92,7 @@ def reference_traces(
     from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
 
     fixed = {v: design_observer(v, NOMINAL) for v in variants}
+    with_do = {v: design_observer(f"{v}+do", NOMINAL) for v in variants}
     anchored = {v: design_lpv(v, NOMINAL, scheduled=False) for v in variants}
     lpv = {v: design_lpv(v, NOMINAL) for v in variants}
     out: dict[tuple[str, str, int], Trace] = {}
@@ -98,11 +108,21 @@ def reference_traces(
         for v in variants:
             r1 = run_observer(fixed[v], one.Iref2, one.q2m)
             out[v, "one-axis", seed] = Trace(one.t, one.dq2, r1.dq2_hat, zeros)
+            r1 = run_observer(with_do[v], one.Iref2, one.q2m)
+            out[v, "one-axis+do", seed] = Trace(one.t, one.dq2, r1.dq2_hat, zeros)
             rf = run_observer(fixed[v], two.Iref2, two.q2m)
             out[v, "fixed", seed] = Trace(two.t, two.dq2, rf.dq2_hat, two.q3)
             for d, design in (("fixed+q3m", anchored[v]), ("lpv", lpv[v])):
                 r = run_lpv_observer(LPVObserver(design, "linear"), two.Iref2, two.q2m, two.q3m)
                 out[v, d, seed] = Trace(two.t, two.dq2, r.dq2_hat, two.q3)
+            r = run_lpv_observer(
+                LPVObserver(lpv[v], "linear"),
+                two.Iref2,
+                two.q2m,
+                two.q3m,
+                with_do[v].disturbance,
+            )
+            out[v, "lpv+do", seed] = Trace(two.t, two.dq2, r.dq2_hat, two.q3)
     return out
 
 
@@ -141,10 +161,15 @@ def two_axis_markdown(traces: Traces, note: str = "") -> str:
     body = []
     for v in _variants(traces):
         for s in _seeds(traces):
-            one, fx, fa, lp = (traces[v, d, s].fit() for d in ("one-axis", *DESIGNS))
-            body.append([v, str(s), *(f"{x:.2f}" for x in (one, fx, fa, lp)), f"{lp - one:+.2f}"])
+            one, fx, fa, lp, od, ld = (
+                traces[v, d, s].fit() for d in ("one-axis", *DESIGNS, *DO_DESIGNS)
+            )
+            body.append(
+                [v, str(s), *(f"{x:.2f}" for x in (one, fx, fa, lp)), f"{lp - one:+.2f}",
+                 f"{od:.2f}", f"{ld:.2f}"]
+            )  # fmt: skip
     head = ["variant", "seed", "one-axis (axis 3 braked)", "fixed q0 design", "fixed + q3m",
-            "LPV", "LPV - one-axis"]  # fmt: skip
+            "LPV", "LPV - one-axis", "one-axis +do", "LPV + q0 DO"]  # fmt: skip
     bands = [f"{lo:g}-{hi:g} deg" for lo, hi in zip(BANDS_DEG[:-1], BANDS_DEG[1:], strict=True)]
     band_rows = []
     for v in _variants(traces):
@@ -168,7 +193,8 @@ def two_axis_findings(traces: Traces) -> list[Finding]:
     (judged on the q0 design with the q3m anchor, which isolates M(q3): its fit in the far band
     below the near band's, for the 6-state variants; the 4-state model has no link-3 spring to
     anchor and is reported, not judged); the LPV design holds its one-axis fit within a
-    point (every variant, mean over the seeds)."""
+    point (every variant, mean over the seeds); with the DO designed at q0 it holds the +do
+    variant's one-axis fit within a point (the DO needs no schedule)."""
     out = []
     details, ok = [], True
     for v in _variants(traces):
@@ -194,6 +220,19 @@ def two_axis_findings(traces: Traces) -> list[Finding]:
             f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point",
             ok,
             "one-axis -> LPV on the two-axis run: " + ", ".join(details),
+        )
+    )
+    details, ok = [], True
+    for v in _variants(traces):
+        one, lp = _mean_fit(traces, v, "one-axis+do"), _mean_fit(traces, v, "lpv+do")
+        ok &= bool(lp >= one - HOLD_POINTS)
+        details.append(f"{v}+do {one:.2f} -> {lp:.2f}")
+    out.append(
+        Finding(
+            "the DO designed at q0 needs no schedule: with it, the LPV design holds the +do "
+            f"variant's one-axis fit within {HOLD_POINTS:g} point",
+            ok,
+            "one-axis -> LPV + q0 DO: " + ", ".join(details),
         )
     )
     return out
