@@ -8,8 +8,9 @@ The disturbance observer is not scheduled: the one designed at q0 closes the loo
 LPV observer ("lpv+do"). Why that suffices: the Luenberger pole rule puts the inner observer's
 poles at the same places at every q3 (they differ by < 1e-9 over the grid), so the DO's
 cancellation of them holds everywhere, and only the d_hat -> e gain Pv(1) moves with M22(q3)
-(+13 % for 6L over +-70 deg), which the integral action absorbs; the check is measured, not
-assumed: the +do variant's LPV fit against its one-axis fit (``two_axis_findings``).
+(up to +13 % for 6L, -22..+40 % for 4L over +-70 deg), which the integral action absorbs; for
+the Kalman 6K the poles move by up to 0.016 in z and Pv(1) by < 0.05 %. The check is measured,
+not assumed: the +do variant's LPV fit against its one-axis fit (``two_axis_findings``).
 
 The traces come from :func:`reference_traces` (the numpy reference: ``TwoAxisPlant``,
 ``Excitation`` with the axis-3 sweep, ``run_observer`` / ``run_lpv_observer``); everything else
