@@ -139,3 +139,60 @@ def test_robot_finding_every_paper_row_above_80():
     f = {x.name.split(" (")[0]: x for x in robot_findings(rows)}
     ev = f["every row the paper reports is computed and fits >= 80 %"]
     assert not ev.passed and "6K+do identified data, normal, seed 0: 79.0 %" in ev.detail
+
+
+def test_reason_sentence_names_the_motor_friction_and_its_handling():
+    from flexobs.batch.report.diagnosis import Reason
+
+    plain = Reason("the Stribeck bump", 78.6, 80.4).sentence("7K x")
+    assert plain == "7K x: the Stribeck bump is in no observer model; without it the fit is " + (
+        "80.4 % instead of 78.6 %"
+    )
+    r = Reason("the motor's nonlinear friction", 76.2, 98.3, "it has none", ("the bump", 78.1))
+    assert r.sentence("7K y") == (
+        "7K y: the motor's nonlinear friction is not in this observer's model (it has none); "
+        "without it the fit is 98.3 % instead of 76.2 % (without the bump alone 78.1 %)"
+    )
+
+
+@pytest.fixture(scope="module")
+def robot_quick_runs():
+    from flexobs.batch.report import experiments_folder
+    from flexobs.batch.spec import load_spec
+
+    spec = load_spec(experiments_folder() / "robot.toml", quick=True)
+    columns = (("nominal", "simulation"), ("identified", "identified"))  # the paper's two
+    paper = [r for r in spec.runs if (r.inputs["design"], r.inputs["preset"]) in columns]
+    return {(r.variant, r.inputs["design"], r.inputs["trajectory"]): r for r in paper}
+
+
+def test_unmodelled_reason_removes_the_motor_friction_as_a_whole(robot_quick_runs):
+    """Issue 17 item 2: the 7K row on the exciting trajectory is below 80 % because it has no
+    model of the motor's Coulomb + Stribeck friction; removing both from the robot (beta_c22 is
+    a physical parameter, beta_s22 a plant option) raises it far more than either effect of
+    the old list, and Eq. (27)'s compensation, measured, does not recover it."""
+    from dataclasses import replace
+
+    from flexobs.batch.report.diagnosis import row_fit, unmodelled_reason
+
+    run = robot_quick_runs[("7K", "identified", "exciting")]
+    run = replace(run, inputs={**run.inputs, "stop_time": 0.8})  # 0.6 s of fit: a CI budget
+    reason = unmodelled_reason(run)
+    assert reason.what.startswith("the motor's nonlinear friction (Coulomb beta_c22 = 0.37 N m")
+    assert reason.fit == row_fit(run) and reason.fit_without > reason.fit + 10
+    assert reason.also is not None and reason.fit < reason.also[1] < reason.fit_without
+    assert "with Eq. (27)'s Coulomb compensation the fit is" in reason.handling
+    comp = row_fit(run, variant="7K+coulomb")
+    assert f"{comp:.1f} %" in reason.handling and comp < reason.fit_without - 10
+    # the physical change reaches the plant: without beta_c22 the fit differs from the bump's
+    assert row_fit(run, {"beta_s22": 0.0}) != reason.fit_without
+
+
+def test_friction_handling_of_a_do_row_names_its_bandwidth_and_the_refused_choice(
+    robot_quick_runs,
+):
+    from flexobs.batch.report.diagnosis import friction_handling
+
+    text = friction_handling(robot_quick_runs[("6L+do", "identified", "exciting")])
+    assert text.startswith("its DO, m=2 at 5 Hz (noise gain 1.10)")
+    assert "m=1 at 10 Hz is refused with noise gain 94" in text
