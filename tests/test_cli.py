@@ -25,6 +25,7 @@ def test_design_json(capsys):
         "Gamma_p",
         "L",
         "observer_poles",
+        "rest_radius",
         "do",
     ):
         assert key in out

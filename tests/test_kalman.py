@@ -68,3 +68,25 @@ def test_identified_6k_preset_is_table9_dq3_weight_on_table6():
     assert sensitivity(literal) > 0.5
     assert 0.05 < sensitivity(G9) < 0.2
     assert sensitivity(G6) < 0.01
+
+
+def test_rest_radius_is_the_compensated_observers_stability_at_rest():
+    """Eq. (27)'s compensation linearised at rest (slope Cw of Cw atan at 0) destabilises the
+    7K preset (a stiff motor-side friction of time constant Jm2/beta_c22 ~ Ts, issue 17): the
+    number says so, and the reference observer left at rest with a tiny estimate error grows
+    with it and decays without it."""
+    from flexobs.reference import Observer
+
+    d = design_observer("7K+coulomb", NOMINAL)
+    assert max(abs(d.poles)) < 1 < d.rest_radius < 1.02
+    assert design_observer("6L+coulomb", NOMINAL).rest_radius < 1
+
+    def grown(design) -> float:
+        obs = Observer(design)
+        st = obs.initial_state()
+        st.x_hat[design.comp_index] = 1e-9  # rad/s, deep in the atan's linear range
+        for _ in range(3000):
+            obs.update(st, 0.0, 0.0, 0.0, 0.0)
+        return abs(st.x_hat[design.comp_index]) / 1e-9
+
+    assert grown(d) > 10 and grown(design_observer("7K", NOMINAL)) < 1

@@ -182,6 +182,7 @@ def test_unmodelled_reason_removes_the_motor_friction_as_a_whole(robot_quick_run
     assert reason.fit == row_fit(run) and reason.fit_without > reason.fit + 10
     assert reason.also is not None and reason.fit < reason.also[1] < reason.fit_without
     assert "with Eq. (27)'s Coulomb compensation the fit is" in reason.handling
+    assert "its linearisation at rest being unstable (|eig| 1.0" in reason.handling
     comp = row_fit(run, variant="7K+coulomb")
     assert f"{comp:.1f} %" in reason.handling and comp < reason.fit_without - 10
     # the physical change reaches the plant: without beta_c22 the fit differs from the bump's
@@ -191,8 +192,13 @@ def test_unmodelled_reason_removes_the_motor_friction_as_a_whole(robot_quick_run
 def test_friction_handling_of_a_do_row_names_its_bandwidth_and_the_refused_choice(
     robot_quick_runs,
 ):
-    from flexobs.batch.report.diagnosis import friction_handling
+    from dataclasses import replace
 
-    text = friction_handling(robot_quick_runs[("6L+do", "identified", "exciting")])
+    from flexobs.batch.report.diagnosis import friction_handling, row_fit
+
+    run = robot_quick_runs[("6L+do", "identified", "exciting")]
+    run = replace(run, inputs={**run.inputs, "stop_time": 0.8})
+    text = friction_handling(run)
     assert text.startswith("its DO, m=2 at 5 Hz (noise gain 1.10)")
     assert "m=1 at 10 Hz is refused with noise gain 94" in text
+    assert text.endswith(f"; without a DO the fit is {row_fit(run, variant='6L'):.1f} %")

@@ -86,6 +86,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         "coulomb": v.coulomb,
         "Cw": d.Cw,
         "comp_index": d.comp_index + 1,
+        "rest_radius": d.rest_radius,
     }
     if d.R is not None:
         out["kalman"] = {"G": d.G.tolist(), "R": d.R}

@@ -55,6 +55,24 @@ class ObserverDesign:
     def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.dm.Phi - np.outer(self.L, self.dm.C))
 
+    @property
+    def rest_radius(self) -> float:
+        """Spectral radius of the observer with Eq. (27)'s compensation linearised at rest,
+        Phi - L C - Cw Gamma_d e_i^T (d/dv Cw atan(v) = Cw at v = 0; ARCHITECTURE Sec. 3).
+
+        At rest the atan is a stiff viscous friction (slope beta_c22 per rad/s: a motor-side
+        time constant Jm2/beta_c22 of about one tick), applied at x_hat_i(k) and held over the
+        tick; the gain L is designed without it. Above 1 the compensated observer is unstable
+        wherever dq2m stays near 0 (robot experiment: 7K 1.0097, 6L on the identified set with
+        Table 8's poles 1.0014; the fits of those rows fall when the compensation is added)."""
+        dm = self.dm
+        F = (
+            dm.Phi
+            - np.outer(self.L, dm.C)
+            - self.Cw * np.outer(dm.Gamma_d, np.eye(dm.n)[self.comp_index])
+        )
+        return float(np.max(np.abs(np.linalg.eigvals(F))))
+
 
 def design_observer(
     variant: Variant | str,

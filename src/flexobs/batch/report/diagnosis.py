@@ -8,8 +8,10 @@
   removed in turn -- the row's recorded current replayed on a robot without it -- and the row
   re-run on the numpy reference, which gives the FMUs' result bit for bit; the effect whose
   removal raises the fit most is the row's reason, stated with how the observer handles the
-  motor friction (its DO's order, bandwidth and noise gain; or, without a DO, the fit with
-  Eq. (27)'s compensation added) and the largest single unmodelled effect beside it.
+  motor friction (its DO's order, bandwidth and noise gain, and the fit without the DO; or,
+  without a DO, the fit with Eq. (27)'s compensation added and, where it is unstable, the
+  spectral radius of that compensation's linearisation at rest, ``ObserverDesign.rest_radius``)
+  and the largest single unmodelled effect beside it.
 * ``design_contrast``: the designs of the "nominal data" and "identified data" columns, by the
   two numbers that decide them (issue 17): the DC sensitivity of dq2_hat to a motor-side
   disturbance, e1 (I - F)^-1 Gamma_d [rad/s per A], and the DO's choice and noise gain
@@ -160,11 +162,17 @@ def friction_handling(run: Run) -> str:
         if do.rejected:
             m, f, g = do.rejected[0]
             text += f"; m={m} at {f:g} Hz is refused with noise gain {g:.3g}"
-        return text
+        inner = str(Variant(v.n, v.kind, v.coulomb, False))
+        return text + f"; without a DO the fit is {row_fit(run, variant=inner):.1f} %"
     if v.coulomb:
         return "Eq. (27) compensates its atan part only"
-    fit = row_fit(run, variant=str(v.with_compensation("coulomb")))
-    return f"it has no friction model; with Eq. (27)'s Coulomb compensation the fit is {fit:.1f} %"
+    comp = str(v.with_compensation("coulomb"))
+    fit = row_fit(run, variant=comp)
+    radius = _design(run, comp).rest_radius
+    text = f"it has no friction model; with Eq. (27)'s Coulomb compensation the fit is {fit:.1f} %"
+    if radius >= 1:
+        text += f", its linearisation at rest being unstable (|eig| {radius:.4f})"
+    return text
 
 
 def unmodelled_reason(run: Run) -> Reason:
