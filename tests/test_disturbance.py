@@ -38,7 +38,8 @@ def _do_tf(do, z):
 @pytest.mark.parametrize("base", ["4L", "6L"])
 @pytest.mark.parametrize("m", [1, 2])
 def test_realisation_equals_polynomial_diophantine_solution(base, m):
-    """Polynomial oracle where it is well conditioned (observer poles away from z = 1)."""
+    """Polynomial oracle where it is well conditioned (observer poles away from z = 1; with
+    m = 3 the degree-9 polynomials of 6L lose 1.3e-6 at 0.3 Hz: the closed form covers it)."""
     d = design_observer(f"{base}+do", NOMINAL, do_order=m)
     for f in (0.3, 3.0, 30.0, 300.0):
         z = np.exp(2j * np.pi * f * d.dm.Ts)
@@ -47,7 +48,7 @@ def test_realisation_equals_polynomial_diophantine_solution(base, m):
 
 
 @pytest.mark.parametrize("base", FEASIBLE)
-@pytest.mark.parametrize("m", [1, 2])
+@pytest.mark.parametrize("m", [1, 2, 3])
 def test_realisation_equals_closed_form(base, m):
     """Do = D S'/((z-1) R') = S' / ((z-p)^m - S' Pv(z)), since (z-1) R' = Am - N S'."""
     d = design_observer(f"{base}+do", NOMINAL, do_order=m)
@@ -91,8 +92,11 @@ def test_five_and_seven_state_do_infeasible(variant):
 
 
 def test_bad_do_order():
-    with pytest.raises(DesignError, match="m=3"):
-        design_observer("4L+do", NOMINAL, do_order=3)
+    with pytest.raises(DesignError, match="m=4"):
+        design_observer("4L+do", NOMINAL, do_order=4)
+    # m = 3 fits the FMU's 9 DO states on n <= 6 only
+    with pytest.raises(DesignError, match="m=3 on the 7-state model has 10 states"):
+        design_observer("7K+do", NOMINAL, do_order=3)
 
 
 # ---- noise gain (issue 17): the DO never amplifies a disturbance by more than the bound
@@ -133,16 +137,18 @@ def test_paper_prescription_kept_where_its_noise_gain_is_low():
 def test_fast_inner_observer_gets_a_do_within_the_bound():
     """6L on the identified set with Table 8's 200-300 Hz poles: the paper's DO would amplify
     a disturbance 94 times near 250 Hz (the identified rows' collapse); the design takes more
-    roll-off and a lower bandwidth instead and records what it rejected."""
+    roll-off instead (m = 3 at the paper's 10 Hz: T's peak near 250 Hz falls by ~f_peak/f_do
+    per pole) and records what it rejected."""
     from flexobs.design.disturbance import NOISE_GAIN_MAX
     from flexobs.model.params import IDENTIFIED
 
     do = design_observer("6L+do", IDENTIFIED, preset="identified").disturbance
     assert do.noise_gain <= NOISE_GAIN_MAX
-    assert (do.m, do.pole_hz) == (2, 5.0)
+    assert (do.m, do.pole_hz) == (3, 10.0) and do.n_do == 9
     assert do.rejected[0][:2] == (1, 10.0) and do.rejected[0][2] > 50
+    assert do.rejected[1][:2] == (2, 10.0) and do.rejected[1][2] > NOISE_GAIN_MAX
     with pytest.raises(
-        DesignError, match=r"noise gain .* exceeds 2 \(m=1, 10 Hz.*m=2, 5 Hz passes"
+        DesignError, match=r"noise gain .* exceeds 2 \(m=1, 10 Hz.*m=3, 10 Hz passes"
     ):
         design_observer("6L+do", IDENTIFIED, preset="identified", do_order=1, do_pole_hz=10.0)
 

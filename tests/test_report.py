@@ -199,6 +199,6 @@ def test_friction_handling_of_a_do_row_names_its_bandwidth_and_the_refused_choic
     run = robot_quick_runs[("6L+do", "identified", "exciting")]
     run = replace(run, inputs={**run.inputs, "stop_time": 0.8})
     text = friction_handling(run)
-    assert text.startswith("its DO, m=2 at 5 Hz (noise gain 1.10)")
+    assert text.startswith("its DO, m=3 at 10 Hz (noise gain 1.00)")
     assert "m=1 at 10 Hz is refused with noise gain 94" in text
     assert text.endswith(f"; without a DO the fit is {row_fit(run, variant='6L'):.1f} %")

@@ -225,8 +225,8 @@ def _add_design_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--do-order",
         type=int,
-        choices=(1, 2),
-        help="DO pole multiplicity m (default: 1, or 2 where m = 1 exceeds the noise-gain bound)",
+        choices=(1, 2, 3),
+        help="DO pole multiplicity m (default: 1; more where m = 1 exceeds the noise-gain bound)",
     )
     p.add_argument(
         "--do-pole-hz",

@@ -29,7 +29,13 @@ top). The design therefore computes the **noise gain** max |T| over frequency an
 
 * the DO order m and pole frequency are the paper's (m = 1, 10 Hz) unless given; where that
   design's noise gain exceeds the bound, the first of ``AUTO_CHOICES`` (more roll-off first,
-  then a lower bandwidth) that meets it is taken, and the design records what it tried;
+  m = 2 then m = 3 at the paper's 10 Hz, then a lower bandwidth) that meets it is taken, and
+  the design records what it tried. Roll-off before bandwidth: T's peak lies at the inner
+  observer's poles, far above f_do, where each further pole of LP_m divides it by about
+  f_peak/f_do (6L on the identified set: 94 -> 4.4 -> 1.00 at 248 Hz for m = 1, 2, 3), while a
+  lower f_do leaves friction transients longer in the estimate (robot experiment, exciting
+  trajectory: m = 3 at 10 Hz fits 79.8 %, m = 2 at 5 Hz 75.9 %). m = 3 needs n <= 6 (the
+  DisturbanceObserver FMU holds n + m <= 9 states; the 7-state DO is infeasible anyway);
 * an explicitly requested m and f_do above the bound is refused (DesignError, one line with the
   gain, where it peaks and a choice that passes): a DO that amplifies a disturbance is a silent
   wrong answer (fit -634 % for 6L+do on the identified robot), never a warning's matter.
@@ -67,7 +73,7 @@ DO_POLE_HZ = 10.0
 #: complementary sensitivity. Measured (robot experiment, identified set): 6L+do with Table 5's
 #: gains peaks at 1.33 (fit 91.8 %), 4L+do at 3.7 (84.7 %; 89.4 % at 5 Hz, peak 1.8), 6L+do
 #: with Table 8's gains at 94 (-634 %), with m = 2 at 10 Hz at 4.4 (66 %), at 5 Hz at 1.10
-#: (82.8 %).
+#: (82.8 %), with m = 3 at 10 Hz at 1.00 (84.4 %; normal trajectory, 1.5 s, seed 0).
 NOISE_GAIN_MAX = 2.0
 
 #: (m, f_do [Hz]) tried in this order when neither is given: the paper's first, then more
@@ -75,11 +81,15 @@ NOISE_GAIN_MAX = 2.0
 AUTO_CHOICES: tuple[tuple[int, float], ...] = (
     (1, DO_POLE_HZ),
     (2, DO_POLE_HZ),
+    (3, DO_POLE_HZ),
     (1, 5.0),
     (2, 5.0),
     (2, 2.5),
     (2, 1.25),
 )
+
+#: states of the DisturbanceObserver FMU (flexobs.design.fmu_parameters.N_DO_MAX)
+DO_STATES_MAX = 9
 
 #: frequency grid of the noise gain [Hz], 0.1 Hz to 0.45/Ts (the observer's band and the DO's)
 _GRID_POINTS = 600
@@ -124,16 +134,21 @@ def design_disturbance_observer(
     *,
     noise_gain_max: float = NOISE_GAIN_MAX,
 ) -> DisturbanceObserverDesign:
-    """The DO of Sec. 5.2 for the inner observer (dm, L), with m = 1 (paper) or 2 poles at
+    """The DO of Sec. 5.2 for the inner observer (dm, L), with m = 1 (paper), 2 or 3 poles at
     ``pole_hz``; what is not given is chosen (``AUTO_CHOICES``) so that the noise gain stays
     within ``noise_gain_max``; a request above it is refused (module docstring)."""
-    if m is not None and m not in (1, 2):
-        raise DesignError(f"disturbance-observer order m={m} must be 1 or 2")
+    if m is not None and m not in (1, 2, 3):
+        raise DesignError(f"disturbance-observer order m={m} must be 1, 2 or 3")
     if pole_hz is not None and not (math.isfinite(pole_hz) and 0 < pole_hz < 0.5 / dm.Ts):
         raise DesignError(f"DO pole frequency {pole_hz} Hz must lie in (0, Nyquist)")
     if not (math.isfinite(noise_gain_max) and noise_gain_max >= 1):
         raise DesignError(f"noise-gain bound {noise_gain_max} must be >= 1")
     n = dm.n
+    if m is not None and n + m > DO_STATES_MAX:
+        raise DesignError(
+            f"a DO of order m={m} on the {n}-state model has {n + m} states; the "
+            f"DisturbanceObserver FMU holds at most {DO_STATES_MAX}"
+        )
     F = dm.Phi - np.outer(L, dm.C)
     if np.max(np.abs(np.linalg.eigvals(F))) >= 1:
         raise DesignError("the inner observer is not stable: its poles cannot be cancelled")
@@ -157,7 +172,8 @@ def design_disturbance_observer(
     elif m is not None:
         choices = [(m, f) for f in sorted({f for _, f in AUTO_CHOICES}, reverse=True)]
     else:
-        choices = [(1, pole_hz), (2, pole_hz)]
+        choices = [(1, pole_hz), (2, pole_hz), (3, pole_hz)]
+    choices = [(mm, ff) for mm, ff in choices if n + mm <= DO_STATES_MAX]
     tried: list[tuple[int, float, float]] = []
     peak_at = 0.0
     for mm, ff in choices:
@@ -203,7 +219,8 @@ def _realise(
 ) -> DisturbanceObserverDesign:
     """The state-space realisation of the module docstring for one (m, p)."""
     n = dm.n
-    # m-fold low-pass chain w(k+1) = p w + (1-p) input; d_hat = w_m / Pv(1)
+    # m-fold low-pass chain w_1(k+1) = p w_1 + (1-p) r, w_j(k+1) = p w_j + (1-p) w_(j-1);
+    # d_hat = w_m / Pv(1)
     nd = n + m
     A = np.zeros((nd, nd))
     B = np.zeros(nd)
@@ -214,9 +231,7 @@ def _realise(
     A[n, :n] = (1 - p) * dm.C  # w1+ = p w1 + (1-p)(e + C xi)
     A[n, n] = p
     B[n] = 1 - p
-    if m == 2:
-        A[n + 1, n] = 1 - p
-        A[n + 1, n + 1] = p
+    _chain(A, n, m, p)
     poles = _closed_loop_poles(dm, L, A, B, Cd)
     if np.max(np.abs(poles)) >= 1:
         raise DesignError("the disturbance-observer loop is not stable")
@@ -224,6 +239,13 @@ def _realise(
     return DisturbanceObserverDesign(
         A, B, Cd, m, p, Pv1, poles, pole_hz, gain, gain_hz, enc, rejected
     )
+
+
+def _chain(A: np.ndarray, n: int, m: int, p: float) -> None:
+    """The low-pass stages 2..m of LP_m in rows n+1.. of A: w_j(k+1) = p w_j + (1-p) w_(j-1)."""
+    for j in range(n + 1, n + m):
+        A[j, j - 1] = 1 - p
+        A[j, j] = p
 
 
 def _encoder_gain(
@@ -241,9 +263,7 @@ def _encoder_gain(
     A[n, :n] = -(1 - p) * dm.C
     A[n, n] = p
     B[n] = 1 - p
-    if m == 2:
-        A[n + 1, n] = 1 - p
-        A[n + 1, n + 1] = p
+    _chain(A, n, m, p)
     # the states mix rad and rad/s of very different sizes: balance them (the norm is
     # invariant under the similarity) before the Kronecker solve
     Ab, (scale, _) = matrix_balance(A, permute=False, separate=True)

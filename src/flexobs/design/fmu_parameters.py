@@ -10,12 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 from flexobs.design import ObserverDesign
+from flexobs.design.disturbance import DO_STATES_MAX
 
 __all__ = ["N_MAX", "N_DO_MAX", "observer_parameters", "disturbance_parameters"]
 
-#: Largest observer order and largest DO order (n + m with n <= 7, m <= 2).
+#: Largest observer order and largest DO order (n + m <= 9: m <= 2 on every model, m = 3 on
+#: n <= 6; the 7-state DO is infeasible anyway).
 N_MAX = 7
-N_DO_MAX = 9
+N_DO_MAX = DO_STATES_MAX
 
 
 def _vector(name: str, v: np.ndarray, size: int) -> dict[str, float]:
