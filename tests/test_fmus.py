@@ -210,6 +210,21 @@ def test_observer_and_do_equal_reference(fmu, version, variant, plant_signals):
         assert np.all(got[:, 3] == 0.0)
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_nine_state_do_equals_reference(fmu, version, plant_signals):
+    """The m = 3 DO of 6L on the identified set with Table 8's poles (issue 17): n_do = 9, the
+    DisturbanceObserver FMU's largest, runs as the reference does."""
+    from flexobs.model.params import IDENTIFIED
+
+    d = design_observer("6L+do", IDENTIFIED, preset="identified")
+    assert (d.disturbance.m, d.disturbance.n_do) == (3, 9)
+    pr = plant_signals
+    ref = run_observer(d, pr.Iref2, pr.q2m)
+    got = _observer_run(fmu, version, d, pr.Iref2, pr.q2m)
+    assert close(got[:, 0], ref.dq2_hat)
+    assert close(got[:, 3], ref.d_hat)
+
+
 def test_description_defaults_follow_the_design_code():
     """The FMUs' start values are the nominal plant, the default scenario and design."""
 

@@ -32,7 +32,8 @@ top). The design therefore computes the **noise gain** max |T| over frequency an
   m = 2 then m = 3 at the paper's 10 Hz, then a lower bandwidth) that meets it is taken, and
   the design records what it tried. Roll-off before bandwidth: T's peak lies at the inner
   observer's poles, far above f_do, where each further pole of LP_m divides it by about
-  f_peak/f_do (6L on the identified set: 94 -> 4.4 -> 1.00 at 248 Hz for m = 1, 2, 3), while a
+  f_peak/f_do (6L on the identified set: 94 and 4.4 near 248 Hz for m = 1 and 2; for m = 3
+  max |T| = 1.00, its DC value), while a
   lower f_do leaves friction transients longer in the estimate (robot experiment, exciting
   trajectory: m = 3 at 10 Hz fits 79.8 %, m = 2 at 5 Hz 75.9 %). m = 3 needs n <= 6 (the
   DisturbanceObserver FMU holds n + m <= 9 states; the 7-state DO is infeasible anyway);
