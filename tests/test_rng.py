@@ -24,3 +24,17 @@ def test_normal_statistics():
     assert np.abs(x).max() <= 6.0
     # exact: every value is a multiple of 2^-33
     assert np.all((x * 2.0**33) == np.round(x * 2.0**33))
+
+
+def test_c_streams_are_the_references():
+    """fmus/common/fx_rng.h numbers the streams as rng.py does (the axis-3 sweep's 8 included):
+    a stream known on one side only would silently draw other numbers in the FMUs."""
+    import re
+    from pathlib import Path
+
+    header = Path(__file__).resolve().parents[1] / "fmus" / "common" / "fx_rng.h"
+    c = {
+        m[1]: int(m[2]) for m in re.finditer(r"#define FX_STREAM_(\w+) (\d+)u", header.read_text())
+    }
+    py = {n[len("STREAM_") :]: getattr(rng, n) for n in rng.__all__ if n.startswith("STREAM_")}
+    assert c == py and c["AXIS3"] == 8

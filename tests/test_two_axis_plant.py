@@ -111,6 +111,21 @@ def test_sweep_waypoints_start_at_rest_and_alternate():
     assert q == pytest.approx(w[0], abs=1e-12) and v == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ParameterError, match="90 deg"):
         Axis3SweepConfig(amplitude=2.0)
+    with pytest.raises(ParameterError, match="at least one tick"):
+        Axis3SweepConfig(segment=1e-300)  # floor(t / segment) would outgrow the C int64
+
+
+def test_sweep_current_is_the_shared_feed_forward():
+    """Iref3 = profile.feed_forward_current of the sweep's speed and acceleration (the formula
+    the slow profile of axis 2 uses), scalar and vector forms alike."""
+    from flexobs.reference.profile import feed_forward_current
+
+    sw = Axis3Sweep(Axis3SweepConfig(seed=4))
+    ks = np.arange(0, 6000, 7)
+    va = np.array([sw.trajectory(int(k))[1:] for k in ks])
+    scalar = [feed_forward_current(sw.config, float(v), float(a)) for v, a in va]
+    assert np.array_equal(sw.current(ks), scalar)
+    assert np.array_equal(feed_forward_current(sw.config, va[:, 0], va[:, 1]), scalar)
 
 
 def test_open_loop_sweep_moves_q3_about_its_reference(two_axis_run):

@@ -14,6 +14,7 @@
 #define FX_STREAM_PHASE 2u
 #define FX_STREAM_EXCITATION 3u
 #define FX_STREAM_TORQUE 4u /* the plant's motor-torque (process) noise */
+#define FX_STREAM_AXIS3 8u  /* the Excitation's axis-3 sweep waypoints (issue 18) */
 
 static inline uint64_t fx__mix64(uint64_t z) {
     z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);

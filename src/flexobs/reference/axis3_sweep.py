@@ -5,11 +5,11 @@ Strokes of ``segment`` seconds each join seeded waypoints of alternating sign, |
 ``amplitude`` (0.75 + 0.25 u_j) with u_j uniform in [0, 1) from (seed, STREAM_AXIS3, j), w_0 = 0,
 by the minimum-jerk polynomial s(tau) = tau^3 (10 - 15 tau + 6 tau^2): q3 starts at rest at q0
 and sweeps about +-amplitude around it. The current is the rigid-body feed-forward of the
-Excitation's slow profile for axis 3, I3 = (J_ff a_m + beta_m_ff v_m + beta_c_ff atan(v_m)) /
-Kt_ff with v_m = Ntr_ff dq3, a_m = Ntr_ff ddq3 and J_ff = Jm3 + M33/Ntr3^2: the arm follows it
-only approximately (the inertial coupling to axis 2 is not fed forward), which is what an
-open-loop excitation does. Only exactly rounded arithmetic and fxmath.atan: a C twin gives the
-same bits.
+Excitation's slow profile for axis 3 (profile.feed_forward_current: I3 = (J_ff a_m + beta_m_ff v_m
++ beta_c_ff atan(v_m)) / Kt_ff with v_m = Ntr_ff dq3, a_m = Ntr_ff ddq3, J_ff = Jm3 + M33/Ntr3^2):
+the arm follows it only approximately (the inertial coupling to axis 2 is not fed forward), which
+is what an open-loop excitation does. Only exactly rounded arithmetic and fxmath.atan: a C twin
+gives the same bits.
 """
 
 from __future__ import annotations
@@ -23,12 +23,13 @@ from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.model.params import check_bounds
 from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3
-from flexobs.reference import fxmath, rng
+from flexobs.reference import rng
+from flexobs.reference.profile import feed_forward_current
 
 __all__ = ["Axis3SweepConfig", "Axis3Sweep", "STREAM_AXIS3"]
 
-#: rng stream of the waypoints (the C twin needs the same number in fx_rng.h)
-STREAM_AXIS3 = 8
+#: rng stream of the waypoints (fx_rng.h FX_STREAM_AXIS3; tests/test_rng.py checks they agree)
+STREAM_AXIS3 = rng.STREAM_AXIS3
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,10 @@ class Axis3SweepConfig:
     def __post_init__(self) -> None:
         nonneg = ("amplitude", "J_ff", "beta_m_ff", "beta_c_ff")
         check_bounds(self, "axis-3 sweep", nonneg, ("segment", "Ntr_ff", "Kt_ff"))
+        if self.segment < TS:  # else the stroke index floor(t / segment) outgrows any integer
+            raise ParameterError(
+                f"axis-3 sweep segment={self.segment} s must last at least one tick ({TS} s)"
+            )
         if self.amplitude >= math.pi / 2:
             raise ParameterError(
                 f"axis-3 sweep amplitude {self.amplitude} rad must stay below 90 deg"
@@ -86,10 +91,8 @@ class Axis3Sweep:
 
     def current_at(self, k: int) -> float:
         """Iref3 at tick k [A] (rigid-body feed-forward of the reference)."""
-        c = self.config
         _, v, a = self.trajectory(k)
-        vm, am = c.Ntr_ff * v, c.Ntr_ff * a
-        return (c.J_ff * am + c.beta_m_ff * vm + c.beta_c_ff * fxmath.atan(vm)) / c.Kt_ff
+        return feed_forward_current(self.config, v, a)
 
     def current(self, k: np.ndarray | int) -> np.ndarray:
         """Iref3 at ticks ``k`` [A]."""

@@ -14,7 +14,7 @@ from flexobs.errors import ParameterError
 from flexobs.model.params import NOMINAL, check_bounds
 from flexobs.reference import fxmath, rng
 from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
-from flexobs.reference.profile import sample_profile, stroke_pieces
+from flexobs.reference.profile import feed_forward_current, sample_profile, stroke_pieces
 
 
 @dataclass(frozen=True)
@@ -122,9 +122,7 @@ class Excitation:
                 s = s + (sa * self._cos_b[j, i] + ca * self._sin_b[j, i])
             return self.amplitude * s + noise
         v, a = self.profile(t)
-        vm, am = c.Ntr_ff * v, c.Ntr_ff * a
-        ff = (c.J_ff * am + c.beta_m_ff * vm + c.beta_c_ff * fxmath.atan_v(vm)) / c.Kt_ff
-        return ff + noise
+        return feed_forward_current(c, v, a) + noise
 
     def current_at(self, k: int) -> float:
         """Iref2 at one tick, in scalar arithmetic; equal to ``current`` to the bit (same

@@ -10,10 +10,13 @@ so that the reference and the FMU give the same bits.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol, overload
 
 import numpy as np
 
-__all__ = ["Piece", "stroke_pieces", "sample_profile"]
+from flexobs.reference import fxmath
+
+__all__ = ["FeedForward", "Piece", "feed_forward_current", "stroke_pieces", "sample_profile"]
 
 #: (duration [s], start speed [rad/s], acceleration [rad/s^2]) of one constant-acceleration piece.
 Piece = tuple[float, float, float]
@@ -76,3 +79,34 @@ def sample_profile(
     if not periodic:
         q[t >= t0] = q0  # at rest after the program
     return q, v, a
+
+
+class FeedForward(Protocol):
+    """The rigid-body feed-forward's model: inertia J_ff [kg m^2] and friction beta_m_ff
+    [N m s/rad], beta_c_ff [N m] on the motor side, gear ratio Ntr_ff, torque constant Kt_ff
+    [N m/A] (ExcitationConfig for axis 2, Axis3SweepConfig for axis 3)."""
+
+    @property
+    def J_ff(self) -> float: ...
+    @property
+    def Ntr_ff(self) -> float: ...
+    @property
+    def Kt_ff(self) -> float: ...
+    @property
+    def beta_m_ff(self) -> float: ...
+    @property
+    def beta_c_ff(self) -> float: ...
+
+
+@overload
+def feed_forward_current(ff: FeedForward, v: float, a: float) -> float: ...
+@overload
+def feed_forward_current(ff: FeedForward, v: np.ndarray, a: np.ndarray) -> np.ndarray: ...
+def feed_forward_current(ff: FeedForward, v: float | np.ndarray, a: float | np.ndarray):
+    """The current [A] that moves a link at speed ``v`` [rad/s] and acceleration ``a``
+    [rad/s^2]: I = (J_ff a_m + beta_m_ff v_m + beta_c_ff atan(v_m)) / Kt_ff, v_m = Ntr_ff v,
+    a_m = Ntr_ff a (motor-side Eq. (2) with the friction of Sec. 5.1). The Excitation FMU's C
+    twin (fmus/excitation/model.c, feed_forward) does the same operations in the same order."""
+    vm, am = ff.Ntr_ff * v, ff.Ntr_ff * a
+    friction = fxmath.atan_v(vm) if isinstance(vm, np.ndarray) else fxmath.atan(vm)
+    return (ff.J_ff * am + ff.beta_m_ff * vm + ff.beta_c_ff * friction) / ff.Kt_ff

@@ -24,12 +24,14 @@ __all__ = [
     "STREAM_PHASE",
     "STREAM_EXCITATION",
     "STREAM_TORQUE",
+    "STREAM_AXIS3",
 ]
 
 STREAM_ENCODER = 1
 STREAM_PHASE = 2
 STREAM_EXCITATION = 3
 STREAM_TORQUE = 4  # the plant's motor-torque (process) noise
+STREAM_AXIS3 = 8  # the axis-3 sweep's waypoints (reference.axis3_sweep, issue 18)
 
 _M = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
