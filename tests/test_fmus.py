@@ -7,6 +7,8 @@ reproduce flexobs.reference to 1e-12 relative to the signal's range.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import inspect
 import subprocess
 import sys
@@ -19,12 +21,17 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import Driver
 
+from flexobs.constants import TS
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
+from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.reference.plant import PLANT_OPTIONS
+from flexobs.reference.two_axis_plant import TwoAxisPlant
+from flexobs.reference.two_axis_runs import TwoAxisRun, run_two_axis_plant
 from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
 
 if sys.version_info >= (3, 11):
@@ -224,6 +231,10 @@ def test_description_defaults_follow_the_design_code():
     defaults = inspect.signature(Plant.__init__).parameters
     for k in PLANT_OPTIONS:
         assert plant[k] == defaults[k].default, k
+    # the arm and the axis-3 drive of issue 18, braked by default
+    for k, v in {**NOMINAL_ARM.__dict__, **NOMINAL_MOTOR3.__dict__}.items():
+        assert plant[k] == v, k
+    assert plant["axis3_moving"] is False
     exc = starts("excitation")
     for k, v in excitation_parameters(ExcitationConfig()).items():
         if "[" in k:
@@ -231,6 +242,11 @@ def test_description_defaults_follow_the_design_code():
             assert exc[k.split("[")[0] + "[i]"][i] == v, k
         else:
             assert exc[k] == v, k
+    one_axis = excitation_parameters(ExcitationConfig())
+    sweep = excitation_parameters(ExcitationConfig(), Axis3SweepConfig()).items() - one_axis.items()
+    assert ("axis3_sweep", True) in sweep and exc["axis3_sweep"] is False
+    for k, v in sweep - {("axis3_sweep", True)}:
+        assert exc[k] == v, k
     # the design's matrices to their norm (tests/artefacts.py: their last digits depend on
     # the CPU and BLAS that made them); TOML holds a family "Phi[i,j]" as one nested array
     d = design_observer(DEFAULT_VARIANT, NOMINAL)
@@ -254,14 +270,15 @@ def test_description_defaults_follow_the_design_code():
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
-def test_non_finite_input_refused_and_logged(fmu, version, bad):
+@pytest.mark.parametrize("port", ["Iref2", "Iref3"])
+def test_non_finite_input_refused_and_logged(fmu, version, bad, port):
     d = Driver(fmu("Plant", version))
-    d.initialize()
-    d.tick({"Iref2": 0.5})
+    d.initialize({"axis3_moving": port == "Iref3"})
+    d.tick({"Iref2": 0.5, "Iref3": 0.5})
     d.begin_tick()
     with pytest.raises(FMICallException):
-        d.set({"Iref2": bad})
-    assert any("Iref2" in m for m in d.messages)
+        d.set({port: bad})
+    assert any(port in m for m in d.messages)
     d.free()
 
 
@@ -276,6 +293,17 @@ def test_non_finite_input_refused_and_logged(fmu, version, bad):
         ("Observer", {"comp_index": 7}, "comp_index"),
         ("DisturbanceObserver", {"n_do": 3}, "beyond n_do"),
         ("Excitation", {"f_max": 2000.0}, "band"),
+        # the arm and the axis-3 drive (issue 18), whether or not axis 3 moves
+        ("Plant", {"m2": -1.0}, "m2"),
+        ("Plant", {"Jm3": 0.0}, "Jm3"),
+        ("Plant", {"beta_c33": -0.1}, "beta_c33"),
+        ("Plant", {"I2": 0.0, "lc2": 0.0, "I3": 0.0}, "singular"),
+        ("Plant", {"axis3_moving": True, "M22": 4.2}, "differs from the parameter set"),
+        ("Plant", {"axis3_moving": True, "g_sin22": 1.0}, "g_sin22"),
+        ("Plant", {"axis3_moving": True, "torque_noise_std": 0.1}, "torque_noise_std"),
+        ("Excitation", {"amplitude3": 1.6}, "amplitude3"),
+        ("Excitation", {"segment3": 1e-4}, "segment3"),
+        ("Excitation", {"Kt_ff3": 0.0}, "Kt_ff3"),
     ],
 )
 def test_invalid_parameters_refused_at_initialisation(fmu, version, name, params, needle):
@@ -443,3 +471,96 @@ def test_binaries_do_not_reference_libpython(fmu, name, version):
         dyn = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True).stdout
         syms = subprocess.run(["nm", "-D", str(lib)], capture_output=True, text=True).stdout
         assert "python" not in dyn.lower() and "Py_" not in syms
+
+
+# ------------------------------------------------------------- two axes moving (issue 18)
+
+#: 0.6 s with strokes of 0.25 s: q3 sweeps through two waypoints (about +-50 deg)
+K_TWO_AXIS = 1500
+SWEEP = Axis3SweepConfig(segment=0.25, seed=1)
+TWO_AXIS_OUT = [*PLANT_OUT, "q3m", "dq3m"]
+TWO_AXIS_CASES = {
+    "20-bit encoders": {},
+    "ideal encoders, gravity": {"encoder_bits": 0, "g": 9.80665},
+    "Stribeck, link Coulomb": {"encoder_bits": 0, "beta_s22": 0.2, "beta_lc22": 0.5},
+}
+
+
+@functools.cache
+def _two_axis_reference(case: str) -> TwoAxisRun:
+    options = dict(TWO_AXIS_CASES[case])
+    g = options.pop("g", 0.0)
+    plant = TwoAxisPlant(
+        NOMINAL, arm=dataclasses.replace(NOMINAL_ARM, g=g), axis3_moving=True, **options
+    )
+    ex = Excitation(ExcitationConfig(seed=2), axis3=SWEEP)
+    return run_two_axis_plant(plant, stop_time=K_TWO_AXIS * TS, excitation=ex)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("case", TWO_AXIS_CASES)
+def test_two_axis_plant_equals_reference(fmu, version, case):
+    """axis3_moving: the C Plant's 8-state RK4 with M(q3), Coriolis, arm gravity and the
+    axis-3 drive gives TwoAxisPlant's bits in every flavour, both encoders included."""
+    ref = _two_axis_reference(case)
+    assert np.degrees(np.ptp(ref.q3)) > 60.0  # axis 3 really swings
+    d = Driver(fmu("Plant", version), outputs=TWO_AXIS_OUT)
+    d.initialize({"axis3_moving": True, **TWO_AXIS_CASES[case]})
+    got = np.array(
+        [
+            d.tick({"Iref2": float(a), "Iref3": float(b)})
+            for a, b in zip(ref.Iref2, ref.Iref3, strict=True)
+        ]
+    )
+    d.free()
+    for i, name in enumerate(TWO_AXIS_OUT):
+        assert close(got[:, i], getattr(ref, name)), name
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_braked_plant_ignores_iref3_and_reports_q3m_zero(fmu, version, iref2):
+    """axis3_moving = false (the default): today's bits whatever Iref3 says; q3m = dq3m = 0."""
+    ref = run_plant(Plant(NOMINAL, encoder_bits=0), iref2[:500])
+    d = Driver(fmu("Plant", version), outputs=TWO_AXIS_OUT)
+    d.initialize({"encoder_bits": 0})
+    got = np.array([d.tick({"Iref2": float(u), "Iref3": 5.0}) for u in iref2[:500]])
+    d.free()
+    for i, name in enumerate(PLANT_OUT):
+        assert close(got[:, i], getattr(ref, name)), name
+    assert np.all(got[:, len(PLANT_OUT) :] == 0.0)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("sweep", [None, SWEEP], ids=["off", "sweep"])
+def test_excitation_iref3_equals_reference(fmu, version, sweep):
+    """The axis-3 sweep's feed-forward Iref3 equals Excitation.current3 to the bit; off, Iref3
+    is 0 and Iref2 today's; on, Iref2 is unchanged."""
+    cfg = ExcitationConfig(seed=3)
+    d = Driver(fmu("Excitation", version), outputs=["Iref2", "Iref3"])
+    d.initialize(excitation_parameters(cfg, sweep))
+    got = np.array([d.tick() for _ in range(K_TWO_AXIS)])
+    d.free()
+    ex = Excitation(cfg, axis3=sweep)
+    ks = np.arange(K_TWO_AXIS)
+    assert close(got[:, 0], Excitation(cfg).current(ks))
+    assert close(got[:, 1], ex.current3(ks))
+    assert (np.abs(got[:, 1]).max() > 0.1) == (sweep is not None)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_two_axis_plant_state_replays_bit_identically(fmu, version):
+    """The 8 states and the Iref3 history are part of the FMU state."""
+    ref = _two_axis_reference("20-bit encoders")
+    u = list(zip(ref.Iref2.tolist(), ref.Iref3.tolist(), strict=True))
+    d = Driver(fmu("Plant", version), outputs=TWO_AXIS_OUT)
+    d.initialize({"axis3_moving": True})
+    for a, b in u[:300]:
+        d.tick({"Iref2": a, "Iref3": b})
+    get = d.fmu.getFMUState if d.version == 3 else d.fmu.getFMUstate
+    set_ = d.fmu.setFMUState if d.version == 3 else d.fmu.setFMUstate
+    state, k0 = get(), d.k
+    first = [d.tick({"Iref2": a, "Iref3": b}) for a, b in u[300:350]]
+    set_(state)
+    d.k = k0
+    assert [d.tick({"Iref2": a, "Iref3": b}) for a, b in u[300:350]] == first
+    d.free()

@@ -363,3 +363,23 @@ def test_fmu_state_round_trip_between_events(me_fmus, tmp_path, version):
     me.fmu.setTime(0.00025)
     me.fmu.enterEventMode()
     assert me.update() == 0.0004
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_axis3_moving_is_refused_with_a_reason(me_fmus, tmp_path, version, capsys):
+    """The ME Plant has the 6 states of the braked axis 3 only: axis3_moving = true (the
+    two-axis Co-Simulation plant of issue 18) is an Error at initialisation, logged."""
+    md = read_model_description(me_fmus[version])
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = instantiate_fmu(
+        extract(me_fmus[version], unzipdir=str(tmp_path)), md, fmi_type="ModelExchange"
+    )
+    if version == 3:
+        fmu.enterInitializationMode(startTime=0.0)
+    else:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+    fmu.setBoolean([vr["axis3_moving"]], [True])
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    assert "the Model Exchange Plant has the 6 states" in capsys.readouterr().out

@@ -1,5 +1,6 @@
-/* Excitation: Iref2(k) as a pure function of the tick (paper Sec. 6; ARCHITECTURE Sec. 3).
- * Mirrors flexobs.reference.Excitation operation for operation. */
+/* Excitation: Iref2(k) as a pure function of the tick (paper Sec. 6; ARCHITECTURE Sec. 3), and
+ * with axis3_sweep Iref3(k) of the axis-3 sweep (issue 18). Mirrors flexobs.reference.Excitation
+ * and flexobs.reference.axis3_sweep operation for operation. */
 #include "fmu_model.h"
 
 #include "fx_math.h"
@@ -10,6 +11,40 @@
 /* multisine ticks per block: sin(omega_i t_k + phase_i) comes from the block's first tick a and
  * the offset j = k - a by the addition theorem (model_outputs); 16 x 256 x 2 table entries */
 #define BLOCK 16
+#define HALF_PI 0x1.921fb54442d18p+0
+
+/* The rigid-body feed-forward current [A] for link speed v [rad/s] and acceleration a [rad/s^2]
+ * (reference profile.feed_forward_current), shared by the slow profile (axis 2) and the sweep
+ * (axis 3): I = (J a_m + beta_m v_m + beta_c atan(v_m)) / Kt, v_m = N v, a_m = N a. */
+static double feed_forward(double J, double N, double Kt, double beta_m, double beta_c, double v,
+                           double a) {
+    const double vm = N * v, am = N * a;
+    return (J * am + beta_m * vm + beta_c * fx_atan(vm)) / Kt;
+}
+
+/* Waypoint w_j of the sweep [rad] (Axis3Sweep.waypoint): 0 for j <= 0, then alternating sign,
+ * magnitude amplitude3 (0.75 + 0.25 u_j), u_j uniform from (seed3, stream 8, j). */
+static double waypoint3(const ModelData *m, int64_t j) {
+    double w;
+    if (j <= 0) return 0.0;
+    w = m->amplitude3 *
+        (0.75 + 0.25 * fx_rng_uniform((uint64_t)m->seed3, FX_STREAM_AXIS3, (uint64_t)j));
+    return j % 2 ? w : -w;
+}
+
+/* Iref3 at the tick [A] (Axis3Sweep.current_at): the minimum-jerk stroke from w_j to w_j+1,
+ * s(tau) = tau^3 (10 - 15 tau + 6 tau^2), through the feed-forward. */
+static double sweep_current(const ModelData *m, int64_t tick) {
+    const double t = (double)tick * MODEL_TS, seg = m->segment3;
+    const int64_t j = (int64_t)floor(t / seg);
+    const double tau = t / seg - (double)j;
+    const double d = waypoint3(m, j + 1) - waypoint3(m, j);
+    const double one_m = 1.0 - tau;
+    const double ds = 30.0 * (tau * tau) * (one_m * one_m) / seg;
+    const double dds = 60.0 * tau * one_m * (1.0 - 2.0 * tau) / (seg * seg);
+    return feed_forward(m->J_ff3, m->Ntr_ff3, m->Kt_ff3, m->beta_m_ff3, m->beta_c_ff3, d * ds,
+                        d * dds);
+}
 
 const char *model_validate(const ModelData *m, FmuMsg *msg) {
     int i;
@@ -28,6 +63,17 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
         for (i = 0; i < m->n_speeds; i++)
             if (!(m->speed[i] > 0.0 && m->speed[i] < INFINITY))
                 return fmu_msgf(msg, "speed[%d] = %g must be positive", i + 1, m->speed[i]);
+    /* the axis-3 sweep (Axis3SweepConfig), checked whether or not it is on */
+    if (!(m->amplitude3 >= 0.0 && m->amplitude3 < HALF_PI))
+        return fmu_msgf(msg, "axis-3 sweep amplitude3 = %g rad must lie in [0, 90 deg)",
+                        m->amplitude3);
+    if (!(m->segment3 >= MODEL_TS && m->segment3 < INFINITY))
+        return fmu_msgf(msg, "axis-3 sweep segment3 = %g s must last at least one tick (%g s)",
+                        m->segment3, MODEL_TS);
+    if (!(m->J_ff3 < INFINITY && m->beta_m_ff3 < INFINITY && m->beta_c_ff3 < INFINITY))
+        return fmu_msgf(msg, "J_ff3, beta_m_ff3 and beta_c_ff3 must be finite");
+    if (!(m->Ntr_ff3 > 0.0 && m->Ntr_ff3 < INFINITY && m->Kt_ff3 > 0.0 && m->Kt_ff3 < INFINITY))
+        return fmu_msgf(msg, "Ntr_ff3 and Kt_ff3 must be positive");
     return NULL;
 }
 
@@ -128,16 +174,16 @@ void model_outputs(ModelData *m, const FmuTime *now) {
         m->Iref2 = m->amplitude * s + noise;
     } else {
         const double tt = fmod(t, m->seg[m->n_seg - 1][1]);
-        double v = 0.0, a = 0.0, vm, am;
+        double v = 0.0, a = 0.0;
         for (i = 0; i < m->n_seg; i++)
             if (tt >= m->seg[i][0] && tt < m->seg[i][1]) {
                 v = m->seg[i][2] + m->seg[i][3] * (tt - m->seg[i][0]);
                 a = m->seg[i][3];
             }
-        vm = m->Ntr_ff * v;
-        am = m->Ntr_ff * a;
-        m->Iref2 = (m->J_ff * am + m->beta_m_ff * vm + m->beta_c_ff * fx_atan(vm)) / m->Kt_ff + noise;
+        m->Iref2 = feed_forward(m->J_ff, m->Ntr_ff, m->Kt_ff, m->beta_m_ff, m->beta_c_ff, v, a) +
+                   noise;
     }
+    m->Iref3 = m->axis3_sweep ? sweep_current(m, now->tick) : 0.0;
 }
 
 const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg) {

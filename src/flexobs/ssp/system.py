@@ -22,6 +22,7 @@ from flexobs.errors import DesignError
 from flexobs.model.params import IDENTIFIED, NOMINAL, PlantParams
 from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
 from flexobs.reference import ExcitationConfig
+from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.ssp.ssv import write_ssv
 
 __all__ = [
@@ -191,8 +192,11 @@ def plant_parameters(p: PlantParams) -> dict[str, float]:
     return p.to_dict()
 
 
-def excitation_parameters(c: ExcitationConfig) -> dict[str, float | int]:
-    """ExcitationConfig as the Excitation FMU's scalar parameters (speeds as speed[i])."""
+def excitation_parameters(
+    c: ExcitationConfig, axis3: Axis3SweepConfig | None = None
+) -> dict[str, float | int | bool]:
+    """ExcitationConfig as the Excitation FMU's scalar parameters (speeds as speed[i]); with
+    ``axis3`` also the axis-3 sweep's (``axis3_sweep`` on, each field with the suffix 3)."""
     if len(c.speeds) > MAX_SPEEDS:
         raise DesignError(f"the Excitation FMU holds at most {MAX_SPEEDS} profile speeds")
     out: dict[str, float | int] = {}
@@ -208,6 +212,11 @@ def excitation_parameters(c: ExcitationConfig) -> dict[str, float | int]:
             out[f.name] = int(v)
         else:
             out[f.name] = float(v)
+    if axis3 is not None:
+        out["axis3_sweep"] = True
+        for f in fields(axis3):
+            v = getattr(axis3, f.name)
+            out[f"{f.name}3"] = int(v) if f.name == "seed" else float(v)
     return out
 
 
