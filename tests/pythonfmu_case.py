@@ -17,9 +17,16 @@ from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_plant
+from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.ssp.system import excitation_parameters
 
 K_TICKS = 2500
+#: the two-axis cases (issue 18): 0.6 s, strokes of 0.25 s, so that q3 swings through two
+#: waypoints; Iref2 and Iref3 of this excitation
+K_TWO_AXIS = 1500
+SWEEP = Axis3SweepConfig(segment=0.25, seed=1)
+TWO_AXIS_EXCITATION = ExcitationConfig(seed=2)
+TWO_AXIS_OUT = ["q2m", "dq2", "dq3", "dq2m", "q2", "q3", "tau_f", "q3m", "dq3m"]
 
 
 def main() -> None:
@@ -37,6 +44,18 @@ def main() -> None:
         d = driver("Plant", ["q2m", "dq2", "dq3", "dq2m", "q2", "q3", "tau_f"])
         d.initialize(json.loads(arg))
         rows = [d.tick({"Iref2": float(u)}) for u in Excitation().current(np.arange(K_TICKS))]
+    elif case == "plant2":
+        d = driver("Plant", TWO_AXIS_OUT)
+        d.initialize({"axis3_moving": True, **json.loads(arg)})
+        ex, ks = Excitation(TWO_AXIS_EXCITATION, axis3=SWEEP), np.arange(K_TWO_AXIS)
+        rows = [
+            d.tick({"Iref2": float(a), "Iref3": float(b)})
+            for a, b in zip(ex.current(ks), ex.current3(ks), strict=True)
+        ]
+    elif case == "excitation3":
+        d = driver("Excitation", ["Iref2", "Iref3"])
+        d.initialize(excitation_parameters(TWO_AXIS_EXCITATION, SWEEP))
+        rows = [d.tick() for _ in range(K_TWO_AXIS)]
     elif case == "observer":
         design = design_observer(arg, NOMINAL)
         pr = run_plant(Plant(NOMINAL, encoder_bits=0), Excitation().current(np.arange(K_TICKS)))
@@ -55,13 +74,14 @@ def main() -> None:
             obs.end_tick()
             do.end_tick()
             rows.append([*out, d_hat])
-    elif case == "nan":
+    elif case == "nan":  # ARG: PORT:VALUE, e.g. Iref3:nan (then with axis 3 moving)
+        port, value = arg.split(":")
         d = driver("Plant", ["q2m"])
-        d.initialize()
-        d.tick({"Iref2": 0.5})
+        d.initialize({"axis3_moving": port == "Iref3"})
+        d.tick({"Iref2": 0.5, "Iref3": 0.5})
         d.begin_tick()
         try:
-            d.set({"Iref2": float(arg)})
+            d.set({port: float(value)})
             rows = [["accepted"]]
         except Exception as exc:  # fmpy raises on fmi2Error
             rows = [["refused", type(exc).__name__, d.messages]]

@@ -14,10 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
+from pythonfmu_case import K_TWO_AXIS, SWEEP, TWO_AXIS_EXCITATION, TWO_AXIS_OUT
 
+from flexobs.constants import TS
 from flexobs.design import design_observer
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.two_axis_plant import TwoAxisPlant
+from flexobs.reference.two_axis_runs import run_two_axis_plant
 from flexobs.ssp.system import variant_names
 
 HERE = Path(__file__).parent
@@ -92,6 +96,29 @@ def test_plant_equals_reference(built_fmus, options):
         assert np.array_equal(got[:, i], getattr(ref, name)), name
 
 
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"encoder_bits": 0, "beta_s22": 0.2, "beta_lc22": 0.5}],
+    ids=["20-bit encoders", "Stribeck, link Coulomb"],
+)
+def test_two_axis_plant_equals_reference(built_fmus, options):
+    """axis3_moving (issue 18): the pythonfmu Plant runs TwoAxisPlant, the same bits."""
+    got = np.array(case(built_fmus, "plant2", json.dumps(options)))
+    plant = TwoAxisPlant(NOMINAL, axis3_moving=True, **options)
+    ex = Excitation(TWO_AXIS_EXCITATION, axis3=SWEEP)
+    ref = run_two_axis_plant(plant, stop_time=K_TWO_AXIS * TS, excitation=ex)
+    for i, name in enumerate(TWO_AXIS_OUT):
+        assert np.array_equal(got[:, i], getattr(ref, name)), name
+
+
+def test_excitation_iref3_equals_reference(built_fmus):
+    got = np.array(case(built_fmus, "excitation3", ""))
+    ks = np.arange(K_TWO_AXIS)
+    assert np.array_equal(got[:, 0], Excitation(TWO_AXIS_EXCITATION).current(ks))
+    assert np.array_equal(got[:, 1], Excitation(axis3=SWEEP).current3(ks))
+    assert np.abs(got[:, 1]).max() > 0.1
+
+
 @pytest.mark.parametrize("variant", variant_names())
 def test_observer_and_do_equal_reference(built_fmus, variant):
     got = np.array(case(built_fmus, "observer", variant))
@@ -103,7 +130,7 @@ def test_observer_and_do_equal_reference(built_fmus, variant):
     assert np.array_equal(got[:, 3], ref.d_hat)
 
 
-@pytest.mark.parametrize("bad", ["nan", "inf"])
+@pytest.mark.parametrize("bad", ["Iref2:nan", "Iref2:inf", "Iref3:nan"])
 def test_non_finite_input_refused(built_fmus, bad):
     (row,) = case(built_fmus, "nan", bad)
     assert row[0] == "refused"
@@ -116,6 +143,9 @@ def test_non_finite_input_refused(built_fmus, bad):
         'Observer:{"n": 3}',
         'DisturbanceObserver:{"n_do": 12}',
         'Excitation:{"f_max": 2000.0}',
+        'Plant:{"Jm3": 0.0}',
+        'Plant:{"axis3_moving": true, "M22": 4.2}',
+        'Excitation:{"amplitude3": 1.6}',
     ],
 )
 def test_invalid_parameters_refused(built_fmus, arg):

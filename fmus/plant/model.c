@@ -273,47 +273,34 @@ static double torque_noise(const ModelData *m, int64_t tick) {
                                      : 0.0;
 }
 
-/* One RK4 sub-step of the two-axis model (TwoAxisPlant.update): both delayed commands from the
- * same index of their histories. */
-static void rk4_two_axis(ModelData *m, const FmuTime *now, double h) {
-    const int j = command_index(m, now->substep);
-    const double u2 = m->hist[j], u3 = m->hist3[j];
-    double k1[8], k2[8], k3[8], k4[8], y[8];
-    int i;
-    derivative2(m, m->x, u2, u3, k1);
-    for (i = 0; i < 8; i++) y[i] = m->x[i] + 0.5 * h * k1[i];
-    derivative2(m, y, u2, u3, k2);
-    for (i = 0; i < 8; i++) y[i] = m->x[i] + 0.5 * h * k2[i];
-    derivative2(m, y, u2, u3, k3);
-    for (i = 0; i < 8; i++) y[i] = m->x[i] + h * k3[i];
-    derivative2(m, y, u2, u3, k4);
-    for (i = 0; i < 8; i++)
-        m->x[i] = m->x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+/* dx/dt of the model in use: the one-axis plant (6 states, current u2 and torque noise w) or,
+ * with axis 3 moving, the two-axis plant (8 states, currents u2 and u3). */
+static void rhs(const ModelData *m, const double *x, double u2, double u3, double w, double *dx) {
+    if (m->axis3_moving)
+        derivative2(m, x, u2, u3, dx);
+    else
+        derivative(m, x, u2, w, dx);
 }
 
-/* One RK4 sub-step; the delayed command is constant within it and switches on its boundary. */
+/* One RK4 sub-step; the delayed commands (both from the same index of their histories) are
+ * constant within it and switch on its boundary. */
 const char *model_continuous_step(ModelData *m, const FmuTime *now, double h, FmuMsg *msg) {
-    const double u = m->hist[command_index(m, now->substep)];
+    const int j = command_index(m, now->substep), n = m->axis3_moving ? 8 : 6;
+    const double u2 = m->hist[j], u3 = m->hist3[j];
     const double w = torque_noise(m, now->tick);
-    double k1[6], k2[6], k3[6], k4[6], y[6];
+    double k1[8], k2[8], k3[8], k4[8], y[8];
     int i;
-    (void)msg;
-    if (m->axis3_moving) {
-        rk4_two_axis(m, now, h);
-        if (!(fabs(m->x[0]) < 1e12 && fabs(m->x[2]) < 1e12 && fabs(m->x[6]) < 1e12))
-            return fmu_msgf(msg, "the plant state diverged at t = %g s", now->time);
-        return NULL;
-    }
-    derivative(m, m->x, u, w, k1);
-    for (i = 0; i < 6; i++) y[i] = m->x[i] + 0.5 * h * k1[i];
-    derivative(m, y, u, w, k2);
-    for (i = 0; i < 6; i++) y[i] = m->x[i] + 0.5 * h * k2[i];
-    derivative(m, y, u, w, k3);
-    for (i = 0; i < 6; i++) y[i] = m->x[i] + h * k3[i];
-    derivative(m, y, u, w, k4);
-    for (i = 0; i < 6; i++)
+    rhs(m, m->x, u2, u3, w, k1);
+    for (i = 0; i < n; i++) y[i] = m->x[i] + 0.5 * h * k1[i];
+    rhs(m, y, u2, u3, w, k2);
+    for (i = 0; i < n; i++) y[i] = m->x[i] + 0.5 * h * k2[i];
+    rhs(m, y, u2, u3, w, k3);
+    for (i = 0; i < n; i++) y[i] = m->x[i] + h * k3[i];
+    rhs(m, y, u2, u3, w, k4);
+    for (i = 0; i < n; i++)
         m->x[i] = m->x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    if (!(fabs(m->x[0]) < 1e12 && fabs(m->x[2]) < 1e12))
+    /* x[6] = dq3m stays 0 while axis 3 is braked */
+    if (!(fabs(m->x[0]) < 1e12 && fabs(m->x[2]) < 1e12 && fabs(m->x[6]) < 1e12))
         return fmu_msgf(msg, "the plant state diverged at t = %g s", now->time);
     return NULL;
 }

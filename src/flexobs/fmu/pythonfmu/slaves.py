@@ -28,7 +28,10 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from flexobs import reference as ref
 from flexobs.constants import TS
 from flexobs.model.params import PlantParams
+from flexobs.model.two_link import Axis3Motor, TwoLinkArm
+from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.reference.plant import PLANT_OPTIONS
+from flexobs.reference.two_axis_plant import TwoAxisPlant
 
 __all__ = ["PlantSlave", "ObserverSlave", "DisturbanceObserverSlave", "ExcitationSlave"]
 
@@ -181,7 +184,14 @@ class PlantSlave(_ReferenceSlave):
 
     def setup(self) -> None:
         params = PlantParams(**self.values(*PlantParams.__dataclass_fields__))
-        self.plant = ref.Plant(params, **self.values(*PLANT_OPTIONS))
+        # the two-axis plant with axis 3 braked is the one-axis Plant bit for bit
+        self.plant = TwoAxisPlant(
+            params,
+            arm=TwoLinkArm(**self.values(*TwoLinkArm.__dataclass_fields__)),
+            motor3=Axis3Motor(**self.values(*Axis3Motor.__dataclass_fields__)),
+            axis3_moving=bool(self.v["axis3_moving"]),
+            **self.values(*PLANT_OPTIONS),
+        )
         self.state = self.plant.initial_state()
 
     def output(self, name: str) -> float:
@@ -190,12 +200,16 @@ class PlantSlave(_ReferenceSlave):
         x = self.state.x
         if name == "q2m":
             return self.plant.encoder(self.state)
+        if name == "q3m":
+            return self.plant.encoder3(self.state)
+        if name == "dq3m":
+            return float(x[6]) if self.plant.axis3_moving else 0.0
         if name == "tau_f":
             return self.plant.motor_friction(float(x[2]))
         return float(x[("dq2", "dq3", "dq2m", "q2", "q3").index(name)])
 
     def tick(self) -> None:
-        self.plant.update(self.state, float(self.v["Iref2"]))
+        self.plant.update(self.state, float(self.v["Iref2"]), float(self.v["Iref3"]))
 
 
 class ObserverSlave(_ReferenceSlave):
@@ -264,12 +278,20 @@ class ExcitationSlave(_ReferenceSlave):
                 "beta_c_ff",
             ),
         )
-        self.excitation = ref.Excitation(cfg)
+        # the sweep's parameters are checked whether or not it is on, as in the C flavour
+        sweep = Axis3SweepConfig(
+            **{f: v[f"{f}3"] for f in Axis3SweepConfig.__dataclass_fields__ if f != "seed"},
+            seed=int(v["seed3"]),
+        )
+        self.excitation = ref.Excitation(cfg, sweep if v["axis3_sweep"] else None)
         self.state = {"k": 0}
 
     def output(self, name: str) -> float:
         if self.state is None:
             return 0.0
+        if name == "Iref3":
+            sweep = self.excitation.axis3
+            return 0.0 if sweep is None else sweep.current_at(self.k)
         return self.excitation.current_at(self.k)
 
     def tick(self) -> None:
