@@ -20,6 +20,7 @@ from artefacts import assert_current
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import Driver
+from pythonfmu_case import K_TWO_AXIS, SWEEP, TWO_AXIS_EXCITATION, TWO_AXIS_OUT
 
 from flexobs.constants import TS
 from flexobs.design import design_observer
@@ -475,10 +476,7 @@ def test_binaries_do_not_reference_libpython(fmu, name, version):
 
 # ------------------------------------------------------------- two axes moving (issue 18)
 
-#: 0.6 s with strokes of 0.25 s: q3 sweeps through two waypoints (about +-50 deg)
-K_TWO_AXIS = 1500
-SWEEP = Axis3SweepConfig(segment=0.25, seed=1)
-TWO_AXIS_OUT = [*PLANT_OUT, "q3m", "dq3m"]
+# the two-axis scenario of the tests (K_TWO_AXIS, SWEEP, ...): tests/pythonfmu_case.py
 TWO_AXIS_CASES = {
     "20-bit encoders": {},
     "ideal encoders, gravity": {"encoder_bits": 0, "g": 9.80665},
@@ -493,7 +491,7 @@ def _two_axis_reference(case: str) -> TwoAxisRun:
     plant = TwoAxisPlant(
         NOMINAL, arm=dataclasses.replace(NOMINAL_ARM, g=g), axis3_moving=True, **options
     )
-    ex = Excitation(ExcitationConfig(seed=2), axis3=SWEEP)
+    ex = Excitation(TWO_AXIS_EXCITATION, axis3=SWEEP)
     return run_two_axis_plant(plant, stop_time=K_TWO_AXIS * TS, excitation=ex)
 
 
