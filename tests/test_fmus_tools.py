@@ -8,12 +8,16 @@ import zipfile
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
+from pythonfmu_case import K_TWO_AXIS, SWEEP, TWO_AXIS_EXCITATION, TWO_AXIS_OUT
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import observer_parameters
 from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, Plant, run_observer, run_plant
+from flexobs.reference.two_axis_plant import TwoAxisPlant
+from flexobs.reference.two_axis_runs import run_two_axis_plant
+from flexobs.ssp.system import excitation_parameters
 
 K = 2500
 TS = 4e-4
@@ -72,6 +76,38 @@ def test_fmpy_simulate_observer_with_an_input_file(built_fmus, tmp_path):
     )
     ref = run_observer(d, pr.Iref2, pr.q2m)
     assert np.array_equal(res["dq2_hat"], ref.dq2_hat[: len(res)])
+
+
+def test_fmpy_simulate_two_axis_excitation_and_plant(built_fmus, tmp_path):
+    """Both axes moving (issue 18) in plain fmpy simulate, FMI 2: the Excitation with its
+    axis-3 sweep, its Iref2 and Iref3 written to a CSV file, the file as the Plant's input
+    (axis3_moving): every output equals the reference's two-axis run to the bit."""
+    from fmpy.util import read_csv
+
+    exc = simulate_fmu(
+        str(built_fmus["Excitation"][2]),
+        stop_time=K_TWO_AXIS * TS,
+        output_interval=TS,
+        start_values=excitation_parameters(TWO_AXIS_EXCITATION, SWEEP),
+        output=["Iref2", "Iref3"],
+    )
+    ex = Excitation(TWO_AXIS_EXCITATION, axis3=SWEEP)
+    assert np.array_equal(exc["Iref3"], ex.current3(np.arange(len(exc))))
+    log = tmp_path / "currents.csv"
+    _write_csv(log, {"time": exc["time"], "Iref2": exc["Iref2"], "Iref3": exc["Iref3"]})
+    res = simulate_fmu(
+        str(built_fmus["Plant"][2]),
+        stop_time=K_TWO_AXIS * TS,
+        output_interval=TS,
+        input=read_csv(str(log)),
+        start_values={"axis3_moving": True},
+        output=TWO_AXIS_OUT,
+    )
+    plant = TwoAxisPlant(NOMINAL, axis3_moving=True)
+    ref = run_two_axis_plant(plant, stop_time=len(res) * TS, excitation=ex)
+    assert np.degrees(np.ptp(ref.q3)) > 60.0
+    for name in TWO_AXIS_OUT:
+        assert np.array_equal(res[name], getattr(ref, name)), name
 
 
 def _write_csv(path, columns: dict) -> None:
