@@ -366,13 +366,19 @@ def test_fmu_state_round_trip_between_events(me_fmus, tmp_path, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_axis3_moving_is_refused_with_a_reason(me_fmus, tmp_path, version, capsys):
+def test_axis3_moving_is_refused_with_a_reason(me_fmus, tmp_path, version):
     """The ME Plant has the 6 states of the braked axis 3 only: axis3_moving = true (the
     two-axis Co-Simulation plant of issue 18) is an Error at initialisation, logged."""
+    from fmu_driver import Log
+
     md = read_model_description(me_fmus[version])
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    log = Log()
     fmu = instantiate_fmu(
-        extract(me_fmus[version], unzipdir=str(tmp_path)), md, fmi_type="ModelExchange"
+        extract(me_fmus[version], unzipdir=str(tmp_path)),
+        md,
+        fmi_type="ModelExchange",
+        logger=log.fmi3 if version == 3 else log.fmi2,
     )
     if version == 3:
         fmu.enterInitializationMode(startTime=0.0)
@@ -382,4 +388,4 @@ def test_axis3_moving_is_refused_with_a_reason(me_fmus, tmp_path, version, capsy
     fmu.setBoolean([vr["axis3_moving"]], [True])
     with pytest.raises(FMICallException):
         fmu.exitInitializationMode()
-    assert "the Model Exchange Plant has the 6 states" in capsys.readouterr().out
+    assert "the Model Exchange Plant has the 6 states" in log.text

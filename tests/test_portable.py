@@ -45,6 +45,9 @@ from flexobs.fmu.build import (
     fmus_root,
 )
 from flexobs.fmu.model_exchange import build_me_fmus
+from flexobs.reference import ExcitationConfig
+from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
+from flexobs.ssp.system import excitation_parameters
 from flexobs.toolchain import find_compiler
 
 NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
@@ -520,3 +523,29 @@ def test_me_plant_under_the_cs_plants_rk4_prints_the_cs_plant_bits(
     command = [*wine["command"], str(hosts["windows"])]
     got = _run(command, fmu, library, inputs, outputs, params, _windows_path, wine["env"])
     assert got == expected
+
+
+def _two_axis_case(name: str, signals: dict[str, np.ndarray]) -> tuple[dict, list[str], dict]:
+    """(inputs, outputs, parameters) with both axes moving (issue 18): the Excitation's sweep,
+    the Plant's 8 states with arm gravity (fx_sin/fx_cos of the arm angles) and link Coulomb."""
+    sweep = Axis3SweepConfig(segment=0.5, seed=3)
+    if name == "Excitation":
+        return {}, ["Iref2", "Iref3"], excitation_parameters(ExcitationConfig(seed=5), sweep)
+    inputs = {"Iref2": signals["Iref2"], "Iref3": Axis3Sweep(sweep).current(np.arange(N_TICKS))}
+    params = {"axis3_moving": True, "g": 9.80665, "beta_lc22": 0.5}
+    return inputs, [*PLANT_OUT, "q3m", "dq3m"], params
+
+
+@pytest.mark.parametrize("name", ["Excitation", "Plant"])
+def test_two_axis_windows_dll_under_wine_prints_the_linux_bits(
+    linux_runs, portable, hosts, wine, name
+):
+    """The axis-3 sweep and the two-axis plant (FMI 2) compute the same bits on Windows."""
+    inputs, outputs, params = _two_axis_case(name, linux_runs["signals"])
+    fmu = portable[name][2]
+    linux = _run([hosts["linux"]], fmu, str(fmu.binary(FOLDERS_LINUX[2])), inputs, outputs, params)
+    assert np.ptp(_values(linux)[:, -1]) > 0  # Iref3 / dq3m: axis 3 really moves
+    command = [*wine["command"], str(hosts["windows"])]
+    library = str(fmu.binary(FOLDERS_WIN[2]))
+    got = _run(command, fmu, library, inputs, outputs, params, _windows_path, wine["env"])
+    assert got == linux
