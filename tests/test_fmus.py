@@ -27,13 +27,18 @@ from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.fmu.build import FMI3_FIXED
 from flexobs.model.params import NOMINAL
-from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3
+from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3, TwoLinkArm
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.reference.plant import PLANT_OPTIONS
 from flexobs.reference.two_axis_plant import TwoAxisPlant
 from flexobs.reference.two_axis_runs import TwoAxisRun, run_two_axis_plant
-from flexobs.ssp.system import DEFAULT_VARIANT, excitation_parameters, variant_names
+from flexobs.ssp.system import (
+    DEFAULT_VARIANT,
+    excitation_parameters,
+    plant_parameters,
+    variant_names,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -484,13 +489,16 @@ TWO_AXIS_CASES = {
 }
 
 
+def _two_axis_setup(case: str) -> tuple[TwoLinkArm, dict]:
+    """(arm, the Plant's options) of a case."""
+    options = dict(TWO_AXIS_CASES[case])
+    return dataclasses.replace(NOMINAL_ARM, g=options.pop("g", 0.0)), options
+
+
 @functools.cache
 def _two_axis_reference(case: str) -> TwoAxisRun:
-    options = dict(TWO_AXIS_CASES[case])
-    g = options.pop("g", 0.0)
-    plant = TwoAxisPlant(
-        NOMINAL, arm=dataclasses.replace(NOMINAL_ARM, g=g), axis3_moving=True, **options
-    )
+    arm, options = _two_axis_setup(case)
+    plant = TwoAxisPlant(NOMINAL, arm=arm, axis3_moving=True, **options)
     ex = Excitation(TWO_AXIS_EXCITATION, axis3=SWEEP)
     return run_two_axis_plant(plant, stop_time=K_TWO_AXIS * TS, excitation=ex)
 
@@ -503,7 +511,8 @@ def test_two_axis_plant_equals_reference(fmu, version, case):
     ref = _two_axis_reference(case)
     assert np.degrees(np.ptp(ref.q3)) > 60.0  # axis 3 really swings
     d = Driver(fmu("Plant", version), outputs=TWO_AXIS_OUT)
-    d.initialize({"axis3_moving": True, **TWO_AXIS_CASES[case]})
+    arm, options = _two_axis_setup(case)
+    d.initialize({**plant_parameters(NOMINAL, arm), **options})  # axis3_moving and the arm
     got = np.array(
         [
             d.tick({"Iref2": float(a), "Iref3": float(b)})

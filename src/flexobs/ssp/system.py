@@ -20,6 +20,7 @@ from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.errors import DesignError
 from flexobs.model.params import IDENTIFIED, NOMINAL, PlantParams
+from flexobs.model.two_link import NOMINAL_MOTOR3, Axis3Motor, TwoLinkArm
 from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
 from flexobs.reference import ExcitationConfig
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
@@ -187,9 +188,18 @@ def write_ssd(
     return path
 
 
-def plant_parameters(p: PlantParams) -> dict[str, float]:
-    """The physical parameters of the Plant FMU (its other parameters keep their defaults)."""
-    return p.to_dict()
+def plant_parameters(
+    p: PlantParams, arm: TwoLinkArm | None = None, motor3: Axis3Motor = NOMINAL_MOTOR3
+) -> dict[str, float | bool]:
+    """The physical parameters of the Plant FMU (its other parameters keep their defaults); with
+    ``arm`` the two-axis plant of issue 18: ``axis3_moving`` on, the arm's and the axis-3
+    drive's fields (``TwoAxisPlant(p, arm=arm, motor3=motor3, axis3_moving=True)``)."""
+    out: dict[str, float | bool] = dict(p.to_dict())
+    if arm is not None:
+        out["axis3_moving"] = True
+        out.update({f.name: float(getattr(arm, f.name)) for f in fields(arm)})
+        out.update({f.name: float(getattr(motor3, f.name)) for f in fields(motor3)})
+    return out
 
 
 def excitation_parameters(
