@@ -372,6 +372,7 @@ def test_axis3_moving_is_refused_with_a_reason(me_fmus, tmp_path, version):
     from fmu_driver import Log
 
     md = read_model_description(me_fmus[version])
+    assert "axis3_moving = true is refused" in md.description  # model_exchange.toml says so
     vr = {v.name: v.valueReference for v in md.modelVariables}
     log = Log()
     fmu = instantiate_fmu(

@@ -80,7 +80,10 @@ def load_me(directory: str | os.PathLike[str]) -> MESpec:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise FMUError(f"{path}: not valid TOML: {e}") from None
     errors = Errors(path)
-    check_keys(errors, "top level", data, {"state", "output_depends_on"})
+    check_keys(errors, "top level", data, {"description", "state", "output_depends_on"})
+    description = data.get("description", cs.description)  # what the ME flavour cannot do
+    if not isinstance(description, str) or not description:
+        errors.add("description", "must be a non-empty string (the ME FMU's description)")
     by_name = {v.name: v for v in cs.variables}
     raw_states = data.get("state", [])
     if not isinstance(raw_states, list) or not raw_states:
@@ -152,6 +155,7 @@ def load_me(directory: str | os.PathLike[str]) -> MESpec:
     variables = [dataclasses.replace(v, clocked=False) for v in cs.variables] + new_vars
     spec = dataclasses.replace(
         cs,
+        description=description,
         variables=tuple(variables),
         fields=(*cs.fields, *new_fields),
         units={u: units[u] for u in sorted(units)},
