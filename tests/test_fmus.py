@@ -483,7 +483,7 @@ def test_binaries_do_not_reference_libpython(fmu, name, version):
 
 # the two-axis scenario of the tests (K_TWO_AXIS, SWEEP, ...): tests/pythonfmu_case.py
 TWO_AXIS_CASES = {
-    "20-bit encoders": {},
+    "20-bit encoders, q2m noise": {"noise_std": 2e-5, "seed": 11},
     "ideal encoders, gravity": {"encoder_bits": 0, "g": 9.80665},
     "Stribeck, link Coulomb": {"encoder_bits": 0, "beta_s22": 0.2, "beta_lc22": 0.5},
 }
@@ -557,7 +557,7 @@ def test_excitation_iref3_equals_reference(fmu, version, sweep):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_two_axis_plant_state_replays_bit_identically(fmu, version):
     """The 8 states and the Iref3 history are part of the FMU state."""
-    ref = _two_axis_reference("20-bit encoders")
+    ref = _two_axis_reference("20-bit encoders, q2m noise")
     u = list(zip(ref.Iref2.tolist(), ref.Iref3.tolist(), strict=True))
     d = Driver(fmu("Plant", version), outputs=TWO_AXIS_OUT)
     d.initialize({"axis3_moving": True})
