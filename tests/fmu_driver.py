@@ -29,6 +29,7 @@ from fmpy.fmi3 import FMU3Slave
 
 TS = 0.0004
 VR_TICK = 1
+SCHEDULE_TICKS = 25  # the Observer's second input clock `schedule` (10 ms)
 
 _LIBC = ctypes.CDLL(ctypes.util.find_library("c"))
 _LIBC.calloc.restype = ctypes.c_void_p
@@ -58,6 +59,12 @@ class Unzipped:
     def clocked(self) -> bool:
         """FMI 3 with the input Clock tick (the fmi3-fixed flavour has none)."""
         return any(v.type == "Clock" for v in self.md.modelVariables)
+
+    @property
+    def schedule_vr(self) -> int | None:
+        """The value reference of the input Clock `schedule`, if the FMU has it."""
+        v = self.vars.get("schedule")
+        return v.valueReference if v is not None and v.type == "Clock" else None
 
 
 class Log:
@@ -162,6 +169,9 @@ class Driver:
         if self.event_mode and self.k > 0:
             self.fmu.enterEventMode()  # after exitInitializationMode: in Event Mode already
         if self.clocked:
+            # `schedule` fires with every 25th tick; activated first, as our master does
+            if self.u.schedule_vr is not None and self.k % SCHEDULE_TICKS == 0:
+                self.fmu.setClock([self.u.schedule_vr], [True])
             self.fmu.setClock([VR_TICK], [True])
 
     def end_tick(self) -> None:

@@ -311,7 +311,9 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
     if (nValueReferences > 0 && (!intervals || !qualifiers))
         return (fmi3Status)fmu_fail(I, "%s: NULL intervals or qualifiers", FN);
     for (i = 0; i < nValueReferences; i++) {
-        intervals[i] = MODEL_TS;
+        /* k * Ts, as the modelDescription's intervalDecimal (k = 1 for tick) */
+        intervals[i] = (double)(MODEL_TS_COUNTER * fmu_clock_ticks(valueReferences[i])) /
+                       (double)MODEL_TS_RESOLUTION;
         qualifiers[i] = I->s.mode == FMU_INIT ? fmi3IntervalChanged : fmi3IntervalUnchanged;
     }
     return fmi3OK;
@@ -329,7 +331,7 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
     if (nValueReferences > 0 && (!counters || !resolutions || !qualifiers))
         return (fmi3Status)fmu_fail(I, "%s: NULL counters, resolutions or qualifiers", FN);
     for (i = 0; i < nValueReferences; i++) {
-        counters[i] = MODEL_TS_COUNTER;
+        counters[i] = MODEL_TS_COUNTER * fmu_clock_ticks(valueReferences[i]);
         resolutions[i] = MODEL_TS_RESOLUTION;
         qualifiers[i] = I->s.mode == FMU_INIT ? fmi3IntervalChanged : fmi3IntervalUnchanged;
     }

@@ -339,6 +339,9 @@ static void reset_state(FmuInstance *I) {
     fmu_set_start_values(&I->s.model);
     I->s.mode = FMU_INSTANTIATED;
     I->s.tick_done = -1;
+#if defined(MODEL_SCHEDULE_TICKS)
+    I->s.schedule_done = -1;
+#endif
     I->s.outputs_dirty = 1;
 }
 
@@ -437,6 +440,9 @@ FmuStatus fmu_setup_experiment(FmuInstance *I, const char *fn, double start, boo
     I->s.tick = k0;
     I->s.substep = 0;
     I->s.tick_done = k0 - 1;
+#if defined(MODEL_SCHEDULE_TICKS)
+    I->s.schedule_done = k0 - 1;
+#endif
     I->s.stop_defined = stop_defined ? 1 : 0;
     I->s.stop_time = stop_defined ? stop : 0.0;
     return FMU_OK;
@@ -496,6 +502,10 @@ FmuStatus fmu_exit_initialization(FmuInstance *I, const char *fn) {
     I->s.substep = 0;
     I->s.tick_done = I->s.start_tick - 1;
     I->s.clock_active = 0;
+#if defined(MODEL_SCHEDULE_TICKS)
+    I->s.schedule_done = I->s.start_tick - 1;
+    I->s.schedule_active = 0;
+#endif
     st = update_outputs(I, fn);
     if (st != FMU_OK) return st;
     /* FMI 3 CS with eventModeUsed: Event Mode (FMI 3.0 Sec. 4.2), where the clocked flavour
@@ -519,6 +529,11 @@ static FmuStatus bad_reference(FmuInstance *I, const char *fn, uint32_t vr) {
     if (I->clocks && vr == MODEL_VR_TICK)
         return fmu_fail(I, "%s: value reference %u is the clock 'tick': use fmi3GetClock or "
                            "fmi3SetClock", fn, (unsigned)vr);
+#if defined(MODEL_SCHEDULE_TICKS)
+    if (I->clocks && vr == MODEL_VR_SCHEDULE)
+        return fmu_fail(I, "%s: value reference %u is the clock 'schedule': use fmi3GetClock or "
+                           "fmi3SetClock", fn, (unsigned)vr);
+#endif
     return fmu_fail(I, "%s: unknown value reference %u", fn, (unsigned)vr);
 }
 
@@ -529,9 +544,15 @@ static bool is_calculated(const FmuVariable *v) {
 static FmuStatus clocked_access(FmuInstance *I, const char *fn, const FmuVariable *v,
                                 bool setting) {
     const int mode = I->s.mode;
+    bool active;
     if (!v->clocked || !I->clocks) return FMU_OK; /* FMI 2, FMI 3 fixed step: no clocks */
+    active = I->s.clock_active != 0;
+#if defined(MODEL_SCHEDULE_TICKS)
+    /* the inputs are clocked by both clocks (the schedule reads them), the outputs by tick */
+    if (v->causality == FMU_INPUT && I->s.schedule_active) active = true;
+#endif
     if (mode & (FMU_EVENT | FMU_STEP)) {
-        if (!I->s.clock_active)
+        if (!active)
             return fmu_fail(I,
                             "%s: '%s' is clocked by 'tick' and can only be %s while the clock is "
                             "active (in Event Mode between fmi3SetClock and "
@@ -728,11 +749,37 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
  * time advance: ticks and sub-steps
  * -------------------------------------------------------------------------------------------*/
 
+#if defined(MODEL_SCHEDULE_TICKS)
+/* The clocked update `schedule` at the current tick (see model_schedule).  It does not mark the
+ * outputs dirty: they are the tick's, read before the update, and the schedule must not change
+ * them. */
+static FmuStatus run_schedule(FmuInstance *I, const char *fn) {
+    const FmuTime now = now_of(I);
+    const char *why;
+    I->msg.text[0] = '\0';
+    why = model_schedule(&I->s.model, &now, &I->msg);
+    if (why)
+        return fmu_fail(I, "%s: schedule at tick %lld (t = %.17g) failed: %s", fn,
+                        (long long)now.tick, now.time, why);
+    I->s.schedule_done = I->s.tick;
+    fmu_debug(I, "%s: schedule at tick %lld handled (t = %.17g)", fn, (long long)now.tick,
+              now.time);
+    return FMU_OK;
+}
+#endif
+
 static FmuStatus run_tick(FmuInstance *I, const char *fn) {
     FmuTime now;
     const char *why;
     FmuStatus st = update_outputs(I, fn); /* outputs at t_k from the inputs set at t_k */
     if (st != FMU_OK) return st;
+#if defined(MODEL_SCHEDULE_TICKS)
+    /* without clocks the schedule runs inside every MODEL_SCHEDULE_TICKS-th tick, first */
+    if (!I->clocks && I->s.tick % MODEL_SCHEDULE_TICKS == 0 && I->s.schedule_done < I->s.tick) {
+        st = run_schedule(I, fn);
+        if (st != FMU_OK) return st;
+    }
+#endif
     now = now_of(I);
     I->msg.text[0] = '\0';
     why = model_tick(&I->s.model, &now, &I->msg);
@@ -867,12 +914,56 @@ FmuStatus fmu_check_clock_refs(FmuInstance *I, const char *fn, const uint32_t vr
                            "clocks (fixed communication step Ts = %.17g)",
                         fn, (unsigned)vr[0], MODEL_NAME, MODEL_TS);
     for (i = 0; i < nvr; i++) {
+#if defined(MODEL_SCHEDULE_TICKS)
+        if (vr[i] != MODEL_VR_TICK && vr[i] != MODEL_VR_SCHEDULE)
+            return fmu_fail(I, "%s: value reference %u is not a clock (the clocks are 'tick', "
+                               "vr %u, and 'schedule', vr %u)", fn, (unsigned)vr[i],
+                            (unsigned)MODEL_VR_TICK, (unsigned)MODEL_VR_SCHEDULE);
+#else
         if (vr[i] != MODEL_VR_TICK)
             return fmu_fail(I, "%s: value reference %u is not a clock (the only clock is 'tick', "
                                "vr %u)", fn, (unsigned)vr[i], (unsigned)MODEL_VR_TICK);
+#endif
     }
     return FMU_OK;
 }
+
+uint64_t fmu_clock_ticks(uint32_t vr) {
+#if defined(MODEL_SCHEDULE_TICKS)
+    if (vr == MODEL_VR_SCHEDULE) return MODEL_SCHEDULE_TICKS;
+#endif
+    (void)vr;
+    return 1;
+}
+
+#if defined(MODEL_SCHEDULE_TICKS)
+/* fmi3SetClock(schedule): at the ticks k = j * MODEL_SCHEDULE_TICKS, before or with `tick` (the
+ * schedule is handled first, so it cannot follow an update of the same instant), once. */
+static FmuStatus set_schedule_clock(FmuInstance *I, const char *fn, bool on) {
+    if (!on) {
+        if (I->s.schedule_active)
+            return fmu_fail(I, "%s: deactivating clock 'schedule' before "
+                               "fmi3UpdateDiscreteStates is not supported", fn);
+        return FMU_OK;
+    }
+    if (I->s.schedule_active) return FMU_OK;
+    if (I->s.substep != 0 || I->s.tick % MODEL_SCHEDULE_TICKS != 0)
+        return fmu_fail(I, "%s: clock 'schedule' ticks at multiples of %d Ts = %.17g s only; the "
+                           "FMU is at t = %.17g (sub-step %d of tick %lld)",
+                        fn, MODEL_SCHEDULE_TICKS, MODEL_SCHEDULE_TICKS * MODEL_TS, fmu_time(I),
+                        (int)I->s.substep, (long long)I->s.tick);
+    if (I->s.tick_done >= I->s.tick)
+        return fmu_fail(I, "%s: the tick at t = %.17g (k = %lld) has already been handled; "
+                           "'schedule' comes before or with 'tick' at the same instant",
+                        fn, fmu_time(I), (long long)I->s.tick);
+    if (I->s.schedule_done >= I->s.tick)
+        return fmu_fail(I, "%s: the schedule at t = %.17g (k = %lld) has already been handled",
+                        fn, fmu_time(I), (long long)I->s.tick);
+    I->s.schedule_active = 1;
+    fmu_debug(I, "%s: schedule at tick %lld active", fn, (long long)I->s.tick);
+    return FMU_OK;
+}
+#endif
 
 FmuStatus fmu_set_clocks(FmuInstance *I, const char *fn, const uint32_t vr[], size_t nvr,
                          const bool active[]) {
@@ -881,6 +972,13 @@ FmuStatus fmu_set_clocks(FmuInstance *I, const char *fn, const uint32_t vr[], si
     if (st != FMU_OK) return st;
     if (nvr > 0 && !active) return fmu_fail(I, "%s: values is NULL", fn);
     for (i = 0; i < nvr; i++) {
+#if defined(MODEL_SCHEDULE_TICKS)
+        if (vr[i] == MODEL_VR_SCHEDULE) {
+            st = set_schedule_clock(I, fn, active[i]);
+            if (st != FMU_OK) return st;
+            continue;
+        }
+#endif
         if (active[i]) {
             if (I->s.clock_active) continue;
             if (I->s.substep != 0)
@@ -909,12 +1007,27 @@ FmuStatus fmu_get_clocks(FmuInstance *I, const char *fn, const uint32_t vr[], si
     FmuStatus st = fmu_check_clock_refs(I, fn, vr, nvr);
     if (st != FMU_OK) return st;
     if (nvr > 0 && !active) return fmu_fail(I, "%s: values is NULL", fn);
-    for (i = 0; i < nvr; i++) active[i] = I->s.clock_active != 0;
+    for (i = 0; i < nvr; i++) {
+#if defined(MODEL_SCHEDULE_TICKS)
+        if (vr[i] == MODEL_VR_SCHEDULE) {
+            active[i] = I->s.schedule_active != 0;
+            continue;
+        }
+#endif
+        active[i] = I->s.clock_active != 0;
+    }
     return FMU_OK;
 }
 
 FmuStatus fmu_update_discrete_states(FmuInstance *I, const char *fn) {
     FmuStatus st;
+#if defined(MODEL_SCHEDULE_TICKS)
+    if (I->s.schedule_active) { /* first: `schedule` before `tick` at the same instant */
+        st = run_schedule(I, fn);
+        I->s.schedule_active = 0;
+        if (st != FMU_OK) return st;
+    }
+#endif
     if (!I->s.clock_active) return FMU_OK; /* an event iteration without our clock */
     st = run_tick(I, fn);
     I->s.clock_active = 0;
@@ -925,6 +1038,11 @@ FmuStatus fmu_enter_step_mode(FmuInstance *I, const char *fn) {
     if (I->s.clock_active)
         return fmu_fail(I, "%s: clock 'tick' is still active: call fmi3UpdateDiscreteStates first",
                         fn);
+#if defined(MODEL_SCHEDULE_TICKS)
+    if (I->s.schedule_active)
+        return fmu_fail(I, "%s: clock 'schedule' is still active: call fmi3UpdateDiscreteStates "
+                           "first", fn);
+#endif
     I->s.mode = FMU_STEP;
     return FMU_OK;
 }
@@ -994,6 +1112,16 @@ static const char *check_state(FmuInstance *I, const FmuState *s) {
                         (long long)s->tick_done, (long long)s->tick, (int)s->substep);
     if (s->clock_active && (!I->clocks || s->tick_done != s->tick - 1))
         return fmu_msgf(&I->msg, "the clock is active at an already handled tick");
+#if defined(MODEL_SCHEDULE_TICKS)
+    if (!is_flag(s->schedule_active) || s->schedule_done < s->start_tick - 1 ||
+        s->schedule_done > s->tick)
+        return fmu_msgf(&I->msg, "schedule flag %d or last schedule %lld does not fit tick %lld",
+                        (int)s->schedule_active, (long long)s->schedule_done, (long long)s->tick);
+    if (s->schedule_active &&
+        (!I->clocks || s->substep != 0 || s->tick % MODEL_SCHEDULE_TICKS != 0 ||
+         s->tick_done >= s->tick || s->schedule_done >= s->tick))
+        return fmu_msgf(&I->msg, "the clock 'schedule' is active where it cannot be");
+#endif
     if (s->stop_defined && !isfinite(s->stop_time))
         return fmu_msgf(&I->msg, "stopTime %g is not finite", s->stop_time);
 #if defined(MODEL_NX)

@@ -65,6 +65,10 @@ typedef struct {
     double me_time; /* Model Exchange: t set by fmi*SetTime; tick/substep are the segment start */
 #endif
     ModelData model;
+#if defined(MODEL_SCHEDULE_TICKS) /* after the model: its offset is the same in every FMU */
+    int64_t schedule_done;   /* tick of the last schedule that ran */
+    int32_t schedule_active; /* FMI 3: clock schedule activated, not yet updated */
+#endif
 } FmuState;
 
 struct FmuInstance;
@@ -185,6 +189,9 @@ FMU_HIDDEN FmuStatus fmu_get_clocks(FmuInstance *inst, const char *fn, const uin
                                     size_t nvr, bool active[]);
 FMU_HIDDEN FmuStatus fmu_check_clock_refs(FmuInstance *inst, const char *fn, const uint32_t vr[],
                                           size_t nvr);
+/* the interval of an input clock (checked by fmu_check_clock_refs) in ticks: 1 for `tick`,
+ * MODEL_SCHEDULE_TICKS for `schedule` */
+FMU_HIDDEN uint64_t fmu_clock_ticks(uint32_t vr);
 FMU_HIDDEN FmuStatus fmu_update_discrete_states(FmuInstance *inst, const char *fn);
 FMU_HIDDEN FmuStatus fmu_enter_step_mode(FmuInstance *inst, const char *fn);
 /* FMI 3 doStep: whole sub-steps, never across an unhandled tick. */

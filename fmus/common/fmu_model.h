@@ -96,6 +96,15 @@ FMU_HIDDEN void model_outputs(ModelData *m, const FmuTime *now);
  * at this tick and the outputs have just been computed from them (model_outputs). */
 FMU_HIDDEN const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg);
 
+#if defined(MODEL_SCHEDULE_TICKS)
+/* The second clocked update, `schedule` (description.toml [model] schedule_ticks), at tick
+ * now->tick with the inputs of that instant: FMI 3 runs it when the importer activates the
+ * clock `schedule`, before model_tick when `tick` fires at the same instant; FMI 2 and FMI 3
+ * without clocks run it inside every tick that is a multiple of MODEL_SCHEDULE_TICKS, before
+ * model_tick.  It may change the state, not the outputs of the tick. */
+FMU_HIDDEN const char *model_schedule(ModelData *m, const FmuTime *now, FmuMsg *msg);
+#endif
+
 /* Advances the continuous state from now->time to now->time + h (h == MODEL_H) inside
  * [t_k, t_k + Ts]; now->substep tells which of the MODEL_SUBSTEPS sub-steps this is.
  * A purely discrete model declares substeps = 1 and does nothing here. */

@@ -10,12 +10,24 @@ from __future__ import annotations
 import numpy as np
 
 from flexobs.design import ObserverDesign
+from flexobs.design.lpv import LPVDesign
+from flexobs.errors import DesignError
+from flexobs.reference.lpv_observer import INTERPOLATIONS, VECTORS
 
-__all__ = ["N_MAX", "N_DO_MAX", "observer_parameters", "disturbance_parameters"]
+__all__ = [
+    "N_MAX",
+    "N_DO_MAX",
+    "LPV_POINTS_MAX",
+    "observer_parameters",
+    "lpv_observer_parameters",
+    "disturbance_parameters",
+]
 
 #: Largest observer order and largest DO order (n + m with n <= 7, m <= 2).
 N_MAX = 7
 N_DO_MAX = 9
+#: Largest LPV grid the Observer FMU holds (fmus/observer/model.c GMAX, description.toml)
+LPV_POINTS_MAX = 33
 
 
 def _vector(name: str, v: np.ndarray, size: int) -> dict[str, float]:
@@ -56,6 +68,48 @@ def observer_parameters(d: ObserverDesign) -> dict[str, float | int | bool]:
     out["g_sin22"] = p.g_sin22
     out["g_cos22"] = p.g_cos22
     out["Ntr2"] = p.Ntr2
+    return out
+
+
+def lpv_observer_parameters(
+    lpv: LPVDesign, interpolation: str = "linear"
+) -> dict[str, float | int | bool]:
+    """Parameters of the Observer FMU for the LPV design ``lpv`` (issue 18): the design nearest
+    q0 as the matrices until the first schedule, ``lpv = true``, the grid and the tables
+    ``Phi_lpv[g,i,j]``, ``Gamma1_lpv[g,i]``, ... (``g`` the 1-based grid point, the rows of
+    ``lpv.table`` in ``pack_order``), zero beyond the order and beyond the grid's points, so
+    that every table entry is set."""
+    if interpolation not in INTERPOLATIONS:
+        raise DesignError(f"interpolation {interpolation!r} must be one of {INTERPOLATIONS}")
+    grid, n = lpv.grid, lpv.n
+    if grid.count > LPV_POINTS_MAX:
+        raise DesignError(
+            f"an LPV grid of {grid.count} points exceeds the Observer FMU's {LPV_POINTS_MAX}"
+        )
+    points = np.asarray(grid.points)
+    out = observer_parameters(lpv.designs[int(np.argmin(np.abs(points)))])
+    out.update(
+        {
+            "lpv": True,
+            "lpv_interpolation": INTERPOLATIONS.index(interpolation),
+            "lpv_points": grid.count,
+            "lpv_q3_min": float(grid.q3_min),
+            "lpv_q3_step": float(grid.step),
+            "Ntr3": float(lpv.Ntr3),
+        }
+    )
+    table = np.zeros((LPV_POINTS_MAX, n * n + len(VECTORS) * n))
+    table[: grid.count] = lpv.table
+    for g, row in enumerate(table, 1):
+        Phi = np.zeros((N_MAX, N_MAX))
+        Phi[:n, :n] = row[: n * n].reshape(n, n)
+        for i in range(N_MAX):
+            for j in range(N_MAX):
+                out[f"Phi_lpv[{g},{i + 1},{j + 1}]"] = float(Phi[i, j])
+        for b, name in enumerate(VECTORS):
+            vec = row[n * n + b * n : n * n + (b + 1) * n]
+            for i in range(N_MAX):
+                out[f"{name}_lpv[{g},{i + 1}]"] = float(vec[i]) if i < n else 0.0
     return out
 
 

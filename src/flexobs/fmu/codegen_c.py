@@ -96,6 +96,13 @@ def c_header(spec: ModelSpec, token: str, fmi3_clocks: bool = True) -> str:
         f"#define MODEL_VR_TICK {VR_TICK}u",
         f"#define MODEL_VR_FIRST {VR_FIRST}u",
         f"#define MODEL_FMI3_CLOCKS {int(fmi3_clocks)} /* FMI 3: input Clock tick (1), none (0) */",
+    ]
+    if spec.schedule_ticks:
+        lines += [
+            f"#define MODEL_SCHEDULE_TICKS {spec.schedule_ticks} /* clock schedule: ticks */",
+            f"#define MODEL_VR_SCHEDULE {spec.schedule_vr}u",
+        ]
+    lines += [
         "",
         "typedef struct ModelData {",
     ]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
+from fractions import Fraction
 
 from flexobs.errors import FMUError
 from flexobs.fmu.codegen_c import GENERATION_TOOL
@@ -119,8 +120,12 @@ def _root(spec: ModelSpec, fmi_version: str, token: tuple[str, str], **extra: st
     return ET.Element("fmiModelDescription", {**attrs, **extra})
 
 
-def _variable_attributes(v: Variable, clocks: bool) -> dict[str, str]:
-    """A variable's identity; with ``clocks`` (FMI 3) also the clock a clocked one belongs to."""
+def _variable_attributes(
+    v: Variable, clocks: bool, schedule_vr: int | None = None
+) -> dict[str, str]:
+    """A variable's identity; with ``clocks`` (FMI 3) also the clocks a clocked one belongs to:
+    ``tick``, and ``schedule`` for a clocked input when the model has that clock (the schedule
+    reads the inputs of its instant)."""
     attrs = {
         "name": v.name,
         "valueReference": str(v.vr),
@@ -128,7 +133,10 @@ def _variable_attributes(v: Variable, clocks: bool) -> dict[str, str]:
         "variability": v.variability,
     }
     if clocks and v.clocked:
-        attrs["clocks"] = str(VR_TICK)
+        refs = [VR_TICK]
+        if schedule_vr is not None and v.causality == "input":
+            refs.append(schedule_vr)
+        attrs["clocks"] = " ".join(map(str, refs))
     if v.description:
         attrs["description"] = v.description
     return attrs
@@ -181,7 +189,7 @@ def fmi3_variables(
     """The FMI 3 elements of ``spec``'s variables; ``derivative`` maps a derivative's name to
     the value reference of its state (FMI 3.0 Sec. 2.4.7.4)."""
     for v in spec.variables:
-        attrs = _variable_attributes(v, clocks=clocks)
+        attrs = _variable_attributes(v, clocks=clocks, schedule_vr=spec.schedule_vr)
         attrs.update(_type_attributes(v))
         if derivative and v.name in derivative:
             attrs["derivative"] = str(derivative[v.name])
@@ -235,6 +243,8 @@ def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
     if clocks:
         _tick_clock(variables, spec)
     fmi3_variables(variables, spec, clocks=clocks)
+    if clocks and spec.schedule_ticks:
+        _schedule_clock(variables, spec)
     structure = ET.SubElement(root, "ModelStructure")
     for v in spec.outputs:
         deps = [by_name[d].vr for d in v.depends_on or ()]
@@ -261,6 +271,31 @@ def _tick_clock(variables: ET.Element, spec: ModelSpec) -> None:
         description=f"Sample clock: a tick every Ts = {spec.sample_time!r} s",
         intervalVariability="constant",
         intervalDecimal=repr(spec.sample_time),
+    )
+
+
+def _schedule_clock(variables: ET.Element, spec: ModelSpec) -> None:
+    """The second input Clock ``schedule``: constant interval schedule_ticks * Ts, unshifted, so
+    that it fires together with every schedule_ticks-th ``tick``; the FMU handles it first at
+    such an instant (FMI 3.0 Sec. 2.4.7, Clock; the order is the model's and is stated in the
+    description, since SSP 1.0 and FMI 3.0 CS leave it to the FMU)."""
+    interval = float(Fraction(repr(spec.sample_time)) * spec.schedule_ticks)
+    text = (
+        f"Schedule clock: every {spec.schedule_ticks} ticks ({interval!r} s); when it fires "
+        "with 'tick' at the same instant it is handled first"
+    )
+    if spec.schedule_description:
+        text += f". {spec.schedule_description}"
+    ET.SubElement(
+        variables,
+        "Clock",
+        name="schedule",
+        valueReference=str(spec.schedule_vr),
+        causality="input",
+        variability="discrete",
+        description=text,
+        intervalVariability="constant",
+        intervalDecimal=repr(interval),
     )
 
 

@@ -82,6 +82,11 @@ class ModelSpec:
     description: str
     sample_time: float  #: Ts [s], the interval of the input clock ``tick``
     substeps: int  #: continuous sub-steps per tick
+    #: ticks per period of the second input clock ``schedule`` (0: none); FMI 3 activates it
+    #: every ``schedule_ticks`` Ts and handles it before ``tick`` at the same instant, the
+    #: clockless flavours run it inside every schedule_ticks-th tick, before its update
+    schedule_ticks: int
+    schedule_description: str
     stop_time: float
     author: str | None
     version: str | None
@@ -100,6 +105,11 @@ class ModelSpec:
             if v.name == name:
                 return v
         raise KeyError(name)
+
+    @property
+    def schedule_vr(self) -> int | None:
+        """Value reference of the clock ``schedule``: the one after the last variable."""
+        return self.variables[-1].vr + 1 if self.schedule_ticks else None
 
     @property
     def outputs(self) -> tuple[Variable, ...]:
@@ -182,6 +192,8 @@ def _parse_model_table(errors: Errors, model: Any) -> dict[str, Any]:
             "stop_time",
             "author",
             "version",
+            "schedule_ticks",
+            "schedule_description",
         },
     )
     name = model.get("name")
@@ -199,6 +211,14 @@ def _parse_model_table(errors: Errors, model: Any) -> dict[str, Any]:
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 10**6:
         errors.add("[model] substeps", f"{substeps!r} must be an integer >= 1")
         substeps = 1
+    schedule = model.get("schedule_ticks", 0)
+    if isinstance(schedule, bool) or not isinstance(schedule, int) or not 0 <= schedule <= 10**6:
+        errors.add("[model] schedule_ticks", f"{schedule!r} must be an integer >= 0")
+        schedule = 0
+    schedule_description = model.get("schedule_description", "")
+    if not isinstance(schedule_description, str):
+        errors.add("[model] schedule_description", "must be a string")
+        schedule_description = ""
     strings = {}
     for key in ("author", "version"):
         value = model.get(key)
@@ -214,6 +234,8 @@ def _parse_model_table(errors: Errors, model: Any) -> dict[str, Any]:
             errors, "[model] sample_time", model.get("sample_time"), 1.0
         ),
         "substeps": substeps,
+        "schedule_ticks": schedule,
+        "schedule_description": schedule_description,
         "stop_time": _positive_number(
             errors, "[model] stop_time", model.get("stop_time", 1.0), 1.0
         ),

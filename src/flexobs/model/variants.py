@@ -1,4 +1,5 @@
-"""Observer variant names: ``<n><L|K>[+coulomb][+do]`` (e.g. ``6L+coulomb``, ``4L+do``)."""
+"""Observer variant names: ``<n><L|K>[+coulomb][+do|+lpv]`` (e.g. ``6L+coulomb``, ``4L+do``,
+``6K+coulomb+lpv``)."""
 
 from __future__ import annotations
 
@@ -12,18 +13,27 @@ __all__ = ["Variant", "TABLE_VARIANTS", "COMPENSATIONS"]
 @dataclass(frozen=True)
 class Variant:
     """An observer of order n, Luenberger ("L") or Kalman ("K"), with optional Coulomb
-    feed-forward compensation (Eq. (27)) and disturbance observer (Sec. 5.2)."""
+    feed-forward compensation (Eq. (27)) and disturbance observer (Sec. 5.2); ``lpv``: the
+    observer re-scheduled every 10 ms on the link-3 angle (issue 18, the paper's future work 1;
+    ``flexobs.design.lpv``)."""
 
     n: int
     kind: str
     coulomb: bool = False
     do: bool = False
+    lpv: bool = False
 
     def __post_init__(self) -> None:
         if self.n not in (4, 5, 6, 7):
             raise DesignError(f"observer order {self.n} is not one of 4, 5, 6, 7")
         if self.kind not in ("L", "K"):
             raise DesignError(f"observer kind {self.kind!r} must be 'L' or 'K'")
+        if self.do and self.lpv:
+            raise DesignError(
+                f"{self.base}+do+lpv: a scheduled disturbance observer is out of scope for now "
+                "(its design cancels the inner observer's poles, which move with q3): use +lpv "
+                "without +do"
+            )
 
     @property
     def observer(self) -> str:
@@ -40,7 +50,12 @@ class Variant:
         return "+".join(parts) if parts else "none"
 
     def __str__(self) -> str:
-        return self.base + ("+coulomb" if self.coulomb else "") + ("+do" if self.do else "")
+        return (
+            self.base
+            + ("+coulomb" if self.coulomb else "")
+            + ("+do" if self.do else "")
+            + ("+lpv" if self.lpv else "")
+        )
 
     @classmethod
     def parse(cls, text: str) -> Variant:
@@ -48,17 +63,19 @@ class Variant:
         head = parts[0]
         if len(head) < 2 or not head[:-1].isdigit() or head[-1].upper() not in "LK":
             raise DesignError(
-                f"bad variant {text!r}: expected <n><L|K>[+coulomb][+do], e.g. 6L+coulomb"
+                f"bad variant {text!r}: expected <n><L|K>[+coulomb][+do|+lpv], e.g. 6L+coulomb"
             )
         flags = parts[1:]
-        bad = [f for f in flags if f.lower() not in ("coulomb", "do")]
+        bad = [f for f in flags if f.lower() not in ("coulomb", "do", "lpv")]
         if bad or len(set(f.lower() for f in flags)) != len(flags):
-            raise DesignError(f"bad variant {text!r}: suffixes are +coulomb and +do, once each")
+            raise DesignError(
+                f"bad variant {text!r}: suffixes are +coulomb, +do and +lpv, once each"
+            )
         low = [f.lower() for f in flags]
-        return cls(int(head[:-1]), head[-1].upper(), "coulomb" in low, "do" in low)
+        return cls(int(head[:-1]), head[-1].upper(), "coulomb" in low, "do" in low, "lpv" in low)
 
     def with_compensation(self, compensation: str) -> Variant:
-        return Variant(self.n, self.kind, "coulomb" in compensation, "do" in compensation)
+        return Variant(self.n, self.kind, "coulomb" in compensation, "do" in compensation, self.lpv)
 
 
 #: The observers of the paper's Table 7, in its order.
