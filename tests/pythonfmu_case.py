@@ -55,6 +55,14 @@ def main() -> None:
             obs.end_tick()
             do.end_tick()
             rows.append([*out, d_hat])
+    elif case == "lpv":  # arg: a JSON file {"parameters": ..., "Iref2", "q2m", "q3m": [...]}
+        data = json.loads(Path(arg).read_text())
+        obs = driver("Observer", ["dq2_hat", "q2m_hat", "e"])
+        obs.initialize(data["parameters"])
+        rows = [
+            obs.tick({"Iref2": u, "q2m": y, "q3m": q})
+            for u, y, q in zip(data["Iref2"], data["q2m"], data["q3m"], strict=True)
+        ]
     elif case == "nan":
         d = driver("Plant", ["q2m"])
         d.initialize()

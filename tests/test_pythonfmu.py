@@ -16,8 +16,11 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from flexobs.design import design_observer
+from flexobs.design.fmu_parameters import lpv_observer_parameters
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.lpv_observer import LPVObserver
+from flexobs.reference.two_axis_runs import run_lpv_observer
 from flexobs.ssp.system import variant_names
 
 HERE = Path(__file__).parent
@@ -103,6 +106,30 @@ def test_observer_and_do_equal_reference(built_fmus, variant):
     assert np.array_equal(got[:, 3], ref.d_hat)
 
 
+@pytest.mark.parametrize(
+    "variant,method",
+    [("4L+coulomb", "nearest"), ("6L+coulomb", "linear"), ("6K+coulomb", "linear")],
+)
+def test_lpv_observer_equals_reference(
+    built_fmus, variant, method, lpv_designs, two_axis_run, tmp_path
+):
+    """lpv = true: the schedule inside every 25th tick, before its update (1 s of the two-axis
+    run, 100 schedules), to the bit of reference.lpv_observer."""
+    _, run = two_axis_run
+    lpv = lpv_designs[variant]
+    data = {
+        "parameters": lpv_observer_parameters(lpv, method),
+        **{name: getattr(run, name)[:K].tolist() for name in ("Iref2", "q2m", "q3m")},
+    }
+    path = tmp_path / "lpv.json"
+    path.write_text(json.dumps(data))
+    got = np.array(case(built_fmus, "lpv", str(path)))
+    ref = run_lpv_observer(LPVObserver(lpv, method), run.Iref2[:K], run.q2m[:K], run.q3m[:K])
+    assert np.array_equal(got[:, 0], ref.dq2_hat)
+    assert np.array_equal(got[:, 1], ref.q2m_hat)
+    assert np.array_equal(got[:, 2], ref.e)
+
+
 @pytest.mark.parametrize("bad", ["nan", "inf"])
 def test_non_finite_input_refused(built_fmus, bad):
     (row,) = case(built_fmus, "nan", bad)
@@ -114,6 +141,8 @@ def test_non_finite_input_refused(built_fmus, bad):
     [
         'Plant:{"K22": -1.0}',
         'Observer:{"n": 3}',
+        'Observer:{"lpv": true, "lpv_q3_step": 0.0}',
+        'Observer:{"lpv": true, "lpv_points": 34}',
         'DisturbanceObserver:{"n_do": 12}',
         'Excitation:{"f_max": 2000.0}',
     ],

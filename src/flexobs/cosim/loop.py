@@ -2,7 +2,9 @@
 
 Per tick k, t_k = k * Ts (an integer times Ts, never an accumulated sum):
 
-* FMI 3 with input clocks: ``[k > 0: fmi3EnterEventMode] -> fmi3SetClock(clocks, true)``;
+* FMI 3 with input clocks: ``[k > 0: fmi3EnterEventMode] -> fmi3SetClock(clocks, true)``,
+  first each slower clock due at k (interval m * Ts, k a multiple of m; the slowest first),
+  then the clocks of interval Ts;
 * the override samples into their buffers, then the exchange in schedule order (the copies
   into a set's array, then the set; or a get), the extra gets for recording, the recorders;
 * FMI 3 with input clocks: ``fmi3UpdateDiscreteStates`` (repeated while the FMU asks, at
@@ -35,6 +37,7 @@ class PythonRun:
         clocked = [f for f in plan.fmus if f.clocked]
         self.enter_event = [(f.enter_event_mode, f.instance.handle, f.instance) for f in clocked]
         self.set_clocks = [f.set_clock for f in clocked]
+        self.slow_clocks = [(m, tr) for f in clocked for m, tr in f.slow_clocks]
         self.overrides = [(feed.buffer, feed.samples.tolist()) for feed in plan.override_feeds]
         self.updates = [(f.update_discrete_states, f.instance) for f in clocked]
         self.enter_step = [(f.enter_step_mode, f.instance.handle, f.instance) for f in clocked]
@@ -54,6 +57,7 @@ class PythonRun:
         n, ts = plan.n, plan.tick
         # locals: the loop reads every list once per tick
         enter_event, set_clocks, overrides = self.enter_event, self.set_clocks, self.overrides
+        slow_clocks = self.slow_clocks
         exchange, record_gets, recorders = plan.exchange, plan.record_gets, plan.recorders
         updates, enter_step = self.updates, self.enter_step
         steps3, steps2 = self.steps3, self.steps2
@@ -70,6 +74,11 @@ class PythonRun:
                         st = f(h)
                         if st > 1:
                             raise inst.error("fmi3EnterEventMode", st, k)
+                for m, tr in slow_clocks:
+                    if k % m == 0:
+                        st = tr.func(*tr.args)
+                        if st > 1:
+                            raise tr.instance.error(tr.call, st, k)
                 for tr in set_clocks:
                     st = tr.func(*tr.args)
                     if st > 1:

@@ -308,6 +308,7 @@ class Master:
                 instances,
                 fmus=self.fmus,
                 clocks=self.time_base.clocks,
+                periods=self.time_base.periods,
                 connections=self.ssp.connections,
                 schedule=self.schedule,
                 input_override=self.input_override,

@@ -150,6 +150,9 @@ class _Fmu(ctypes.Structure):
         ("n_clocks", ctypes.c_size_t),
         ("clock_values", _p),
         *((flag, _p) for flag in _FLAGS),
+        ("n_slow", _i32),
+        ("slow_periods", _p),
+        ("slow_vrs", _p),
     ]
 
 
@@ -341,6 +344,17 @@ class _NativePlan:
                 f.clock_vrs = ctypes.addressof(vrs)
                 f.n_clocks = count.value
                 f.clock_values = ctypes.addressof(values)
+                if calls.slow_clocks:  # one vr each; activated with the same `true` value
+                    periods = (ctypes.c_int64 * len(calls.slow_clocks))(
+                        *(m for m, _ in calls.slow_clocks)
+                    )
+                    slow = (ctypes.c_uint32 * len(calls.slow_clocks))(
+                        *(tr.args[1][0] for _, tr in calls.slow_clocks)
+                    )
+                    self.keep += [periods, slow]
+                    f.n_slow = len(calls.slow_clocks)
+                    f.slow_periods = ctypes.addressof(periods)
+                    f.slow_vrs = ctypes.addressof(slow)
             if inst.fmi_version == 3:
                 for flag in _FLAGS:
                     setattr(f, flag, ctypes.addressof(getattr(inst, flag)))

@@ -92,6 +92,11 @@ typedef struct {
     fmi3Boolean *need_update, *terminate_requested, *nominals_changed, *values_changed,
         *next_event_defined, *event_handling_needed, *early_return;
     fmi3Float64 *next_event_time, *last_successful_time;
+    /* the slower input clocks (interval m * Ts, m > 1), the slowest first: each activated on
+     * its own, with clock_values[0] (true), at the ticks k = j * m, before clock_vrs */
+    int32_t n_slow;
+    const int64_t *slow_periods;
+    const fmi3ValueReference *slow_vrs;
 } NlFmu;
 
 typedef struct {
@@ -351,6 +356,16 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
     for (k = k0; k < k1; k++) {
         const double t = (double)k * ts; /* t_k = k * Ts, never accumulated */
         if (k && enter_mode(p, k, NL_ENTER_EVENT_MODE, err)) return 1;
+        for (i = 0; i < p->n_fmus; i++) {
+            const NlFmu *f = &p->fmus[i];
+            int32_t c;
+            for (c = 0; c < f->n_slow; c++) {
+                if (k % f->slow_periods[c] != 0) continue;
+                CALL(i, ((fmi3SetClockTYPE *)f->set_clock)(f->instance, &f->slow_vrs[c], 1,
+                                                            f->clock_values));
+                if (FAILED(st)) return fail(err, k, i, NL_SET_CLOCK, -1, st, NL_STATUS);
+            }
+        }
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (!f->clocked) continue;

@@ -58,7 +58,10 @@ class FmuCalls:
     do_step: Callable[..., int]  # fmi3DoStep or fmi2DoStep
     clocked: bool = False
     enter_event_mode: Callable[..., int] | None = None
-    set_clock: Transfer | None = None  # fmi3SetClock(input clocks, true)
+    set_clock: Transfer | None = None  # fmi3SetClock(the clocks of interval Ts, true)
+    #: (m, fmi3SetClock(one slower clock, true)) for the clocks of interval m * Ts, m > 1, the
+    #: slowest first: called before ``set_clock`` at the ticks k = j * m
+    slow_clocks: tuple[tuple[int, Transfer], ...] = ()
     update_discrete_states: Callable[..., int] | None = None
     enter_step_mode: Callable[..., int] | None = None
 
@@ -93,6 +96,7 @@ class Plan:
         *,
         fmus: Mapping[str, FmuDescription],
         clocks: Mapping[str, Sequence[int]],
+        periods: Mapping[str, Sequence[int]] | None = None,
         connections: Sequence[Connection],
         schedule: Schedule,
         input_override: Mapping[Endpoint, np.ndarray],
@@ -103,7 +107,8 @@ class Plan:
         self.tick, self.n = tick, n
         self.record = tuple(record)
         self.fmus: list[FmuCalls] = [
-            _calls(inst, clocks.get(name)) for name, inst in instances.items()
+            _calls(inst, clocks.get(name), (periods or {}).get(name))
+            for name, inst in instances.items()
         ]
 
         self.override_feeds: list[OverrideFeed] = []
@@ -179,17 +184,25 @@ class Plan:
         return out
 
 
-def _calls(inst: FmuInstance, clocks: Sequence[int] | None) -> FmuCalls:
+def _calls(
+    inst: FmuInstance, clocks: Sequence[int] | None, periods: Sequence[int] | None = None
+) -> FmuCalls:
     if not isinstance(inst, Fmi3Instance):
         return FmuCalls(inst, inst.raw("fmi2DoStep"))
     if not clocks:
         return FmuCalls(inst, inst.raw("fmi3DoStep"))
+    periods = tuple(periods or (1,) * len(clocks))
+    every = [vr for vr, m in zip(clocks, periods, strict=True) if m == 1]
+    slow = sorted(
+        ((m, vr) for vr, m in zip(clocks, periods, strict=True) if m > 1), key=lambda p: -p[0]
+    )
     return FmuCalls(
         inst,
         inst.raw("fmi3DoStep"),
         clocked=True,
         enter_event_mode=inst.raw("fmi3EnterEventMode"),
-        set_clock=inst.clock_activation(clocks),
+        set_clock=inst.clock_activation(every),
+        slow_clocks=tuple((m, inst.clock_activation([vr])) for m, vr in slow),
         update_discrete_states=inst.raw("fmi3UpdateDiscreteStates"),
         enter_step_mode=inst.raw("fmi3EnterStepMode"),
     )

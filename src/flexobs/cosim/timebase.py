@@ -4,15 +4,18 @@ SSP 1.0 has no clock connectors, so the master activates every FMI 3 FMU's input
 (FMI 3.0 Sec. 2.2 on clocks, Sec. 2.4.7 on the Clock type: an input clock with
 ``intervalVariability="constant"`` ticks every ``intervalDecimal`` seconds, and the importer
 activates it).  One time base serves the whole
-system: every such interval, every FMI 2.0 ``DefaultExperiment stepSize`` and every unclocked
-FMI 3 FMU's stepSize must be the same Ts.  Time is ``k * Ts`` for the integer tick k, never a sum.
+system: every FMU's fastest input clock, every FMI 2.0 ``DefaultExperiment stepSize`` and every
+unclocked FMI 3 FMU's stepSize must be the same Ts; an FMU's slower input clocks (the Observer's
+``schedule``, 25 Ts) must be whole multiples m * Ts and are activated at the ticks k = j * m,
+before the faster ones (the FMU handles simultaneous clocks in its own stated order).  Time is
+``k * Ts`` for the integer tick k, never a sum.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from flexobs.cosim.description import FmuDescription
 from flexobs.errors import SSPError
@@ -28,6 +31,14 @@ class TimeBase:
 
     tick: float
     clocks: Mapping[str, tuple[int, ...]]  # component -> clock value references (may be empty)
+    #: component -> ticks per activation of each of its clocks, in the order of ``clocks``
+    #: (1 for a clock of interval Ts; absent: every clock ticks every Ts)
+    periods: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+
+    def period_of(self, component: str) -> tuple[int, ...]:
+        """The periods of ``component``'s clocks, aligned with ``clocks[component]``."""
+        clocks = self.clocks.get(component, ())
+        return self.periods.get(component, (1,) * len(clocks))
 
     def ticks(self, stop_time: float) -> int:
         """Number of ticks in [0, stop_time); SSPError unless stop_time is k * Ts, k >= 1 (to
@@ -47,6 +58,7 @@ def time_base(fmus: Mapping[str, FmuDescription], step_size: float | None = None
     """Find and check the common tick of all components (see the module docstring)."""
     claims: list[tuple[str, float]] = []
     clocks: dict[str, tuple[int, ...]] = {}
+    slower: dict[str, list[tuple[int, str, float]]] = {}  # component -> (vr, text, interval)
     for comp, d in fmus.items():
         if d.fmi_version == 3:
             for c in d.clocks:
@@ -72,9 +84,15 @@ def time_base(fmus: Mapping[str, FmuDescription], step_size: float | None = None
                         f"{comp}: clock {c.name} has shiftDecimal={c.shift_decimal}; only "
                         f"unshifted clocks are supported"
                     )
-                claims.append(
-                    (f"{comp}.{c.name} interval = {c.interval_text} s", c.interval_decimal)
-                )
+            fastest = min((c.interval_decimal for c in inputs), default=None)
+            for c in inputs:
+                text = f"{comp}.{c.name} interval = {c.interval_text} s"
+                if math.isclose(c.interval_decimal, fastest, rel_tol=1e-9, abs_tol=0.0):
+                    claims.append((text, c.interval_decimal))
+                else:
+                    slower.setdefault(comp, []).append(
+                        (c.value_reference, text, c.interval_decimal)
+                    )
             clocks[comp] = tuple(c.value_reference for c in inputs)
             if inputs:
                 continue
@@ -93,4 +111,16 @@ def time_base(fmus: Mapping[str, FmuDescription], step_size: float | None = None
     ts = claims[0][1]
     if any(not math.isclose(v, ts, rel_tol=1e-9, abs_tol=0.0) for _, v in claims):
         raise SSPError("FMUs whose clocks disagree: " + "; ".join(text for text, _ in claims))
-    return TimeBase(tick=ts, clocks=clocks)
+    periods: dict[str, tuple[int, ...]] = {}
+    for comp, slow in slower.items():
+        of = {}
+        for vr, text, interval in slow:
+            m = interval / ts
+            if not abs(m - round(m)) <= 1e-9 * m:
+                raise SSPError(
+                    f"{comp}: clock {text} is not a whole multiple of the tick Ts = {ts!r} s "
+                    f"({m:.6g} ticks)"
+                )
+            of[vr] = int(round(m))
+        periods[comp] = tuple(of.get(vr, 1) for vr in clocks[comp])
+    return TimeBase(tick=ts, clocks=clocks, periods=periods)

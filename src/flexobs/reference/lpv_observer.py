@@ -19,9 +19,9 @@ designs themselves come from ``flexobs.design.lpv`` (offline, in Python).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
@@ -42,6 +42,8 @@ __all__ = [
 
 #: 10 ms of 400 us ticks: the schedule clock's period in ticks
 SCHEDULE_TICKS = 25
+#: grid points the Observer FMU holds (fmus/observer/model.c GMAX; design.fmu_parameters)
+POINTS_MAX = 33
 
 INTERPOLATIONS = ("linear", "nearest")
 
@@ -120,6 +122,8 @@ class LPVObserverState(ObserverState):
 class LPVObserver(Observer):
     """Observer with a schedule: ``schedule(q3m)`` at k % 25 == 0, before ``update``."""
 
+    lpv: LPVDesign | None  # None: from_parameters
+
     def __init__(self, lpv: LPVDesign, method: str = "linear") -> None:
         if method not in INTERPOLATIONS:
             raise ParameterError(f"interpolation {method!r} must be one of {INTERPOLATIONS}")
@@ -130,6 +134,48 @@ class LPVObserver(Observer):
         self.table = [[float(v) for v in row] for row in lpv.table]
         self.q3 = math.nan  # the angle of the last schedule
         self.Gw, self.Gv = [0.0] * self.n, [0.0] * self.n
+
+    @classmethod
+    def from_parameters(cls, v: Mapping[str, Any]) -> LPVObserver:
+        """The LPV observer an Observer FMU runs with parameter values ``v`` (``lpv`` true;
+        ``lpv_interpolation``, ``lpv_points``, ``lpv_q3_min``, ``lpv_q3_step``, ``Ntr3`` and the
+        tables ``Phi_lpv[g,i,j]``, ``Gamma1_lpv[g,i]``, ...), refused as the C FMU refuses
+        them; see ``Observer.from_parameters`` for why stored numbers, not a design."""
+        obs = super().from_parameters(v)
+        assert isinstance(obs, cls)
+        n = obs.n
+        method = int(v["lpv_interpolation"])
+        if method not in (0, 1):
+            raise ParameterError(f"lpv_interpolation = {method} must be 0 (linear) or 1 (nearest)")
+        count = int(v["lpv_points"])
+        if not 2 <= count <= POINTS_MAX:
+            raise ParameterError(f"lpv_points = {count} must lie in 2..{POINTS_MAX}")
+        step = float(v["lpv_q3_step"])
+        if not (math.isfinite(step) and step > 0.0):
+            raise ParameterError(f"lpv_q3_step = {step} must be > 0 (the q3 grid must increase)")
+        ntr3 = float(v["Ntr3"])
+        if not (math.isfinite(ntr3) and ntr3 > 0.0):
+            raise ParameterError(f"Ntr3 = {ntr3} must be positive")
+        table = []
+        for g in range(1, count + 1):
+            for i in range(1, 8):
+                for j in range(1, 8):
+                    if (i > n or j > n) and float(v[f"Phi_lpv[{g},{i},{j}]"]) != 0.0:
+                        raise ParameterError(f"Phi_lpv[{g},{i},{j}] lies beyond n = {n}")
+                for b in VECTORS:
+                    if i > n and float(v[f"{b}_lpv[{g},{i}]"]) != 0.0:
+                        raise ParameterError(f"{b}_lpv[{g},{i}] lies beyond n = {n}")
+            row = [float(v[f"Phi_lpv[{g},{i + 1},{j + 1}]"]) for i in range(n) for j in range(n)]
+            for b in VECTORS:
+                row += [float(v[f"{b}_lpv[{g},{i + 1}]"]) for i in range(n)]
+            table.append(row)
+        obs.lpv, obs.method = None, INTERPOLATIONS[method]
+        obs.grid = ScheduleGrid(float(v["lpv_q3_min"]), step, count)
+        obs.Ntr3 = ntr3
+        obs.table = table
+        obs.q3 = math.nan
+        obs.Gw, obs.Gv = [0.0] * n, [0.0] * n
+        return obs
 
     def initial_state(self) -> LPVObserverState:
         return LPVObserverState([0.0] * self.n)
@@ -157,15 +203,16 @@ class LPVObserver(Observer):
         q2m: float,
         q3m: float,
         d_hat: float = 0.0,
+        tau_pred: float = 0.0,
     ) -> float:
         """One tick: the schedule when k is a multiple of SCHEDULE_TICKS, then the update with
-        the motor-3 anchor; returns e(k)."""
+        the motor-3 anchor; returns e(k). ``tau_pred``: the Observer's input of that name."""
         if k % SCHEDULE_TICKS == 0:
             self.schedule(q3m)
         theta = q3m / self.Ntr3
         d = theta - state.theta1
         dtheta, thetabar = d / TS, theta + 0.5 * d
-        e = self.update(state, iref2, q2m, 0.0, d_hat)
+        e = self.update(state, iref2, q2m, tau_pred, d_hat)
         state.x_hat = [
             x + (gw * thetabar + gv * dtheta)
             for x, gw, gv in zip(state.x_hat, self.Gw, self.Gv, strict=True)

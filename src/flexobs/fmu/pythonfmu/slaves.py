@@ -202,8 +202,17 @@ class ObserverSlave(_ReferenceSlave):
     component = "observer"
 
     def setup(self) -> None:
-        self.obs = ref.Observer.from_parameters(self.v)  # the reference's step code
-        self.state = ref.ObserverState([0.0] * self.obs.n)
+        from flexobs.reference.lpv_observer import LPVObserver
+
+        # the reference's step code: the LPV observer with lpv on (the schedule inside every
+        # 25th tick, before its update, as the C flavours without clocks), else the Observer
+        self.lpv = bool(self.v["lpv"])
+        if self.lpv:
+            self.obs = LPVObserver.from_parameters(self.v)
+            self.state = self.obs.initial_state()
+        else:
+            self.obs = ref.Observer.from_parameters(self.v)
+            self.state = ref.ObserverState([0.0] * self.obs.n)
 
     def output(self, name: str) -> float:
         if self.state is None:
@@ -219,6 +228,17 @@ class ObserverSlave(_ReferenceSlave):
 
     def tick(self) -> None:
         v = self.v
+        if self.lpv:
+            self.obs.step(
+                self.state,
+                self.k,
+                float(v["Iref2"]),
+                float(v["q2m"]),
+                float(v["q3m"]),
+                float(v["d_hat"]),
+                float(v["tau_pred"]),
+            )
+            return
         self.obs.update(
             self.state, float(v["Iref2"]), float(v["q2m"]), float(v["tau_pred"]), float(v["d_hat"])
         )

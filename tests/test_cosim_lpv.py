@@ -1,0 +1,72 @@
+"""The master drives an FMU with two input clocks (issue 18): the Observer's `schedule` (10 ms)
+is activated before `tick` at every 25th tick, by the Python and the native loop alike, and the
+LPV Observer run through the product's SSPs equals flexobs.reference.lpv_observer bit for bit.
+Clocks that are no whole multiple of the tick are refused (flexobs.cosim.timebase)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_native import assert_identical, both_engines
+
+from flexobs.cosim.description import read_fmu_description
+from flexobs.cosim.timebase import time_base
+from flexobs.design.fmu_parameters import disturbance_parameters, lpv_observer_parameters
+from flexobs.errors import SSPError
+from flexobs.reference.lpv_observer import LPVObserver
+from flexobs.reference.two_axis_runs import run_lpv_observer
+
+STOP = 0.8  # 2000 ticks, 80 schedules
+K = 2000
+RECORD = ["Observer.Iref2", "Observer.q2m", "Observer.dq2_hat", "Observer.e"]
+
+
+@pytest.mark.parametrize("flavour", ["fmi3", "fmi2", "fmi3-fixed"])
+def test_lpv_observer_through_the_master_equals_reference(ssps, flavour, lpv_designs, two_axis_run):
+    """The one-axis system with the LPV Observer fed the two-axis run's q3m (an input override
+    of the unconnected Observer.q3m): both engines, to the bit of the reference."""
+    _, run = two_axis_run
+    lpv = lpv_designs["6K+coulomb"]
+    q3m = np.asarray(run.q3m[:K])
+    extra = {
+        "Plant": ["resources/nominal.ssv", {"encoder_bits": 0}],
+        "Observer": lpv_observer_parameters(lpv),
+        "DisturbanceObserver": disturbance_parameters(lpv.designs[0]),  # no DO: d_hat = 0
+    }
+    py, nat = both_engines(
+        ssps[flavour],
+        STOP,
+        extra_parameters=extra,
+        record=RECORD,
+        input_override={"Observer.q3m": q3m},
+    )
+    assert_identical(py, nat)
+    ref = run_lpv_observer(LPVObserver(lpv), py["Observer.Iref2"], py["Observer.q2m"], q3m)
+    assert py["Observer.dq2_hat"].tobytes() == ref.dq2_hat.tobytes()
+    assert py["Observer.e"].tobytes() == ref.e.tobytes()
+
+
+def test_time_base_periods_of_the_observer(built_fmus):
+    """The Observer's clocks: tick every Ts, schedule every 25 ticks (activated first)."""
+    d = read_fmu_description(built_fmus["Observer"][3], "Observer")
+    tb = time_base({"Observer": d})
+    assert tb.tick == 0.0004
+    names = {c.value_reference: c.name for c in d.input_clocks}
+    periods = dict(
+        zip((names[vr] for vr in tb.clocks["Observer"]), tb.period_of("Observer"), strict=True)
+    )
+    assert periods == {"tick": 1, "schedule": 25}
+
+
+def test_a_clock_off_the_tick_is_refused(built_fmus):
+    d = read_fmu_description(built_fmus["Observer"][3], "Observer")
+    odd = tuple(
+        replace(c, interval_decimal=0.0101, interval_text="0.0101") if c.name == "schedule" else c
+        for c in d.clocks
+    )
+    with pytest.raises(SSPError, match=r"schedule interval = 0\.0101 s is not a whole multiple"):
+        time_base({"Observer": replace(d, clocks=odd)})
+    with pytest.raises(SSPError, match="disagree"):  # a step other than the tick, as before
+        time_base({"Observer": d}, step_size=0.01)
