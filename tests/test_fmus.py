@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from artefacts import assert_current
 from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu
 from fmu_driver import Driver
+from fmu_validation import validate
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
@@ -55,7 +55,7 @@ def close(a, b):
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmpy_validates(built_fmus, name, version):
-    assert validate_fmu(str(built_fmus[name][version])) == []
+    assert validate(str(built_fmus[name][version])) == []
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -175,3 +175,22 @@ def test_fmu_state_replays_the_schedule_bit_identically(fmu, version, lpv_design
     assert ticks(37, 90) == first
     d.fmu.freeFMUState(state)
     d.free()
+
+
+def test_memoised_validation_still_reports_a_bad_name(built_fmus, tmp_path):
+    """tests/fmu_validation.py caches only names that parsed: a bad one fails every time."""
+    import zipfile
+
+    from fmu_validation import validate
+
+    src = built_fmus["DisturbanceObserver"][2]
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'name="n_do"', b'name="n do"')
+            zout.writestr(item, data)
+    assert validate(str(src)) == []
+    for _ in range(2):
+        assert any('"n do"' in p for p in validate(str(bad)))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy.validation import validate_fmu
+from fmu_validation import validate
 
 from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import lpv_observer_parameters
@@ -52,7 +52,7 @@ def test_validates_with_the_c_flavours_structure(built_fmus, name):
     variables and the same output dependencies as the C flavour."""
     from fmpy import read_model_description
 
-    assert validate_fmu(str(built_fmus[name]["py"])) == []
+    assert validate(str(built_fmus[name]["py"])) == []
     py = read_model_description(str(built_fmus[name]["py"]))
     c = read_model_description(str(built_fmus[name][2]))
     assert {v.name for v in py.modelVariables} == {v.name for v in c.modelVariables}
