@@ -16,7 +16,12 @@ engine's profile (which adds ~2 timer reads per call).
 
 The multiply-add counts (MAC) are read off the C code: see ``flexobs.fmu.step_cost``.
 
-Run from the repository: ``python benchmarks/observer_cost.py [--iterations 2000000]``.
+The LPV observer (issue 18) follows: the cost of one schedule update (``model_schedule()``
+alone: interpolating the n^2 + 7n scheduled entries) and of a tick of the LPV observer (with
+the spring anchor, the schedule before every 25th tick included), on the two-axis run's inputs.
+
+Run from the repository: ``python benchmarks/observer_cost.py [--iterations 2000000]
+[--lpv-only]``.
 """
 
 from __future__ import annotations
@@ -31,12 +36,18 @@ import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from flexobs.fmu.step_cost import build_harness, mac_count, time_model  # noqa: E402
+from flexobs.fmu.step_cost import (  # noqa: E402
+    build_harness,
+    lpv_step_costs,
+    mac_count,
+    time_model,
+)
 from flexobs.toolchain import PORTABLE_FLAGS, find_compiler  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 BUDGET_NS = 400_000.0
 BASES = ("4L", "5L", "6L", "5K", "6K", "7K")
+LPV_VARIANTS = ("4L+coulomb", "6L+coulomb", "6K+coulomb")
 SUFFIXES = ("", "+coulomb", "+do", "+coulomb+do")
 FLAGS = PORTABLE_FLAGS  # the FMUs' flags (flexobs.toolchain), for an executable
 
@@ -60,13 +71,8 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=2_000_000, help="ticks per repetition")
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--no-fmi", action="store_true", help="skip the via-FMI columns")
+    ap.add_argument("--lpv-only", action="store_true", help="only the LPV observer's costs")
     args = ap.parse_args()
-
-    from flexobs.design import design_observer
-    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
-    from flexobs.errors import DesignError
-    from flexobs.model.params import NOMINAL
-    from flexobs.reference import Plant, run_observer, run_plant
 
     model = "unknown"
     for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -81,6 +87,46 @@ def main() -> None:
         f"harness: model_outputs() + model_tick() per tick, {args.iterations} ticks x "
         f"{args.reps} repetitions, minimum (median in brackets); budget Ts = 400 us"
     )
+
+    if not args.lpv_only:
+        fixed_designs(args)
+    lpv_costs(args)
+    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    sys.stdout.flush()
+
+
+def lpv_costs(args: argparse.Namespace) -> None:
+    """The LPV observer: a schedule update and a tick, MACs and ns beside the budget."""
+    head = (
+        f"{'LPV variant':<15}{'interp':>8}{'n':>3}{'MAC sched':>11}{'sched ns':>10}"
+        f"{'MAC tick':>10}{'tick ns':>9}{'% of Ts':>9}"
+    )
+    print()
+    print(head)
+    print("-" * len(head))
+    for c in lpv_step_costs(LPV_VARIANTS, iterations=args.iterations, reps=args.reps):
+        print(
+            f"{c.variant:<15}{c.interpolation:>8}{c.n:>3}{c.mac_schedule:>11}"
+            f"{c.ns_schedule:>10.1f}{c.mac_tick:>10}{c.ns_tick:>9.1f}"
+            f"{100 * c.share_of_ts:>8.3f}%",
+            flush=True,
+        )
+    print()
+    print(
+        "sched: model_schedule() alone (2 divisions locate q3 on the grid, then n^2 + 7n "
+        "entries a + w (b - a), or copies for nearest); tick: model_outputs() + model_tick() "
+        "with the spring anchor (2n + 2 MAC, 2 divisions), the schedule run before every 25th "
+        "tick included; % of Ts: a tick that also runs the schedule, of the 400 us budget."
+    )
+
+
+def fixed_designs(args: argparse.Namespace) -> None:
+    """The fixed designs' table (every variant, via FMI unless --no-fmi)."""
+    from flexobs.design import design_observer
+    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+    from flexobs.errors import DesignError
+    from flexobs.model.params import NOMINAL
+    from flexobs.reference import Plant, run_observer, run_plant
 
     ssp = None
     if not args.no_fmi:
@@ -157,8 +203,6 @@ def main() -> None:
                 "(native engine, profile=True; min of 3 runs of 1 s); the DO FMU is called "
                 "also when n_do = 0."
             )
-    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -23,3 +23,21 @@ def test_step_costs_are_measured_per_feasible_variant():
     for c in costs:
         assert math.isfinite(c.ns) and c.ns > 0 and 0 < c.share_of_ts < 1
     assert costs[0].ns_do == 0.0 and costs[1].ns_do > 0.0 and costs[1].mac == 83 + 63
+
+
+def test_lpv_schedule_update_is_counted_and_timed():
+    """Issue 18: a schedule update interpolates n^2 + 7n entries (linear) or copies them."""
+    from flexobs.fmu.step_cost import lpv_mac_count, lpv_step_costs
+
+    d = design_observer("6K+coulomb", NOMINAL)
+    assert lpv_mac_count(d, "linear") == (36 + 42, 83 + 12 + 2)
+    assert lpv_mac_count(d, "nearest") == (0, 83 + 12 + 2)
+    costs = lpv_step_costs(["4L+coulomb"], iterations=2000, reps=1, stop_time=0.1)
+    assert [(c.variant, c.interpolation) for c in costs] == [
+        ("4L+coulomb", "linear"),
+        ("4L+coulomb", "nearest"),
+    ]
+    for c in costs:
+        assert math.isfinite(c.ns_schedule) and c.ns_schedule > 0 and c.ns_tick > 0
+        assert 0 < c.share_of_ts < 1
+    assert costs[0].mac_schedule == 16 + 28

@@ -7,9 +7,13 @@
  * FMUs' own flags (-std=c99 -O2 -ffp-contract=off); model.c is a separate translation unit
  * and there is no LTO, so nothing is inlined into or optimised out of the timed loop.
  *
- * Usage: harness PARAMS INPUTS ITERATIONS REPEATS
+ * A model with a second clock (MODEL_SCHEDULE_TICKS: the Observer's `schedule`) runs
+ * model_schedule() before every MODEL_SCHEDULE_TICKS-th tick, as its clockless flavours do.
+ *
+ * Usage: harness PARAMS INPUTS ITERATIONS REPEATS [schedule]
  *   PARAMS: lines "name value" (FMI variable names: n, Phi[1,2], coulomb, ...)
  *   INPUTS: a first line of input names, then rows of values, cycled through
+ *   schedule: time model_schedule() alone, once per iteration (the cost of one update)
  * Prints: "ns_per_tick <min over repeats> <median> ns_empty <the same loop without the model
  * calls> checksum <sum of the Float64 outputs at the end>".
  */
@@ -76,10 +80,18 @@ int main(int argc, char **argv) {
     FILE *f;
     const char *err;
 
-    if (argc != 5) {
-        fprintf(stderr, "usage: %s PARAMS INPUTS ITERATIONS REPEATS\n", argv[0]);
+    int schedule_only = 0;
+    if (argc == 6 && strcmp(argv[5], "schedule") == 0) schedule_only = 1;
+    if (argc != 5 && !schedule_only) {
+        fprintf(stderr, "usage: %s PARAMS INPUTS ITERATIONS REPEATS [schedule]\n", argv[0]);
         return 2;
     }
+#if !defined(MODEL_SCHEDULE_TICKS)
+    if (schedule_only) {
+        fprintf(stderr, "this model has no clock schedule\n");
+        return 2;
+    }
+#endif
     iters = atol(argv[3]);
     reps = atoi(argv[4]);
     if (reps < 1 || reps > 64 || iters < 1) return 2;
@@ -142,6 +154,15 @@ int main(int argc, char **argv) {
             if (++row == n_rows) row = 0;
             now.tick = it;
             now.substep = 0;
+#if defined(MODEL_SCHEDULE_TICKS)
+            if (schedule_only || it % MODEL_SCHEDULE_TICKS == 0) {
+                if ((err = model_schedule(m, &now, &msg)) != NULL) {
+                    fprintf(stderr, "model_schedule: %s\n", err);
+                    return 5;
+                }
+                if (schedule_only) continue;
+            }
+#endif
             model_outputs(m, &now);
             if ((err = model_tick(m, &now, &msg)) != NULL) {
                 fprintf(stderr, "model_tick: %s\n", err);

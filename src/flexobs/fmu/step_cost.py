@@ -15,6 +15,14 @@ Multiply-add count (MAC), read off the C code:
   DO        outputs  d_hat = C_do z                                         n_do
             update   z+ = A_do z + B_do e                                   n_do^2 + n_do
 so n^2 + 6n for the observer and n_do^2 + 2 n_do for the DO (n_do = n + m).
+
+The LPV observer (issue 18, ``+lpv``):
+  schedule (every 25 ticks)  q3 = q3m/Ntr3, pos = (q3 - q3_min)/step: 2 divisions; linear:
+                             each of the n^2 + 7n scheduled entries a + w (b - a), 1 MAC;
+                             nearest: n^2 + 7n copies, 0 MAC
+  tick                       the observer's n^2 + 6n (+ Coulomb) plus the spring anchor
+                             Gamma_w thetabar + Gamma_v dtheta: 2n MAC + 2 for thetabar and
+                             dtheta, and 2 divisions (q3m/Ntr3, /Ts)
 """
 
 from __future__ import annotations
@@ -36,7 +44,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ATAN_MAC",
+    "LPVCost",
     "StepCost",
+    "lpv_mac_count",
+    "lpv_step_costs",
     "build_harness",
     "time_model",
     "mac_count",
@@ -85,6 +96,33 @@ def mac_count(design: ObserverDesign) -> tuple[int, int]:
     return mac_obs, n_do * n_do + 2 * n_do
 
 
+@dataclass(frozen=True)
+class LPVCost:
+    """One LPV variant's cost in C: a schedule update, and a tick (the schedule's share of
+    1/25 included), in MACs and ns (minimum over repetitions)."""
+
+    variant: str
+    n: int
+    interpolation: str
+    mac_schedule: int
+    ns_schedule: float
+    mac_tick: int
+    ns_tick: float
+
+    @property
+    def share_of_ts(self) -> float:
+        """Fraction of the tick Ts spent on a tick that also runs the schedule."""
+        return (self.ns_tick + self.ns_schedule) * 1e-9 / TS
+
+
+def lpv_mac_count(design: ObserverDesign, interpolation: str = "linear") -> tuple[int, int]:
+    """(schedule update, tick) multiply-adds of the LPV observer of ``design``'s variant
+    (module docstring)."""
+    n = design.n
+    schedule = n * n + 7 * n if interpolation == "linear" else 0
+    return schedule, mac_count(design)[0] + 2 * n + 2
+
+
 def build_harness(model: str, out: Path) -> Path:
     """Compile the harness against fmus/<model>/model.c and its generated model_vars.[ch]."""
     from flexobs.data import shipped_folder
@@ -124,8 +162,10 @@ def time_model(
     tmp: Path,
     iters: int,
     reps: int,
+    schedule: bool = False,
 ) -> tuple[float, float, float]:
-    """(min, median, empty-loop) ns per tick of the harness ``exe``."""
+    """(min, median, empty-loop) ns per tick of the harness ``exe``; ``schedule``: per
+    schedule update alone (a model with the clock ``schedule``)."""
     pfile, ifile = tmp / f"{exe.name}.params", tmp / f"{exe.name}.inputs"
     pfile.write_text("".join(f"{k} {float(v)!r}\n" for k, v in params.items()))
     names = list(inputs)
@@ -133,9 +173,8 @@ def time_model(
     ifile.write_text(
         " ".join(names) + "\n" + "".join(" ".join(repr(float(x)) for x in r) + "\n" for r in rows)
     )
-    r = subprocess.run(
-        [str(exe), str(pfile), str(ifile), str(iters), str(reps)], capture_output=True, text=True
-    )
+    cmd = [str(exe), str(pfile), str(ifile), str(iters), str(reps)]
+    r = subprocess.run([*cmd, "schedule"] if schedule else cmd, capture_output=True, text=True)
     if r.returncode != 0:
         raise FlexobsError(f"{exe.name}: {r.stderr.strip()}")
     f = r.stdout.split()
@@ -181,4 +220,41 @@ def observer_step_costs(
                 )[0]
             mac_obs, mac_do = mac_count(d)
             out.append(StepCost(str(d.variant), d.n, n_do, mac_obs, mac_do, ns_obs, ns_do))
+    return out
+
+
+def lpv_step_costs(
+    variants: Sequence[str],
+    interpolations: Sequence[str] = ("linear", "nearest"),
+    *,
+    iterations: int = 2_000_000,
+    reps: int = 7,
+    stop_time: float = 0.8,
+) -> list[LPVCost]:
+    """MACs and C ns of a schedule update and of a tick of each LPV variant (designed on the
+    nominal set, the default grid), on ``stop_time`` of the two-axis run's inputs, cycled."""
+    from flexobs.design.fmu_parameters import lpv_observer_parameters
+    from flexobs.design.lpv import design_lpv
+    from flexobs.model.params import NOMINAL
+    from flexobs.reference.lpv_observer import LPVObserver
+    from flexobs.reference.two_axis_plant import TwoAxisPlant
+    from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
+
+    pr = run_two_axis_plant(TwoAxisPlant(NOMINAL, axis3_moving=True), stop_time=stop_time)
+    out = []
+    with tempfile.TemporaryDirectory(prefix="flexobs-lpvcost-") as t:
+        tmp = Path(t)
+        exe = build_harness("observer", tmp)
+        for variant in variants:
+            lpv = design_lpv(variant, NOMINAL)
+            for method in interpolations:
+                run = run_lpv_observer(LPVObserver(lpv, method), pr.Iref2, pr.q2m, pr.q3m)
+                params = lpv_observer_parameters(lpv, method)
+                inputs = {"Iref2": pr.Iref2, "q2m": pr.q2m, "q3m": pr.q3m, "d_hat": run.d_hat}
+                ns_tick = time_model(exe, params, inputs, tmp, iterations, reps)[0]
+                ns_sched = time_model(exe, params, inputs, tmp, iterations, reps, True)[0]
+                mac_sched, mac_tick = lpv_mac_count(lpv.designs[0], method)
+                out.append(
+                    LPVCost(str(lpv.variant), lpv.n, method, mac_sched, ns_sched, mac_tick, ns_tick)
+                )
     return out
