@@ -70,3 +70,19 @@ def test_a_clock_off_the_tick_is_refused(built_fmus):
         time_base({"Observer": replace(d, clocks=odd)})
     with pytest.raises(SSPError, match="disagree"):  # a step other than the tick, as before
         time_base({"Observer": d}, step_size=0.01)
+
+
+def test_lpv_variant_parameters_and_the_do_refused():
+    """`+lpv` names the LPV tables (linear interpolation); with +do it is refused in one line
+    (a scheduled DO is out of scope)."""
+    from flexobs.errors import DesignError
+    from flexobs.ssp.simulation import variant_parameters
+
+    p = variant_parameters("4L+coulomb+lpv", set(), "nominal")
+    obs = p["Observer"]
+    assert obs["lpv"] is True and obs["lpv_interpolation"] == 0 and obs["lpv_points"] == 29
+    assert obs["Phi_lpv[1,1,1]"] != obs["Phi_lpv[29,1,1]"]  # designed per q3
+    assert p["DisturbanceObserver"]["n_do"] == 0
+    with pytest.raises(DesignError, match="out of scope") as e:
+        variant_parameters("6L+coulomb+do+lpv", set(), "nominal")
+    assert "\n" not in str(e.value)

@@ -122,7 +122,12 @@ def _design(variant: str, plant: PlantParams, opts: Mapping[str, Any]) -> dict[s
     decimal repr), refusals (:class:`~flexobs.errors.DesignError`) included: a batch worker
     solves each distinct DARE or Diophantine equation once (ARCHITECTURE Sec. 3)."""
     from flexobs.design import design_observer
-    from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+    from flexobs.design.fmu_parameters import (
+        disturbance_parameters,
+        lpv_observer_parameters,
+        observer_parameters,
+    )
+    from flexobs.design.lpv import design_lpv
 
     key = (variant, plant, json.dumps(opts, sort_keys=True, default=_json_array))
     with _designs_lock:
@@ -131,11 +136,18 @@ def _design(variant: str, plant: PlantParams, opts: Mapping[str, Any]) -> dict[s
             _designs.move_to_end(key)
     if hit is None:
         try:
-            d = design_observer(variant, plant, **opts)
-            hit = {
-                "Observer": observer_parameters(d),
-                "DisturbanceObserver": disturbance_parameters(d),
-            }
+            if Variant.parse(variant).lpv:  # issue 18: the per-q3 tables, linear interpolation
+                lpv = design_lpv(variant, plant, **opts)
+                hit = {
+                    "Observer": lpv_observer_parameters(lpv),
+                    "DisturbanceObserver": disturbance_parameters(lpv.designs[0]),  # no DO
+                }
+            else:
+                d = design_observer(variant, plant, **opts)
+                hit = {
+                    "Observer": observer_parameters(d),
+                    "DisturbanceObserver": disturbance_parameters(d),
+                }
         except FlexobsError as exc:
             hit = exc
         with _designs_lock:
