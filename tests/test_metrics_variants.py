@@ -23,3 +23,14 @@ def test_variant_names_round_trip_either_suffix_order():
     for bad in ("8L", "6X", "6L+friction", "6L+do+do", "L6", ""):
         with pytest.raises(DesignError):
             Variant.parse(bad)
+
+
+def test_lpv_suffix_parses_and_refuses_the_do():
+    v = Variant.parse("6k+Coulomb+LPV")
+    assert (v.n, v.kind, v.coulomb, v.do, v.lpv) == (6, "K", True, False, True)
+    assert str(v) == "6K+coulomb+lpv" and Variant.parse(str(v)) == v
+    assert not Variant.parse("6L+coulomb").lpv
+    with pytest.raises(DesignError, match="out of scope"):
+        Variant.parse("4L+do+lpv")
+    with pytest.raises(DesignError, match="once each"):
+        Variant.parse("4L+lpv+lpv")
