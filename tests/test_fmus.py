@@ -20,8 +20,13 @@ from fmu_driver import Driver
 from fmu_validation import validate
 
 from flexobs.design import design_observer
-from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+from flexobs.design.fmu_parameters import (
+    disturbance_parameters,
+    lpv_off_parameters,
+    observer_parameters,
+)
 from flexobs.fmu.build import FMI3_FIXED
+from flexobs.fmu.spec import load_model
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
 from flexobs.reference.plant import PLANT_OPTIONS
@@ -235,13 +240,18 @@ def test_description_defaults_follow_the_design_code():
     # the CPU and BLAS that made them); TOML holds a family "Phi[i,j]" as one nested array
     d = design_observer(DEFAULT_VARIANT, NOMINAL)
     for comp, params in (
-        ("observer", observer_parameters(d)),
+        ("observer", {**observer_parameters(d), **lpv_off_parameters()}),  # no LPV schedule
         ("disturbance_observer", disturbance_parameters(d)),
     ):
+        spec = load_model(FMUS / comp)
         flat = {}
         for name, value in starts(comp).items():
             if not isinstance(value, list):
-                flat[name] = value
+                if "[" in name:  # a family's scalar start: every element's
+                    base = name.split("[")[0]
+                    flat.update({v.name: v.start for v in spec.variables if v.base == base})
+                else:
+                    flat[name] = value
                 continue
             base = name.split("[")[0]
             for idx, x in np.ndenumerate(np.array(value)):

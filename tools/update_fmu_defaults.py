@@ -6,7 +6,9 @@ parameters; tests/test_fmus.py fails when they drift from the design code. Only 
 that differ are rewritten, element by element: comments, layout and everything else in the files
 stay as they are, so the files can be edited by hand. A parameter the design has and a file lacks
 (or the other way round), or a shape that does not match, is an error: such a change is made in
-the file by hand (the C model reads the same struct).
+the file by hand (the C model reads the same struct). A family whose start is one scalar (the
+Observer's LPV tables: zero, since the default design has no schedule) stays so while every
+element the design gives equals it.
 
 Usage: python tools/update_fmu_defaults.py [FMUS_DIR]   (default: the repository's fmus/)
 """
@@ -21,7 +23,11 @@ import tomlkit
 from tomlkit.items import Array
 
 from flexobs.design import design_observer
-from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
+from flexobs.design.fmu_parameters import (
+    disturbance_parameters,
+    lpv_off_parameters,
+    observer_parameters,
+)
 from flexobs.model.params import NOMINAL
 from flexobs.ssp.system import DEFAULT_VARIANT
 
@@ -32,7 +38,7 @@ def design_starts() -> dict[str, dict[str, Any]]:
     """``{component folder: {FMI scalar name: start value}}`` of the default design."""
     d = design_observer(DEFAULT_VARIANT, NOMINAL)
     return {
-        "observer": observer_parameters(d),
+        "observer": {**observer_parameters(d), **lpv_off_parameters()},
         "disturbance_observer": disturbance_parameters(d),
     }
 
@@ -71,6 +77,14 @@ def _family(name: str, shape: list[int], starts: dict[str, Any]) -> list[Any]:
         raise SystemExit(f"{name}: the design has no {e.args[0]}") from None
 
 
+def _flat(values: list[Any]) -> list[Any]:
+    """The elements of nested lists, in order."""
+    out: list[Any] = []
+    for v in values:
+        out += _flat(v) if isinstance(v, list) else [v]
+    return out
+
+
 def update_description(path: Path, starts: dict[str, Any]) -> bool:
     """Writes ``starts`` into the parameters of ``path``; whether the file changed."""
     text = path.read_text(encoding="utf-8")
@@ -84,6 +98,8 @@ def update_description(path: Path, starts: dict[str, Any]) -> bool:
         if "shape" in table:
             new = _family(name, list(table["shape"]), starts)
             if not isinstance(table["start"], Array):
+                if all(_same(table["start"], x) for x in _flat(new)):
+                    continue  # a scalar start for every element, as the design has it
                 raise SystemExit(f"{where}: start must be a nested list to be updated")
             _update_array(table["start"], new, where)
         elif name not in starts:

@@ -369,8 +369,8 @@ fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
 
 #define CONSTANT_CLOCK(name)                                                                    \
     BEGIN(name, FMU_ANY_MODE);                                                                  \
-    return (fmi3Status)fmu_fail(I, "%s: clock 'tick' has intervalVariability = constant; its "  \
-                                   "interval and shift cannot be set", FN)
+    return (fmi3Status)fmu_fail(I, "%s: the input clocks have intervalVariability = constant; " \
+                                   "their interval and shift cannot be set", FN)
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                   size_t nValueReferences, const fmi3Float64 intervals[]) {

@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from flexobs.design import ObserverDesign
-from flexobs.design.lpv import LPVDesign
+from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
 from flexobs.errors import DesignError
-from flexobs.reference.lpv_observer import INTERPOLATIONS, VECTORS
+from flexobs.model.two_link import NOMINAL_MOTOR3
+from flexobs.reference.lpv_observer import INTERPOLATIONS, POINTS_MAX, VECTORS, ScheduleGrid
 
 __all__ = [
     "N_MAX",
@@ -20,6 +21,7 @@ __all__ = [
     "LPV_POINTS_MAX",
     "observer_parameters",
     "lpv_observer_parameters",
+    "lpv_off_parameters",
     "disturbance_parameters",
 ]
 
@@ -27,7 +29,7 @@ __all__ = [
 N_MAX = 7
 N_DO_MAX = 9
 #: Largest LPV grid the Observer FMU holds (fmus/observer/model.c GMAX, description.toml)
-LPV_POINTS_MAX = 33
+LPV_POINTS_MAX = POINTS_MAX
 
 
 def _vector(name: str, v: np.ndarray, size: int) -> dict[str, float]:
@@ -68,6 +70,28 @@ def observer_parameters(d: ObserverDesign) -> dict[str, float | int | bool]:
     out["g_sin22"] = p.g_sin22
     out["g_cos22"] = p.g_cos22
     out["Ntr2"] = p.Ntr2
+    return out
+
+
+def lpv_off_parameters() -> dict[str, float | int | bool]:
+    """The LPV parameters of an Observer without a schedule (``lpv = false``; the FMU's start
+    values): the default grid (``flexobs.design.lpv``), Ntr3 of the nominal axis-3 motor and
+    zero tables, which an observer with lpv off never reads."""
+    grid = ScheduleGrid.symmetric(DEFAULT_SPAN, DEFAULT_STEP)
+    out: dict[str, float | int | bool] = {
+        "lpv": False,
+        "lpv_interpolation": 0,
+        "lpv_points": grid.count,
+        "lpv_q3_min": float(grid.q3_min),
+        "lpv_q3_step": float(grid.step),
+        "Ntr3": float(NOMINAL_MOTOR3.Ntr3),
+    }
+    for g in range(1, LPV_POINTS_MAX + 1):
+        out.update(
+            {f"Phi_lpv[{g},{i},{j}]": 0.0 for i in range(1, N_MAX + 1) for j in range(1, N_MAX + 1)}
+        )
+        for name in VECTORS:
+            out.update({f"{name}_lpv[{g},{i}]": 0.0 for i in range(1, N_MAX + 1)})
     return out
 
 
