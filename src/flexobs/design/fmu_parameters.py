@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexobs.design import ObserverDesign
+from flexobs.design.disturbance import DO_STATES_MAX
 from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
 from flexobs.errors import DesignError
 from flexobs.model.two_link import NOMINAL_MOTOR3
@@ -25,9 +26,10 @@ __all__ = [
     "disturbance_parameters",
 ]
 
-#: Largest observer order and largest DO order (n + m with n <= 7, m <= 2).
+#: Largest observer order and largest DO order (n + m <= 9: m <= 2 on every model, m = 3 on
+#: n <= 6; the 7-state DO is infeasible anyway).
 N_MAX = 7
-N_DO_MAX = 9
+N_DO_MAX = DO_STATES_MAX
 #: Largest LPV grid the Observer FMU holds (fmus/observer/model.c GMAX, description.toml)
 LPV_POINTS_MAX = POINTS_MAX
 
