@@ -13,15 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy.validation import validate_fmu
+from fmu_validation import validate
 from pythonfmu_case import K_TWO_AXIS, SWEEP, TWO_AXIS_EXCITATION, TWO_AXIS_OUT
 
 from flexobs.constants import TS
 from flexobs.design import design_observer
+from flexobs.design.fmu_parameters import lpv_observer_parameters
 from flexobs.model.params import NOMINAL
 from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
+from flexobs.reference.lpv_observer import LPVObserver
 from flexobs.reference.two_axis_plant import TwoAxisPlant
-from flexobs.reference.two_axis_runs import run_two_axis_plant
+from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
 from flexobs.ssp.system import variant_names
 
 HERE = Path(__file__).parent
@@ -53,7 +55,7 @@ def test_validates_with_the_c_flavours_structure(built_fmus, name):
     variables and the same output dependencies as the C flavour."""
     from fmpy import read_model_description
 
-    assert validate_fmu(str(built_fmus[name]["py"])) == []
+    assert validate(str(built_fmus[name]["py"])) == []
     py = read_model_description(str(built_fmus[name]["py"]))
     c = read_model_description(str(built_fmus[name][2]))
     assert {v.name for v in py.modelVariables} == {v.name for v in c.modelVariables}
@@ -130,6 +132,30 @@ def test_observer_and_do_equal_reference(built_fmus, variant):
     assert np.array_equal(got[:, 3], ref.d_hat)
 
 
+@pytest.mark.parametrize(
+    "variant,method",
+    [("4L+coulomb", "nearest"), ("6L+coulomb", "linear"), ("6K+coulomb", "linear")],
+)
+def test_lpv_observer_equals_reference(
+    built_fmus, variant, method, lpv_designs, two_axis_run, tmp_path
+):
+    """lpv = true: the schedule inside every 25th tick, before its update (1 s of the two-axis
+    run, 100 schedules), to the bit of reference.lpv_observer."""
+    _, run = two_axis_run
+    lpv = lpv_designs[variant]
+    data = {
+        "parameters": lpv_observer_parameters(lpv, method),
+        **{name: getattr(run, name)[:K].tolist() for name in ("Iref2", "q2m", "q3m")},
+    }
+    path = tmp_path / "lpv.json"
+    path.write_text(json.dumps(data))
+    got = np.array(case(built_fmus, "lpv", str(path)))
+    ref = run_lpv_observer(LPVObserver(lpv, method), run.Iref2[:K], run.q2m[:K], run.q3m[:K])
+    assert np.array_equal(got[:, 0], ref.dq2_hat)
+    assert np.array_equal(got[:, 1], ref.q2m_hat)
+    assert np.array_equal(got[:, 2], ref.e)
+
+
 @pytest.mark.parametrize("bad", ["Iref2:nan", "Iref2:inf", "Iref3:nan"])
 def test_non_finite_input_refused(built_fmus, bad):
     (row,) = case(built_fmus, "nan", bad)
@@ -141,6 +167,8 @@ def test_non_finite_input_refused(built_fmus, bad):
     [
         'Plant:{"K22": -1.0}',
         'Observer:{"n": 3}',
+        'Observer:{"lpv": true, "lpv_q3_step": 0.0}',
+        'Observer:{"lpv": true, "lpv_points": 34}',
         'DisturbanceObserver:{"n_do": 12}',
         'Excitation:{"f_max": 2000.0}',
         'Plant:{"Jm3": 0.0}',

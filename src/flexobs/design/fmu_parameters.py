@@ -11,13 +11,27 @@ import numpy as np
 
 from flexobs.design import ObserverDesign
 from flexobs.design.disturbance import DO_STATES_MAX
+from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
+from flexobs.errors import DesignError
+from flexobs.model.two_link import NOMINAL_MOTOR3
+from flexobs.reference.lpv_observer import INTERPOLATIONS, POINTS_MAX, VECTORS, ScheduleGrid
 
-__all__ = ["N_MAX", "N_DO_MAX", "observer_parameters", "disturbance_parameters"]
+__all__ = [
+    "N_MAX",
+    "N_DO_MAX",
+    "LPV_POINTS_MAX",
+    "observer_parameters",
+    "lpv_observer_parameters",
+    "lpv_off_parameters",
+    "disturbance_parameters",
+]
 
 #: Largest observer order and largest DO order (n + m <= 9: m <= 2 on every model, m = 3 on
 #: n <= 6; the 7-state DO is infeasible anyway).
 N_MAX = 7
 N_DO_MAX = DO_STATES_MAX
+#: Largest LPV grid the Observer FMU holds (fmus/observer/model.c GMAX, description.toml)
+LPV_POINTS_MAX = POINTS_MAX
 
 
 def _vector(name: str, v: np.ndarray, size: int) -> dict[str, float]:
@@ -58,6 +72,70 @@ def observer_parameters(d: ObserverDesign) -> dict[str, float | int | bool]:
     out["g_sin22"] = p.g_sin22
     out["g_cos22"] = p.g_cos22
     out["Ntr2"] = p.Ntr2
+    return out
+
+
+def lpv_off_parameters() -> dict[str, float | int | bool]:
+    """The LPV parameters of an Observer without a schedule (``lpv = false``; the FMU's start
+    values): the default grid (``flexobs.design.lpv``), Ntr3 of the nominal axis-3 motor and
+    zero tables, which an observer with lpv off never reads."""
+    grid = ScheduleGrid.symmetric(DEFAULT_SPAN, DEFAULT_STEP)
+    out: dict[str, float | int | bool] = {
+        "lpv": False,
+        "lpv_interpolation": 0,
+        "lpv_points": grid.count,
+        "lpv_q3_min": float(grid.q3_min),
+        "lpv_q3_step": float(grid.step),
+        "Ntr3": float(NOMINAL_MOTOR3.Ntr3),
+    }
+    for g in range(1, LPV_POINTS_MAX + 1):
+        out.update(
+            {f"Phi_lpv[{g},{i},{j}]": 0.0 for i in range(1, N_MAX + 1) for j in range(1, N_MAX + 1)}
+        )
+        for name in VECTORS:
+            out.update({f"{name}_lpv[{g},{i}]": 0.0 for i in range(1, N_MAX + 1)})
+    return out
+
+
+def lpv_observer_parameters(
+    lpv: LPVDesign, interpolation: str = "linear"
+) -> dict[str, float | int | bool]:
+    """Parameters of the Observer FMU for the LPV design ``lpv`` (issue 18): the design nearest
+    q0 as the matrices until the first schedule, ``lpv = true``, the grid and the tables
+    ``Phi_lpv[g,i,j]``, ``Gamma1_lpv[g,i]``, ... (``g`` the 1-based grid point, the rows of
+    ``lpv.table`` in ``pack_order``), zero beyond the order and beyond the grid's points, so
+    that every table entry is set."""
+    if interpolation not in INTERPOLATIONS:
+        raise DesignError(f"interpolation {interpolation!r} must be one of {INTERPOLATIONS}")
+    grid, n = lpv.grid, lpv.n
+    if grid.count > LPV_POINTS_MAX:
+        raise DesignError(
+            f"an LPV grid of {grid.count} points exceeds the Observer FMU's {LPV_POINTS_MAX}"
+        )
+    points = np.asarray(grid.points)
+    out = observer_parameters(lpv.designs[int(np.argmin(np.abs(points)))])
+    out.update(
+        {
+            "lpv": True,
+            "lpv_interpolation": INTERPOLATIONS.index(interpolation),
+            "lpv_points": grid.count,
+            "lpv_q3_min": float(grid.q3_min),
+            "lpv_q3_step": float(grid.step),
+            "Ntr3": float(lpv.Ntr3),
+        }
+    )
+    table = np.zeros((LPV_POINTS_MAX, n * n + len(VECTORS) * n))
+    table[: grid.count] = lpv.table
+    for g, row in enumerate(table, 1):
+        Phi = np.zeros((N_MAX, N_MAX))
+        Phi[:n, :n] = row[: n * n].reshape(n, n)
+        for i in range(N_MAX):
+            for j in range(N_MAX):
+                out[f"Phi_lpv[{g},{i + 1},{j + 1}]"] = float(Phi[i, j])
+        for b, name in enumerate(VECTORS):
+            vec = row[n * n + b * n : n * n + (b + 1) * n]
+            for i in range(N_MAX):
+                out[f"{name}_lpv[{g},{i + 1}]"] = float(vec[i]) if i < n else 0.0
     return out
 
 
