@@ -71,12 +71,18 @@ def fmu(built_fmus, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def ssps(built_fmus):
-    """The .ssp archives of the Co-Simulation flavours, packaged once from the session's FMUs."""
+    """The .ssp archives of the Co-Simulation flavours, packaged once from the session's FMUs
+    (``two-axis-<flavour>``: the two-axis systems)."""
     from flexobs.ssp.product import COSIM_FLAVOURS, ssp_folder
     from flexobs.ssp.system import package_ssp
 
     out = built_fmus["_dir"]
-    return {
+    ssps = {
         flavour: package_ssp(out / f"flexobs-{flavour}.ssp", out / flavour, ssp_folder())
         for flavour in COSIM_FLAVOURS
     }
+    for flavour in COSIM_FLAVOURS:  # the two-axis systems: the same FMUs, two-axis.ssd
+        ssps[f"two-axis-{flavour}"] = package_ssp(
+            out / f"flexobs-two-axis-{flavour}.ssp", out / flavour, ssp_folder(), "two-axis.ssd"
+        )
+    return ssps

@@ -13,8 +13,10 @@ from test_native import assert_identical, both_engines
 
 from flexobs.cosim.description import read_fmu_description
 from flexobs.cosim.timebase import time_base
+from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, lpv_observer_parameters
 from flexobs.errors import SSPError
+from flexobs.model.params import NOMINAL
 from flexobs.reference.lpv_observer import LPVObserver
 from flexobs.reference.two_axis_runs import run_lpv_observer
 
@@ -23,17 +25,22 @@ K = 2000
 RECORD = ["Observer.Iref2", "Observer.q2m", "Observer.dq2_hat", "Observer.e"]
 
 
+@pytest.mark.parametrize("variant,do", [("6K+coulomb", False), ("6L+coulomb", True)])
 @pytest.mark.parametrize("flavour", ["fmi3", "fmi2", "fmi3-fixed"])
-def test_lpv_observer_through_the_master_equals_reference(ssps, flavour, lpv_designs, two_axis_run):
+def test_lpv_observer_through_the_master_equals_reference(
+    ssps, flavour, variant, do, lpv_designs, two_axis_run
+):
     """The one-axis system with the LPV Observer fed the two-axis run's q3m (an input override
-    of the unconnected Observer.q3m): both engines, to the bit of the reference."""
+    of the unconnected Observer.q3m), without a DO and with the DO designed at q0 (+do+lpv):
+    both engines, to the bit of the reference."""
     _, run = two_axis_run
-    lpv = lpv_designs["6K+coulomb"]
+    lpv = lpv_designs[variant]
     q3m = np.asarray(run.q3m[:K])
+    at_q0 = design_observer(f"{variant}+do", NOMINAL) if do else lpv.designs[0]
     extra = {
         "Plant": ["resources/nominal.ssv", {"encoder_bits": 0}],
         "Observer": lpv_observer_parameters(lpv),
-        "DisturbanceObserver": disturbance_parameters(lpv.designs[0]),  # no DO: d_hat = 0
+        "DisturbanceObserver": disturbance_parameters(at_q0),  # without: n_do = 0, d_hat = 0
     }
     py, nat = both_engines(
         ssps[flavour],
@@ -43,7 +50,14 @@ def test_lpv_observer_through_the_master_equals_reference(ssps, flavour, lpv_des
         input_override={"Observer.q3m": q3m},
     )
     assert_identical(py, nat)
-    ref = run_lpv_observer(LPVObserver(lpv), py["Observer.Iref2"], py["Observer.q2m"], q3m)
+    ref = run_lpv_observer(
+        LPVObserver(lpv),
+        py["Observer.Iref2"],
+        py["Observer.q2m"],
+        q3m,
+        at_q0.disturbance if do else None,
+    )
+    assert np.any(ref.d_hat) == do
     assert py["Observer.dq2_hat"].tobytes() == ref.dq2_hat.tobytes()
     assert py["Observer.e"].tobytes() == ref.e.tobytes()
 
@@ -72,17 +86,20 @@ def test_a_clock_off_the_tick_is_refused(built_fmus):
         time_base({"Observer": d}, step_size=0.01)
 
 
-def test_lpv_variant_parameters_and_the_do_refused():
-    """`+lpv` names the LPV tables (linear interpolation); with +do it is refused in one line
-    (a scheduled DO is out of scope)."""
-    from flexobs.errors import DesignError
+def test_lpv_variant_parameters_with_and_without_the_q0_do():
+    """`+lpv` names the LPV tables (linear interpolation) and no DO; `+do+lpv` the same tables
+    and the DO of the variant designed at q0, to the bit of the `+do` variant's."""
     from flexobs.ssp.simulation import variant_parameters
 
-    p = variant_parameters("4L+coulomb+lpv", set(), "nominal")
+    p = variant_parameters("6L+coulomb+lpv", set(), "nominal")
     obs = p["Observer"]
     assert obs["lpv"] is True and obs["lpv_interpolation"] == 0 and obs["lpv_points"] == 29
     assert obs["Phi_lpv[1,1,1]"] != obs["Phi_lpv[29,1,1]"]  # designed per q3
     assert p["DisturbanceObserver"]["n_do"] == 0
-    with pytest.raises(DesignError, match="out of scope") as e:
-        variant_parameters("6L+coulomb+do+lpv", set(), "nominal")
-    assert "\n" not in str(e.value)
+    both = variant_parameters("6L+coulomb+do+lpv", set(), "nominal")
+    assert both["Observer"] == obs
+    assert (
+        both["DisturbanceObserver"]
+        == (variant_parameters("6L+coulomb+do", set(), "nominal")["DisturbanceObserver"])
+    )
+    assert both["DisturbanceObserver"]["n_do"] > 0

@@ -25,12 +25,12 @@ def test_variant_names_round_trip_either_suffix_order():
             Variant.parse(bad)
 
 
-def test_lpv_suffix_parses_and_refuses_the_do():
+def test_lpv_suffix_parses_with_and_without_the_do():
     v = Variant.parse("6k+Coulomb+LPV")
     assert (v.n, v.kind, v.coulomb, v.do, v.lpv) == (6, "K", True, False, True)
     assert str(v) == "6K+coulomb+lpv" and Variant.parse(str(v)) == v
     assert not Variant.parse("6L+coulomb").lpv
-    with pytest.raises(DesignError, match="out of scope"):
-        Variant.parse("4L+do+lpv")
+    v = Variant.parse("4L+do+lpv")
+    assert v.do and v.lpv and str(v) == "4L+do+lpv" and str(v.without_lpv()) == "4L+do"
     with pytest.raises(DesignError, match="once each"):
         Variant.parse("4L+lpv+lpv")

@@ -77,3 +77,23 @@ def test_reference_traces_lpv_holds_where_the_q0_design_does_not(seed):
     assert fixed < one - 10.0
     one_do, lpv_do = (tr["6K+coulomb", d, seed].fit() for d in ("one-axis+do", "lpv+do"))
     assert lpv_do >= one_do - 1.0
+
+
+@pytest.mark.parametrize("flavour", ["two-axis-fmi3", "two-axis-fmi2"])
+def test_ssp_traces_equal_the_reference_to_the_bit(ssps, flavour):
+    """The report's co-simulated runs (C FMUs through our master, native engine; the FMI 2 one
+    with the schedule inside every 25th tick) are the numpy reference's, bit for bit: every
+    design, 0.6 s (24 schedules, two axis-3 strokes begun). Designed in this process as the
+    reference's are (the .ssp's stored sets carry the last digits of the machine that made
+    them)."""
+    from flexobs.batch.report.two_axis import reference_traces, ssp_traces
+
+    want = reference_traces(("6L+coulomb",), (1,), stop_time=0.6)
+    fresh = {"preset": "simulation"}
+    got = ssp_traces(ssps[flavour], ("6L+coulomb",), (1,), stop_time=0.6, design_options=fresh)
+    assert got.keys() == want.keys() and len(got) == 6
+    for key, w in want.items():
+        g = got[key]
+        for name in ("dq2", "dq2_hat", "q3"):
+            assert getattr(g, name).tobytes() == getattr(w, name).tobytes(), (key, name)
+    assert np.abs(want["6L+coulomb", "lpv", 1].q3).max() > np.radians(5.0)  # axis 3 did move

@@ -17,11 +17,11 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     cross = False if args.host_only else None
     for flavour, path in build_all(args.out, pythonfmu=not args.no_pythonfmu, cross=cross).items():
-        print(f"{flavour:<10} {path}")
+        print(f"{flavour:<20} {path}")
     from flexobs.cosim.native import build_native
 
     # the native engine's tick loop (simulate --engine native), into the user's cache
-    print(f"{'native':<10} {build_native()}")
+    print(f"{'native':<20} {build_native()}")
     return 0
 
 
@@ -92,7 +92,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     )
     src = f"input {args.input}" if args.input else f"excitation {args.excitation or 'default'}"
     title = (
-        f"{Path(args.ssp).name}: {r.variant}, plant {args.params}, {src}, seed "
+        f"{Path(args.ssp).name}: {r.variant}, plant {args.params or 'as bound'}, {src}, seed "
         f"{args.seed if args.seed is not None else 'default'}, {args.stop_time:g} s"
     )
     print(title)
@@ -123,11 +123,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="co-simulate an .ssp with our master on fmpy")
     p.add_argument("ssp", help="e.g. build/flexobs-fmi3.ssp")
     p.add_argument("--variant", default="6L+coulomb+do", help="observer variant, e.g. 6L+do")
-    p.add_argument("--params", default="nominal", help="nominal | identified | PLANT.ssv")
+    p.add_argument(
+        "--params",
+        default=None,
+        help="nominal | identified | two-axis | PLANT.ssv (default: the plant set the .ssp binds)",
+    )
     p.add_argument("--stop-time", type=types.finite_float, default=4.0)
     source = p.add_mutually_exclusive_group()
     source.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
-    source.add_argument("--excitation", choices=("multisine", "slow"))
+    source.add_argument("--excitation", choices=("multisine", "slow", "two-axis"))
     p.add_argument("--seed", type=types.seed, help="excitation seed (not with --input)")
     p.add_argument(
         "--engine",

@@ -72,6 +72,9 @@ def observer_parameters(d: ObserverDesign) -> dict[str, float | int | bool]:
     out["g_sin22"] = p.g_sin22
     out["g_cos22"] = p.g_cos22
     out["Ntr2"] = p.Ntr2
+    # the schedule's switch too, so that this set overrides an LPV set bound before it (an
+    # SSD binding +lpv, a run asking for the fixed design) instead of inheriting its tables
+    out["lpv"] = False
     return out
 
 

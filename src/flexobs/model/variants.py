@@ -1,5 +1,5 @@
-"""Observer variant names: ``<n><L|K>[+coulomb][+do|+lpv]`` (e.g. ``6L+coulomb``, ``4L+do``,
-``6K+coulomb+lpv``)."""
+"""Observer variant names: ``<n><L|K>[+coulomb][+do][+lpv]`` (e.g. ``6L+coulomb``, ``4L+do``,
+``6K+coulomb+lpv``, ``6L+do+lpv``)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ class Variant:
     """An observer of order n, Luenberger ("L") or Kalman ("K"), with optional Coulomb
     feed-forward compensation (Eq. (27)) and disturbance observer (Sec. 5.2); ``lpv``: the
     observer re-scheduled every 10 ms on the link-3 angle (issue 18, the paper's future work 1;
-    ``flexobs.design.lpv``)."""
+    ``flexobs.design.lpv``); with ``do`` too, the DO designed at q0 closes the loop around it
+    unscheduled (why that suffices, measured: ``flexobs.batch.report.two_axis``)."""
 
     n: int
     kind: str
@@ -28,12 +29,6 @@ class Variant:
             raise DesignError(f"observer order {self.n} is not one of 4, 5, 6, 7")
         if self.kind not in ("L", "K"):
             raise DesignError(f"observer kind {self.kind!r} must be 'L' or 'K'")
-        if self.do and self.lpv:
-            raise DesignError(
-                f"{self.base}+do+lpv: a scheduled disturbance observer is out of scope for now "
-                "(its design cancels the inner observer's poles, which move with q3): use +lpv "
-                "without +do"
-            )
 
     @property
     def observer(self) -> str:
@@ -63,7 +58,7 @@ class Variant:
         head = parts[0]
         if len(head) < 2 or not head[:-1].isdigit() or head[-1].upper() not in "LK":
             raise DesignError(
-                f"bad variant {text!r}: expected <n><L|K>[+coulomb][+do|+lpv], e.g. 6L+coulomb"
+                f"bad variant {text!r}: expected <n><L|K>[+coulomb][+do][+lpv], e.g. 6L+coulomb"
             )
         flags = parts[1:]
         bad = [f for f in flags if f.lower() not in ("coulomb", "do", "lpv")]
@@ -73,6 +68,10 @@ class Variant:
             )
         low = [f.lower() for f in flags]
         return cls(int(head[:-1]), head[-1].upper(), "coulomb" in low, "do" in low, "lpv" in low)
+
+    def without_lpv(self) -> Variant:
+        """The same observer designed once, at q0."""
+        return Variant(self.n, self.kind, self.coulomb, self.do, False)
 
     def with_compensation(self, compensation: str) -> Variant:
         return Variant(self.n, self.kind, "coulomb" in compensation, "do" in compensation, self.lpv)

@@ -4,8 +4,10 @@ DIR/fmi3/*.fmu, DIR/fmi2/*.fmu, DIR/fmi3-fixed/*.fmu (native C Co-Simulation, wi
 fmi3-fixed is FMI 3.0 without clocks), DIR/pythonfmu/*.fmu, the Model Exchange Plant
 DIR/fmi2-me/Plant.fmu and DIR/fmi3-me/Plant.fmu, and DIR/flexobs-<flavour>.ssp for each
 flavour (SystemStructure.ssd, the parameter sets of ssp/ and the FMUs under resources/;
-flexobs-me.ssp: the FMI 2 system with the FMI 2.0 ME Plant, for tools that integrate ME FMUs).
-Only what changed is rebuilt.
+flexobs-me.ssp: the FMI 2 system with the FMI 2.0 ME Plant, for tools that integrate ME FMUs),
+and DIR/flexobs-two-axis-<flavour>.ssp for each Co-Simulation flavour: the same FMUs and
+parameter sets, its SystemStructure.ssd binding the two-axis scenario (issue 18; the ME Plant
+has no axis 3). Only what changed is rebuilt.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ def build_all(
     force: bool = False,
     cross: bool | None = None,
 ) -> dict[str, Path]:
-    """Build every FMU and package the SSPs; returns ``{flavour: .ssp path}``.
+    """Build every FMU and package the SSPs; returns ``{flavour: .ssp path}`` (the two-axis
+    systems as ``two-axis-<flavour>``).
 
     ``cross``: None = binaries for Linux (glibc 2.17), Windows and macOS when ziglang is
     installed, True = require it, False = the host platform only, with the system compiler.
@@ -55,14 +58,20 @@ def build_all(
         build_pythonfmus(out, force=force)
         flavours.append("pythonfmu")
     result = {}
-    for flavour in flavours:
-        target = out / f"flexobs-{flavour}.ssp"
+    jobs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
+    jobs += [
+        (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}")
+        for f in flavours
+        if f != "me"
+    ]
+    for name, flavour, ssd, key in jobs:
+        target = out / name
         sources = [p for p in (out / flavour).glob("*.fmu")]
-        sources += [ssp_folder() / "SystemStructure.ssd", *ssp_folder().glob("*.ssv")]
+        sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
         newest = max(p.stat().st_mtime for p in sources)
         if force or not target.is_file() or target.stat().st_mtime < newest:
-            package_ssp(target, out / flavour, ssp_folder())
-        result[flavour] = target
+            package_ssp(target, out / flavour, ssp_folder(), ssd)
+        result[key] = target
     return result
 
 

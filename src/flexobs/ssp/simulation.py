@@ -136,11 +136,13 @@ def _design(variant: str, plant: PlantParams, opts: Mapping[str, Any]) -> dict[s
             _designs.move_to_end(key)
     if hit is None:
         try:
-            if Variant.parse(variant).lpv:  # issue 18: the per-q3 tables, linear interpolation
-                lpv = design_lpv(variant, plant, **opts)
+            v = Variant.parse(variant)
+            if v.lpv:  # issue 18: the per-q3 tables, linear interpolation; a DO designed at q0
+                lpv = design_lpv(v.with_compensation("coulomb" if v.coulomb else ""), plant, **opts)
+                at_q0 = design_observer(v.without_lpv(), plant, **opts) if v.do else lpv.designs[0]
                 hit = {
                     "Observer": lpv_observer_parameters(lpv),
-                    "DisturbanceObserver": disturbance_parameters(lpv.designs[0]),  # no DO
+                    "DisturbanceObserver": disturbance_parameters(at_q0),
                 }
             else:
                 d = design_observer(variant, plant, **opts)
@@ -194,7 +196,7 @@ def simulate_ssp(
     ssp: str | os.PathLike[str] | LoadedSystem,
     *,
     variant: str = "6L+coulomb+do",
-    params: str = "nominal",
+    params: str | None = "nominal",
     stop_time: float = 4.0,
     excitation: str | None = None,
     seed: int | None = None,
@@ -206,13 +208,19 @@ def simulate_ssp(
     observer_overrides: Mapping[str, float | int | bool] | None = None,
     input_iref2: Sequence[float] | np.ndarray | None = None,
     engine: str = "python",
+    extra_signals: Sequence[str] = (),
 ) -> SimulationResult:
     """Co-simulate the .ssp with our master for one observer variant and plant parameter set.
 
-    ``params``: ``nominal``/``identified`` (the .ssp's plant sets; observers designed on the
-    same set) or an .ssv file for the plant (observers designed on nominal). ``excitation``:
-    the .ssp's ``multisine``/``slow`` set; ``input_csv``: replace Excitation.Iref2 by the
-    ``Iref2`` column of a CSV log (``time`` on the 400 us grid).
+    ``params``: ``nominal``/``identified``/``two-axis`` (the .ssp's plant sets; observers
+    designed on the same set, on nominal for ``two-axis``, whose arm reproduces nominal's M at
+    q0), an .ssv file for the plant (observers designed on nominal), or None: the Plant set the
+    .ssp's SystemStructure.ssd binds (nominal.ssv; two-axis.ssv in flexobs-two-axis-*.ssp),
+    observers designed on nominal. ``excitation``: the .ssp's ``multisine``/``slow``/
+    ``two-axis`` set; ``seed``: the Excitation's seeds (the multisine's and the axis-3
+    sweep's, which is off in the one-axis sets); ``input_csv``: replace Excitation.Iref2 by the
+    ``Iref2`` column of a CSV log (``time`` on the 400 us grid). ``extra_signals``: endpoints
+    recorded beside SIGNALS (e.g. ``Plant.q3``), under their endpoint names.
 
     Options of batch runs (``flexobs.batch.runner``), all off by default:
     ``design_params`` designs the observers on another set than the default one (e.g. a plant
@@ -237,8 +245,9 @@ def simulate_ssp(
     # number of ticks (the master's message), or a run whose signals would not fit in memory
     n_run = TimeBase(tick=TS, clocks={}).ticks(float(stop_time))
     check_fits(
-        8.0 * n_run * (len(SIGNALS) + 4),  # + time, the fit's temporaries
-        f"a run of {stop_time:g} s ({n_run} ticks, {len(SIGNALS)} recorded signals)",
+        8.0 * n_run * (len(SIGNALS) + len(extra_signals) + 4),  # + time, the fit's temporaries
+        f"a run of {stop_time:g} s ({n_run} ticks, "
+        f"{len(SIGNALS) + len(extra_signals)} recorded signals)",
     )
     if isinstance(ssp, LoadedSystem):
         path, members, system, pool = ssp.path, ssp.members, ssp.ssp, ssp.pool
@@ -246,9 +255,11 @@ def simulate_ssp(
         path, system, pool = Path(ssp), None, None
         members = _ssp_members(path)
     extra: dict[str, Any] = {}
-    if params in ("nominal", "identified"):
+    if params is None:
+        design_on = "nominal"
+    elif params in ("nominal", "identified", "two-axis"):
         extra["Plant"] = f"resources/{params}.ssv"
-        design_on = params
+        design_on = "identified" if params == "identified" else "nominal"
     else:
         if not Path(params).is_file():
             raise InputError(f"--params {params}: no such .ssv file")
@@ -257,7 +268,7 @@ def simulate_ssp(
     if design_params is not None:
         design_on = design_params
     if plant_overrides:
-        extra["Plant"] = [extra["Plant"], dict(plant_overrides)]
+        extra["Plant"] = [*([extra["Plant"]] if "Plant" in extra else []), dict(plant_overrides)]
     extra.update(variant_parameters(variant, members, design_on, design_options=design_options))
     if observer_overrides:
         extra["Observer"] = [extra["Observer"], dict(observer_overrides)]
@@ -265,7 +276,7 @@ def simulate_ssp(
     if excitation is not None:
         exc.append(f"resources/{excitation}.Excitation.ssv")
     if seed is not None:
-        exc.append({"seed": int(seed)})
+        exc.append({"seed": int(seed), "seed3": int(seed)})
     if exc:
         extra["Excitation"] = exc
     override: dict[str, Any] = {}
@@ -292,7 +303,7 @@ def simulate_ssp(
     with Master(
         system if system is not None else path,
         extra_parameters=extra,
-        record=list(SIGNALS.values()),
+        record=[*SIGNALS.values(), *extra_signals],
         input_override=override or None,
         progress=progress,
         pool=pool,
@@ -302,6 +313,8 @@ def simulate_ssp(
     signals = {"time": raw["time"]}
     for col, ep in SIGNALS.items():
         signals[col] = raw[ep]
+    for ep in extra_signals:
+        signals[ep] = raw[ep]
     k0 = int(round(FIT_START / TS))
     fit = (
         fit_percent(signals["dq2"][k0:], signals["dq2_hat"][k0:])

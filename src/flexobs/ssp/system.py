@@ -3,6 +3,13 @@
 A flat SSP 1.0 system of four components — Excitation, Plant, Observer, DisturbanceObserver —
 so that libcosim/ecos and OMSimulator read it too. Parameter bindings sit at component level
 with unprefixed names; each observer variant is a pair of .ssv files, never a rebuild.
+
+The axis-3 signals are always wired (Excitation.Iref3 -> Plant.Iref3, Plant.q3m ->
+Observer.q3m): in the one-axis scenario the sweep is off (Iref3 = 0), the Plant's axis 3 is
+braked and the Observer's LPV tables are off, so the wires carry zeros nobody reads. The
+two-axis scenario (issue 18) is parameter sets only: ``two-axis.ssv`` (the Plant with axis 3
+moving), ``two-axis.Excitation.ssv`` (the multisine plus the axis-3 sweep) and the ``+lpv``
+variants; ``two-axis.ssd`` binds them by default (``flexobs-two-axis-<flavour>.ssp``).
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ from flexobs.design import design_observer
 from flexobs.design.fmu_parameters import disturbance_parameters, observer_parameters
 from flexobs.errors import DesignError
 from flexobs.model.params import IDENTIFIED, NOMINAL, PlantParams
-from flexobs.model.two_link import NOMINAL_MOTOR3, Axis3Motor, TwoLinkArm
+from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3, Axis3Motor, TwoLinkArm
 from flexobs.model.variants import COMPENSATIONS, TABLE_VARIANTS, Variant
 from flexobs.reference import ExcitationConfig
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
@@ -38,6 +45,9 @@ __all__ = [
     "excitation_parameters",
     "MAX_SPEEDS",
     "write_ssp_folder",
+    "LPV_VARIANTS",
+    "SSDS",
+    "TWO_AXIS_VARIANT",
     "package_ssp",
 ]
 
@@ -85,7 +95,19 @@ CONNECTIONS = (
     ("Plant", "q2m", "Observer", "q2m"),
     ("Observer", "e", "DisturbanceObserver", "e"),
     ("DisturbanceObserver", "d_hat", "Observer", "d_hat"),
+    ("Excitation", "Iref3", "Plant", "Iref3"),
+    ("Plant", "q3m", "Observer", "q3m"),
 )
+
+#: the LPV variants shipped as parameter sets (issue 18 item 3's, and each with the q0 DO)
+LPV_VARIANTS = tuple(f"{b}+coulomb{d}+lpv" for b in ("4L", "6L", "6K") for d in ("", "+do"))
+#: what two-axis.ssd binds
+TWO_AXIS_VARIANT = "6K+coulomb+lpv"
+#: the SSDs of ssp/: name -> write_ssd keywords
+SSDS = {
+    "SystemStructure.ssd": {},
+    "two-axis.ssd": {"plant": "two-axis", "excitation": "two-axis", "variant": TWO_AXIS_VARIANT},
+}
 
 
 def _q(ns: str, tag: str) -> str:
@@ -112,7 +134,11 @@ def write_ssd(
     root.set("version", "1.0")
     root.set("name", "flexobs")
     system = etree.SubElement(root, _q(NS_SSD, "System"), name="flexobs")
-    system.set("description", "Excitation -> Plant -> Observer <-> DisturbanceObserver")
+    system.set(
+        "description",
+        "Excitation -> Plant -> Observer <-> DisturbanceObserver"
+        + (" (both axes moving)" if plant == "two-axis" else ""),
+    )
     elements = etree.SubElement(system, _q(NS_SSD, "Elements"))
     for name, connectors in components():
         comp = etree.SubElement(
@@ -191,12 +217,14 @@ def write_ssd(
 def plant_parameters(
     p: PlantParams, arm: TwoLinkArm | None = None, motor3: Axis3Motor = NOMINAL_MOTOR3
 ) -> dict[str, float | bool]:
-    """The physical parameters of the Plant FMU (its other parameters keep their defaults); with
-    ``arm`` the two-axis plant of issue 18: ``axis3_moving`` on, the arm's and the axis-3
-    drive's fields (``TwoAxisPlant(p, arm=arm, motor3=motor3, axis3_moving=True)``)."""
+    """The physical parameters of the Plant FMU (its other parameters keep their defaults) and
+    ``axis3_moving``; with ``arm`` the two-axis plant of issue 18: ``axis3_moving`` on, the
+    arm's and the axis-3 drive's fields (``TwoAxisPlant(p, arm=arm, motor3=motor3,
+    axis3_moving=True)``)."""
     out: dict[str, float | bool] = dict(p.to_dict())
+    # the switch in both cases, so that a braked set overrides a two-axis one bound before it
+    out["axis3_moving"] = arm is not None
     if arm is not None:
-        out["axis3_moving"] = True
         out.update({f.name: float(getattr(arm, f.name)) for f in fields(arm)})
         out.update({f.name: float(getattr(motor3, f.name)) for f in fields(motor3)})
     return out
@@ -206,7 +234,8 @@ def excitation_parameters(
     c: ExcitationConfig, axis3: Axis3SweepConfig | None = None
 ) -> dict[str, float | int | bool]:
     """ExcitationConfig as the Excitation FMU's scalar parameters (speeds as speed[i]); with
-    ``axis3`` also the axis-3 sweep's (``axis3_sweep`` on, each field with the suffix 3)."""
+    ``axis3`` also the axis-3 sweep's (``axis3_sweep`` on, each field with the suffix 3;
+    without, ``axis3_sweep`` off)."""
     if len(c.speeds) > MAX_SPEEDS:
         raise DesignError(f"the Excitation FMU holds at most {MAX_SPEEDS} profile speeds")
     out: dict[str, float | int] = {}
@@ -222,8 +251,8 @@ def excitation_parameters(
             out[f.name] = int(v)
         else:
             out[f.name] = float(v)
+    out["axis3_sweep"] = axis3 is not None  # both cases: a set overrides one bound before it
     if axis3 is not None:
-        out["axis3_sweep"] = True
         for f in fields(axis3):
             v = getattr(axis3, f.name)
             out[f"{f.name}3"] = int(v) if f.name == "seed" else float(v)
@@ -242,12 +271,25 @@ def variant_names() -> list[str]:
     return names
 
 
-def write_parameter_sets(folder: str | Path, variants: Iterable[str] | None = None) -> list[Path]:
-    """Write nominal/identified plant sets, the two excitations and each variant's pair."""
+def write_parameter_sets(
+    folder: str | Path,
+    variants: Iterable[str] | None = None,
+    lpv_variants: Iterable[str] = LPV_VARIANTS,
+) -> list[Path]:
+    """Write nominal/identified/two-axis plant sets, the three excitations and each variant's
+    pair (``lpv_variants``: the LPV observer's tables, with the q0 DO for +do)."""
+    from flexobs.ssp.simulation import variant_parameters
+
     folder = Path(folder)
     out = [
         write_ssv(folder / "nominal.ssv", plant_parameters(NOMINAL), "nominal"),
         write_ssv(folder / "identified.ssv", plant_parameters(IDENTIFIED), "identified"),
+        write_ssv(folder / "two-axis.ssv", plant_parameters(NOMINAL, NOMINAL_ARM), "two-axis"),
+        write_ssv(
+            folder / "two-axis.Excitation.ssv",
+            excitation_parameters(ExcitationConfig(), Axis3SweepConfig()),
+            "two-axis.Excitation",
+        ),
     ]
     for kind in ("multisine", "slow"):
         out.append(
@@ -263,18 +305,29 @@ def write_parameter_sets(folder: str | Path, variants: Iterable[str] | None = No
         out.append(
             write_ssv(folder / f"{name}.DisturbanceObserver.ssv", disturbance_parameters(d), name)
         )
+    for name in lpv_variants:
+        sets = variant_parameters(name, set(), "nominal")
+        for comp in ("Observer", "DisturbanceObserver"):
+            out.append(write_ssv(folder / f"{name}.{comp}.ssv", sets[comp], name))
     return out
 
 
 def write_ssp_folder(folder: str | Path) -> list[Path]:
-    """(Re)generate the repository's ``ssp/`` folder: the .ssd and every parameter set."""
+    """(Re)generate the repository's ``ssp/`` folder: the .ssd files and every parameter set."""
     folder = Path(folder)
-    return [write_ssd(folder / "SystemStructure.ssd"), *write_parameter_sets(folder)]
+    ssds = [write_ssd(folder / name, **kw) for name, kw in SSDS.items()]
+    return [*ssds, *write_parameter_sets(folder)]
 
 
-def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Path) -> Path:
-    """Zip SystemStructure.ssd, every .ssv of ``ssp_folder`` and the four FMUs of ``fmu_dir``
-    (``<Component>.fmu``) into ``ssp_path`` with the FMUs and parameter sets under resources/."""
+def package_ssp(
+    ssp_path: str | Path,
+    fmu_dir: str | Path,
+    ssp_folder: str | Path,
+    ssd: str = "SystemStructure.ssd",
+) -> Path:
+    """Zip ``ssd`` of ``ssp_folder`` as SystemStructure.ssd, every .ssv of ``ssp_folder`` and the
+    four FMUs of ``fmu_dir`` (``<Component>.fmu``) into ``ssp_path`` with the FMUs and parameter
+    sets under resources/."""
     import zipfile
 
     ssp_path, fmu_dir, ssp_folder = Path(ssp_path), Path(fmu_dir), Path(ssp_folder)
@@ -285,7 +338,7 @@ def package_ssp(ssp_path: str | Path, fmu_dir: str | Path, ssp_folder: str | Pat
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.write(ssp_folder / "SystemStructure.ssd", "SystemStructure.ssd")
+            z.write(ssp_folder / ssd, "SystemStructure.ssd")
             for f in sorted(ssp_folder.glob("*.ssv")):
                 z.write(f, f"resources/{f.name}")
             for n in COMPONENT_NAMES:

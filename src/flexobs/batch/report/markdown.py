@@ -167,21 +167,26 @@ def make_report(
     )
     from flexobs.batch.report.two_axis import (
         fig_two_axis,
-        reference_traces,
+        ssp_traces,
         two_axis_findings,
         two_axis_markdown,
     )
 
     t_two = time.perf_counter()
     two_stop = 2.0 if quick else 4.0
-    traces = reference_traces(stop_time=two_stop)
+    from flexobs.cosim.engines import default_engine
+
+    two_engine = engine or default_engine()
+    # the .ssp's own two-axis parameter sets and stored designs
+    traces = ssp_traces(ssp, stop_time=two_stop, engine=two_engine)
     png, note = fig_two_axis(fig_dir, traces)
     figures.append((png, "Two axes moving: dq2 against the q0 and the LPV design", note))
     two_md = two_axis_markdown(
         traces,
         f"{two_stop:g} s per run, nominal parameters; axis 2 the multisine (seed s), axis 3 the "
         "seeded +-60 deg sweep (seed s); LPV tables on a 5-deg grid over +-70 deg, linear, "
-        f"re-scheduled every 10 ms from q3m ({time.perf_counter() - t_two:.1f} s).",
+        f"re-scheduled every 10 ms from q3m; {len(traces)} co-simulations of {ssp.name} "
+        f"through our master, {two_engine} engine ({time.perf_counter() - t_two:.1f} s).",
     )
     sim_rows = outcomes["simulation"].rows
     rob_rows = outcomes["robot"].rows

@@ -12,9 +12,11 @@ cancellation of them holds everywhere, and only the d_hat -> e gain Pv(1) moves 
 the Kalman 6K the poles move by up to 0.016 in z and Pv(1) by < 0.05 %. The check is measured,
 not assumed: the +do variant's LPV fit against its one-axis fit (``two_axis_findings``).
 
-The traces come from :func:`reference_traces` (the numpy reference: ``TwoAxisPlant``,
-``Excitation`` with the axis-3 sweep, ``run_observer`` / ``run_lpv_observer``); everything else
-here works on them and does not care where they came from.
+The report's traces come from :func:`ssp_traces`: co-simulations of the two-axis .ssp's C FMUs
+through our master (the Plant with axis 3 moving, the Excitation's axis-3 sweep, the LPV
+Observer on its `schedule` clock); :func:`reference_traces` gives the same runs from the numpy
+reference (``TwoAxisPlant``, ``run_observer`` / ``run_lpv_observer``), to the bit
+(tests/test_report_two_axis.py). Everything else here works on traces wherever they came from.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +38,7 @@ __all__ = [
     "BANDS_DEG",
     "Trace",
     "reference_traces",
+    "ssp_traces",
     "band_fits",
     "two_axis_markdown",
     "two_axis_findings",
@@ -124,6 +128,60 @@ def reference_traces(
                 with_do[v].disturbance,
             )
             out[v, "lpv+do", seed] = Trace(two.t, two.dq2, r.dq2_hat, two.q3)
+    return out
+
+
+def ssp_traces(
+    ssp: str | Path,
+    variants: Sequence[str] = TWO_AXIS_VARIANTS,
+    seeds: Sequence[int] = (0, 1, 2),
+    stop_time: float = 4.0,
+    engine: str = "native",
+    design_options: Mapping[str, Any] | None = None,
+) -> dict[tuple[str, str, int], Trace]:
+    """:func:`reference_traces`' runs as co-simulations of ``ssp`` (any flexobs .ssp: the
+    one-axis runs bind ``nominal``/``multisine``, the two-axis runs ``two-axis`` for the Plant
+    and the Excitation) through our master; the q0 design with the q3m anchor is the +lpv
+    variant with the fixed design's tables (``design_lpv(..., scheduled=False)``).
+    ``design_options`` (``simulate_ssp``'s): None runs the designs the .ssp ships; any options
+    design every observer here, in this process (as the reference does)."""
+    from flexobs.design.fmu_parameters import lpv_observer_parameters
+    from flexobs.design.lpv import design_lpv
+    from flexobs.model.params import NOMINAL
+    from flexobs.ssp.simulation import LoadedSystem, simulate_ssp
+
+    system = LoadedSystem(ssp)
+    out: dict[tuple[str, str, int], Trace] = {}
+    try:
+        for v in variants:
+            anchored = lpv_observer_parameters(design_lpv(v, NOMINAL, scheduled=False))
+            runs = {
+                "one-axis": (v, "nominal", None),
+                "one-axis+do": (f"{v}+do", "nominal", None),
+                "fixed": (v, "two-axis", None),
+                "fixed+q3m": (f"{v}+lpv", "two-axis", anchored),
+                "lpv": (f"{v}+lpv", "two-axis", None),
+                "lpv+do": (f"{v}+do+lpv", "two-axis", None),
+            }
+            for seed in seeds:
+                for d, (variant, plant, tables) in runs.items():
+                    r = simulate_ssp(
+                        system,
+                        variant=variant,
+                        params=plant,
+                        excitation="multisine" if plant == "nominal" else "two-axis",
+                        seed=seed,
+                        stop_time=stop_time,
+                        observer_overrides=tables,
+                        engine=engine,
+                        extra_signals=("Plant.q3",),
+                        design_options=design_options,
+                    )
+                    sig = r.signals
+                    q3 = sig["Plant.q3"] if plant == "two-axis" else np.zeros_like(sig["time"])
+                    out[v, d, seed] = Trace(sig["time"], sig["dq2"], sig["dq2_hat"], q3)
+    finally:
+        system.close()
     return out
 
 
