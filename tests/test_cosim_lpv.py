@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from test_native import assert_identical, both_engines
 
+from flexobs.cosim import Master
 from flexobs.cosim.description import read_fmu_description
 from flexobs.cosim.timebase import time_base
 from flexobs.design import design_observer
@@ -103,3 +104,31 @@ def test_lpv_variant_parameters_with_and_without_the_q0_do():
         == (variant_parameters("6L+coulomb+do", set(), "nominal")["DisturbanceObserver"])
     )
     assert both["DisturbanceObserver"]["n_do"] > 0
+
+
+TWO_AXIS_RECORD = [
+    "Excitation.Iref3",
+    "Plant.q3m",
+    "Plant.q3",
+    "Plant.dq2",
+    "Observer.dq2_hat",
+    "DisturbanceObserver.d_hat",
+]
+
+
+def test_two_axis_ssp_agrees_across_flavours_and_engines(ssps):
+    """flexobs-two-axis-<flavour>.ssp as built (two-axis plant and sweep, 6K+coulomb+lpv bound
+    by its SSD), 0.4 s (16 schedules): FMI 3 (the `schedule` clock), FMI 2 and fmi3-fixed (the
+    schedule inside every 25th tick) by both engines, and the pythonfmu FMUs by the Python
+    loop: every recorded signal to the bit."""
+    runs = {}
+    for flavour in ("fmi3", "fmi2", "fmi3-fixed"):
+        py, nat = both_engines(ssps[f"two-axis-{flavour}"], 0.4, record=TWO_AXIS_RECORD)
+        assert_identical(py, nat)
+        runs[flavour] = py
+    with Master(ssps["two-axis-pythonfmu"], record=TWO_AXIS_RECORD, progress=False) as m:
+        runs["pythonfmu"] = m.run(0.4)
+    for got in runs.values():
+        assert_identical(got, runs["fmi3"])
+    assert np.abs(runs["fmi3"]["Excitation.Iref3"]).max() > 0  # the sweep drives axis 3
+    assert np.abs(runs["fmi3"]["Plant.q3"]).max() > 0

@@ -119,18 +119,18 @@ def ours(systems):
 
 @pytest.fixture(scope="module")
 def importer(tmp_path_factory):
-    """importer(name, ssp, parameter_set=None, step_from_ssd=False) -> recorded signals, each
-    run once, in a fresh process."""
+    """importer(name, ssp, parameter_set=None, step_from_ssd=False, record=RECORD) -> recorded
+    signals, each run once, in a fresh process."""
     tmp = tmp_path_factory.mktemp("importer_runs")
     cache = {}
 
-    def run(name, ssp, parameter_set=None, step_from_ssd=False):
-        key = (name, str(ssp), parameter_set, step_from_ssd)
+    def run(name, ssp, parameter_set=None, step_from_ssd=False, record=None):
+        key = (name, str(ssp), parameter_set, step_from_ssd, tuple(record or RECORD))
         if key not in cache:
-            cache[key] = _run(name, ssp, parameter_set, step_from_ssd)
+            cache[key] = _run(name, ssp, parameter_set, step_from_ssd, record or RECORD)
         return cache[key]
 
-    def _run(name, ssp, parameter_set, step_from_ssd):
+    def _run(name, ssp, parameter_set, step_from_ssd, record):
         out = tmp / f"{name}_{len(cache)}.npz"
         args = [sys.executable, str(RUNNER), name, str(ssp), str(N), str(out)]
         if parameter_set is not None:
@@ -139,7 +139,7 @@ def importer(tmp_path_factory):
             args.append("--step-from-ssd")
         # both importers unpack the .ssp under the temp directory: keep that in the test's
         env = dict(os.environ, TMPDIR=str(tmp))
-        r = subprocess.run(args + RECORD, capture_output=True, text=True, timeout=120, env=env)
+        r = subprocess.run(args + record, capture_output=True, text=True, timeout=120, env=env)
         if r.returncode == 3 and r.stdout.startswith("UNAVAILABLE:"):
             print(r.stdout.strip())
             pytest.skip(f"{name}: {r.stdout.strip()}")
@@ -325,3 +325,56 @@ def test_both_importers_agree(systems, importer):
     a = importer("libcosim", systems["alt"])
     b = importer("ecos", systems["alt_named"], parameter_set="flexobs")
     assert_bits(a, b, ["Excitation.Iref2", *PLANT, *OBSERVER])
+
+
+# ------------------------------------------------------------------------------ two axes
+
+#: the two-axis system's signals: both drives, both encoders, the link angle, the LPV estimate
+RECORD_TWO_AXIS = [
+    "Excitation.Iref2",
+    "Excitation.Iref3",
+    "Plant.q2m",
+    "Plant.q3m",
+    "Plant.dq2",
+    "Plant.q3",
+    "Observer.dq2_hat",
+    "Observer.q2m_hat",
+]
+
+
+@pytest.fixture(scope="module")
+def two_axis(ssps, tmp_path_factory):
+    """flexobs-two-axis-fmi2.ssp as built (6K+coulomb+lpv, no DO), its copy with the four bound
+    sets named "flexobs" (for ecos), and our master's run of it (its FMI 2 Observer runs the
+    schedule inside every 25th tick)."""
+    ssp = ssps["two-axis-fmi2"]
+    sets = {
+        "Excitation": "resources/two-axis.Excitation.ssv",
+        "Plant": "resources/two-axis.ssv",
+        "Observer": "resources/6K+coulomb+lpv.Observer.ssv",
+        "DisturbanceObserver": "resources/6K+coulomb+lpv.DisturbanceObserver.ssv",
+    }
+    named = rebind_ssp(
+        ssp, tmp_path_factory.mktemp("two_axis") / "named.ssp", sets, set_name="flexobs"
+    )
+    with Master(ssp, record=RECORD_TWO_AXIS, progress=False) as m:
+        mine = m.run(N * TS)
+    assert np.ptp(mine["Plant.q3"]) > np.radians(20.0)  # axis 3 moves in this second
+    return ssp, named, mine
+
+
+def test_libcosim_runs_the_two_axis_ssp_as_our_master(two_axis, importer):
+    """The two-axis FMI 2 system in libcosim: without a DO nothing feeds back, so both drives,
+    both encoders, the link angle and the LPV observer's estimate (40 schedules) are
+    bit-identical to our master's."""
+    ssp, _, mine = two_axis
+    got = importer("libcosim", ssp, record=RECORD_TWO_AXIS)
+    assert_bits(got, mine, RECORD_TWO_AXIS)
+
+
+def test_ecos_runs_the_two_axis_ssp_as_our_master(two_axis, importer):
+    """The same in ecos, its four bound sets named "flexobs" (it applies one name): every
+    recorded signal bit-identical to our master's."""
+    _, named, mine = two_axis
+    got = importer("ecos", named, parameter_set="flexobs", record=RECORD_TWO_AXIS)
+    assert_bits(got, mine, RECORD_TWO_AXIS)
