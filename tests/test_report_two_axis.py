@@ -57,6 +57,15 @@ def test_findings_pass_and_fail_on_the_numbers():
     # the LPV estimate 5 points worse than the one-axis fit, the anchored q0 design not degrading
     bad = two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.02))
     assert [f.passed for f in bad] == [False, False, False]
+    # a run that does not hold is explained by the callback, named by variant and seed
+    why = two_axis_findings(_traces(0.06, 0.02), lambda v, s: f"because {v} seed {s}")
+    assert "because 4L+coulomb seed 0" in why[1].detail
+    assert "because 4L+coulomb+do seed 0" in why[2].detail
+    # one seed a point and a half short is enough to differ, though the mean holds
+    tr = _traces(0.012, 0.3)
+    tr["6K+coulomb", "lpv", 1] = _trace(0.05, 0.05)
+    one_seed = two_axis_findings(tr)[1]
+    assert not one_seed.passed and "worst seed: 6K+coulomb seed 1" in one_seed.detail
 
 
 def test_markdown_has_a_row_per_variant_and_seed_and_the_bands():
@@ -97,3 +106,16 @@ def test_ssp_traces_equal_the_reference_to_the_bit(ssps, flavour):
         for name in ("dq2", "dq2_hat", "q3"):
             assert getattr(g, name).tobytes() == getattr(w, name).tobytes(), (key, name)
     assert np.abs(want["6L+coulomb", "lpv", 1].q3).max() > np.radians(5.0)  # axis 3 did move
+
+
+def test_coriolis_reason_measures_the_predictor_on_the_reference():
+    """The sentence names the run and the fit with the true link-2 Coriolis torque as tau_pred,
+    which is higher than without it (the torque is what the linear models lack)."""
+    import re
+
+    from flexobs.batch.report.two_axis import coriolis_reason
+
+    text = coriolis_reason("6K+coulomb+lpv", 2, 1.0)
+    m = re.search(r"seed 2 from ([-\d.]+) to ([-\d.]+) %", text)
+    assert m is not None, text
+    assert float(m.group(2)) > float(m.group(1))

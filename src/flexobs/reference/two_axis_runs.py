@@ -61,13 +61,15 @@ def run_lpv_observer(
     q2m: np.ndarray,
     q3m: np.ndarray,
     disturbance: DisturbanceObserverDesign | None = None,
+    tau_pred: np.ndarray | None = None,
 ) -> ObserverRun:
     """Run an LPV observer over recorded Iref2, q2m and q3m; with ``disturbance`` (a DO
     designed at q0, not scheduled) its d_hat closes the outer loop as in ``run_observer``:
-    d_hat(k) from the DO's state, then the observer's tick, then the DO's update with e(k)."""
+    d_hat(k) from the DO's state, then the observer's tick, then the DO's update with e(k).
+    ``tau_pred``: the Observer's predictable-torque input per tick (default 0)."""
     K = len(Iref2)
-    if not (len(q2m) == K and len(q3m) == K):
-        raise ParameterError("Iref2, q2m and q3m must have the same length")
+    if not (len(q2m) == K and len(q3m) == K and (tau_pred is None or len(tau_pred) == K)):
+        raise ParameterError("Iref2, q2m, q3m (and tau_pred) must have the same length")
     s = observer.initial_state()
     do = None
     if disturbance is not None:
@@ -80,7 +82,8 @@ def run_lpv_observer(
         yh[k] = observer.output_estimate(s)
         d = do.output(z) if do is not None else 0.0
         dh[k] = d
-        e[k] = observer.step(s, k, float(Iref2[k]), float(q2m[k]), float(q3m[k]), d)
+        tp = 0.0 if tau_pred is None else float(tau_pred[k])
+        e[k] = observer.step(s, k, float(Iref2[k]), float(q2m[k]), float(q3m[k]), d, tp)
         if do is not None:
             z = do.update(z, e[k])
     return ObserverRun(Xh[:, observer.dq2_index], yh, e, dh, Xh)

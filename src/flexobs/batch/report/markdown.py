@@ -166,6 +166,7 @@ def make_report(
         "variants are infeasible and left out."
     )
     from flexobs.batch.report.two_axis import (
+        coriolis_reason,
         fig_two_axis,
         ssp_traces,
         two_axis_findings,
@@ -194,7 +195,7 @@ def make_report(
         "simulation": simulation_findings(sim_rows),
         "robot": robot_findings(rob_rows, {r.key: r for r in specs["robot"].runs}),
         "cost": cost_findings(costs),
-        "two-axis": two_axis_findings(traces),
+        "two-axis": two_axis_findings(traces, lambda v, s: coriolis_reason(v, s, two_stop)),
     }
     table1 = table1_markdown(costs, cost_note)
     md = _markdown(

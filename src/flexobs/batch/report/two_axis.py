@@ -21,7 +21,7 @@ reference (``TwoAxisPlant``, ``run_observer`` / ``run_lpv_observer``), to the bi
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -247,13 +247,36 @@ def two_axis_markdown(traces: Traces, note: str = "") -> str:
     return "\n".join(parts)
 
 
-def two_axis_findings(traces: Traces) -> list[Finding]:
+def _holds(traces: Traces, one: str, lpv: str, suffix: str = "") -> tuple[bool, str, tuple]:
+    """Does ``lpv`` hold ``one``'s fit within HOLD_POINTS on every seed? (ok, the means per
+    variant and the worst seed, (variant, seed) of the worst)."""
+    diffs = {
+        (v, s): traces[v, lpv, s].fit() - traces[v, one, s].fit()
+        for v in _variants(traces)
+        for s in _seeds(traces)
+    }
+    worst = min(diffs, key=diffs.__getitem__)
+    means = ", ".join(
+        f"{v}{suffix} {_mean_fit(traces, v, one):.2f} -> {_mean_fit(traces, v, lpv):.2f}"
+        for v in _variants(traces)
+    )
+    text = (
+        f"{means} (means over seeds {_seeds(traces)}; worst seed: {worst[0]}{suffix} seed "
+        f"{worst[1]} {diffs[worst]:+.2f})"
+    )
+    return diffs[worst] >= -HOLD_POINTS, text, worst
+
+
+def two_axis_findings(
+    traces: Traces, explain: Callable[[str, int], str] | None = None
+) -> list[Finding]:
     """The issue's expected result, checked: the fixed design degrades as q3 moves away from q0
     (judged on the q0 design with the q3m anchor, which isolates M(q3): its fit in the far band
     below the near band's, for the 6-state variants; the 4-state model has no link-3 spring to
-    anchor and is reported, not judged); the LPV design holds its one-axis fit within a
-    point (every variant, mean over the seeds); with the DO designed at q0 it holds the +do
-    variant's one-axis fit within a point (the DO needs no schedule)."""
+    anchor and is reported, not judged); the LPV design holds its one-axis fit within a point
+    (every variant, every seed); with the DO designed at q0 it holds the +do variant's one-axis
+    fit within a point (the DO needs no schedule). ``explain(variant, seed)``: a sentence on why
+    a run that does not hold falls short (:func:`coriolis_reason`)."""
     out = []
     details, ok = [], True
     for v in _variants(traces):
@@ -269,32 +292,56 @@ def two_axis_findings(traces: Traces) -> list[Finding]:
             + ", ".join(details),
         )
     )
-    details, ok = [], True
-    for v in _variants(traces):
-        one, lp = _mean_fit(traces, v, "one-axis"), _mean_fit(traces, v, "lpv")
-        ok &= bool(lp >= one - HOLD_POINTS)
-        details.append(f"{v} {one:.2f} -> {lp:.2f}")
-    out.append(
-        Finding(
-            f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point",
-            ok,
-            "one-axis -> LPV on the two-axis run: " + ", ".join(details),
-        )
-    )
-    details, ok = [], True
-    for v in _variants(traces):
-        one, lp = _mean_fit(traces, v, "one-axis+do"), _mean_fit(traces, v, "lpv+do")
-        ok &= bool(lp >= one - HOLD_POINTS)
-        details.append(f"{v}+do {one:.2f} -> {lp:.2f}")
-    out.append(
-        Finding(
-            "the DO designed at q0 needs no schedule: with it, the LPV design holds the +do "
-            f"variant's one-axis fit within {HOLD_POINTS:g} point",
-            ok,
-            "one-axis -> LPV + q0 DO: " + ", ".join(details),
-        )
-    )
+    for name, one, lpv, suffix in (
+        (f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point", "one-axis",
+         "lpv", ""),
+        ("the DO designed at q0 needs no schedule: with it, the LPV design holds the +do "
+         f"variant's one-axis fit within {HOLD_POINTS:g} point", "one-axis+do", "lpv+do",
+         "+do"),
+    ):  # fmt: skip
+        ok, text, (v, seed) = _holds(traces, one, lpv, suffix)
+        if not ok and explain is not None:
+            text += "; " + explain(f"{v}{suffix}", seed)
+        out.append(Finding(name, ok, f"one-axis -> LPV on the two-axis run: {text}"))
     return out
+
+
+def coriolis_reason(variant: str, seed: int, stop_time: float) -> str:
+    """Why an LPV run falls short of its one-axis fit, measured on the numpy reference: the
+    Coriolis/centrifugal torque on link 2, -beta sin(theta3) dq3 (2 dq2 + dq3), is in no
+    observer model (they are linear); fed as the Observer's tau_pred from the true motion, it
+    gives the fit that a coupling-torque predictor could at best reach."""
+    from flexobs.design import design_observer
+    from flexobs.design.lpv import design_lpv
+    from flexobs.model.params import NOMINAL
+    from flexobs.model.two_link import NOMINAL_ARM
+    from flexobs.model.variants import Variant
+    from flexobs.reference import Excitation, ExcitationConfig
+    from flexobs.reference.axis3_sweep import Axis3SweepConfig
+    from flexobs.reference.lpv_observer import LPVObserver
+    from flexobs.reference.two_axis_plant import TwoAxisPlant
+    from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
+
+    v = Variant.parse(variant)
+    two = run_two_axis_plant(
+        TwoAxisPlant(NOMINAL, axis3_moving=True),
+        stop_time=stop_time,
+        excitation=Excitation(ExcitationConfig(seed=seed), axis3=Axis3SweepConfig(seed=seed)),
+    )
+    tau_c = np.array(
+        [NOMINAL_ARM.coriolis(a, b, c)[0] for a, b, c in zip(two.q3, two.dq2, two.dq3, strict=True)]
+    )
+    lpv = design_lpv(v.with_compensation("coulomb" if v.coulomb else ""), NOMINAL)
+    dd = design_observer(str(v).replace("+lpv", ""), NOMINAL).disturbance if v.do else None
+    fits = []
+    for tau in (None, tau_c):
+        r = run_lpv_observer(LPVObserver(lpv), two.Iref2, two.q2m, two.q3m, dd, tau)
+        fits.append(Trace(two.t, two.dq2, r.dq2_hat, two.q3).fit())
+    return (
+        f"the Coriolis/centrifugal torque on link 2 (up to {np.abs(tau_c).max():.1f} N m) is in "
+        f"no observer model: fed as tau_pred from the true motion it takes {variant} seed "
+        f"{seed} from {fits[0]:.2f} to {fits[1]:.2f} % (numpy reference)"
+    )
 
 
 def fig_two_axis(out: Path, traces: Traces, variant: str = "6K+coulomb", seed: int = 0):
