@@ -52,8 +52,9 @@ def test_quick_report_writes_figures_and_tables(quick_report):
         assert all(f"| {v} | {s} |" in md for s in (0, 1, 2))
     two = quick_report.findings["two-axis"]
     assert len(two) == 3 and two[0].passed  # the q0 design degrades away from q0
-    for f in two[1:]:  # holds within a point, or says why not with the predictor's number
-        assert f.passed or "fed as tau_pred from the true motion" in f.detail
+    # the LPV design holds within a point, or the report says why with the predictor's number
+    assert two[1].passed or "fed as tau_pred from the true motion" in two[1].detail
+    assert two[2].passed  # the q0 DO needs no schedule
     # every robot row the paper reports is computed; one below 80 % says why, with numbers
     paper = [
         r

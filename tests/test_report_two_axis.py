@@ -28,7 +28,9 @@ def _trace(err_near: float, err_far: float, q3: np.ndarray = Q3) -> Trace:
     return Trace(T, DQ2, DQ2 + ((1 - w) * err_near + w * err_far) * noise, q3)
 
 
-def _traces(lpv_err: float, anchored_far: float) -> dict:
+def _traces(lpv_err: float, anchored_far: float, do_err: float | None = None) -> dict:
+    """Synthetic traces; ``do_err``: the LPV + q0 DO run's error (default: the LPV's, i.e. the
+    DO changes nothing on either arm)."""
     out = {}
     for v in ("4L+coulomb", "6K+coulomb"):
         for s in (0, 1):
@@ -37,7 +39,8 @@ def _traces(lpv_err: float, anchored_far: float) -> dict:
             out[v, "fixed+q3m", s] = _trace(0.05, anchored_far)
             out[v, "lpv", s] = _trace(lpv_err, lpv_err)
             out[v, "one-axis+do", s] = _trace(0.01, 0.01, np.zeros(K))
-            out[v, "lpv+do", s] = _trace(lpv_err, lpv_err)
+            e = lpv_err if do_err is None else do_err
+            out[v, "lpv+do", s] = _trace(e, e)
     return out
 
 
@@ -55,12 +58,13 @@ def test_findings_pass_and_fail_on_the_numbers():
     assert [f.passed for f in good] == [True, True, True]
     assert "6K+coulomb" in good[0].detail and "->" in good[1].detail
     # the LPV estimate 5 points worse than the one-axis fit, the anchored q0 design not degrading
-    bad = two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.02))
+    bad = two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.02, do_err=0.12))
     assert [f.passed for f in bad] == [False, False, False]
+    # the q0 DO is judged by its change of the fit, not by the LPV observer's own shortfall
+    assert two_axis_findings(_traces(lpv_err=0.06, anchored_far=0.3))[2].passed
     # a run that does not hold is explained by the callback, named by variant and seed
     why = two_axis_findings(_traces(0.06, 0.02), lambda v, s: f"because {v} seed {s}")
-    assert "because 4L+coulomb seed 0" in why[1].detail
-    assert "because 4L+coulomb+do seed 0" in why[2].detail
+    assert "because 4L+coulomb+lpv seed 0" in why[1].detail
     # one seed a point and a half short is enough to differ, though the mean holds
     tr = _traces(0.012, 0.3)
     tr["6K+coulomb", "lpv", 1] = _trace(0.05, 0.05)

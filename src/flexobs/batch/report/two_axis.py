@@ -247,7 +247,7 @@ def two_axis_markdown(traces: Traces, note: str = "") -> str:
     return "\n".join(parts)
 
 
-def _holds(traces: Traces, one: str, lpv: str, suffix: str = "") -> tuple[bool, str, tuple]:
+def _holds(traces: Traces, one: str, lpv: str) -> tuple[bool, str, tuple]:
     """Does ``lpv`` hold ``one``'s fit within HOLD_POINTS on every seed? (ok, the means per
     variant and the worst seed, (variant, seed) of the worst)."""
     diffs = {
@@ -257,11 +257,11 @@ def _holds(traces: Traces, one: str, lpv: str, suffix: str = "") -> tuple[bool, 
     }
     worst = min(diffs, key=diffs.__getitem__)
     means = ", ".join(
-        f"{v}{suffix} {_mean_fit(traces, v, one):.2f} -> {_mean_fit(traces, v, lpv):.2f}"
+        f"{v} {_mean_fit(traces, v, one):.2f} -> {_mean_fit(traces, v, lpv):.2f}"
         for v in _variants(traces)
     )
     text = (
-        f"{means} (means over seeds {_seeds(traces)}; worst seed: {worst[0]}{suffix} seed "
+        f"{means} (means over seeds {_seeds(traces)}; worst seed: {worst[0]} seed "
         f"{worst[1]} {diffs[worst]:+.2f})"
     )
     return diffs[worst] >= -HOLD_POINTS, text, worst
@@ -274,9 +274,10 @@ def two_axis_findings(
     (judged on the q0 design with the q3m anchor, which isolates M(q3): its fit in the far band
     below the near band's, for the 6-state variants; the 4-state model has no link-3 spring to
     anchor and is reported, not judged); the LPV design holds its one-axis fit within a point
-    (every variant, every seed); with the DO designed at q0 it holds the +do variant's one-axis
-    fit within a point (the DO needs no schedule). ``explain(variant, seed)``: a sentence on why
-    a run that does not hold falls short (:func:`coriolis_reason`)."""
+    (every variant, every seed); the DO designed at q0 changes the LPV observer's fit as it
+    changes the braked arm's, within a point or better (so a DO scheduled with q3 has nothing to
+    win back). ``explain(variant, seed)``: a sentence on why an LPV run that does not hold falls
+    short (:func:`coriolis_reason`)."""
     out = []
     details, ok = [], True
     for v in _variants(traces):
@@ -292,17 +293,39 @@ def two_axis_findings(
             + ", ".join(details),
         )
     )
-    for name, one, lpv, suffix in (
-        (f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point", "one-axis",
-         "lpv", ""),
-        ("the DO designed at q0 needs no schedule: with it, the LPV design holds the +do "
-         f"variant's one-axis fit within {HOLD_POINTS:g} point", "one-axis+do", "lpv+do",
-         "+do"),
-    ):  # fmt: skip
-        ok, text, (v, seed) = _holds(traces, one, lpv, suffix)
-        if not ok and explain is not None:
-            text += "; " + explain(f"{v}{suffix}", seed)
-        out.append(Finding(name, ok, f"one-axis -> LPV on the two-axis run: {text}"))
+    ok, text, (v, seed) = _holds(traces, "one-axis", "lpv")
+    if not ok and explain is not None:
+        text += "; " + explain(f"{v}+lpv", seed)
+    out.append(
+        Finding(
+            f"the LPV design holds its one-axis fit within {HOLD_POINTS:g} point",
+            ok,
+            f"one-axis -> LPV on the two-axis run: {text}",
+        )
+    )
+    # the q0 DO on the LPV observer changes the fit as it does on the braked arm (or better):
+    # a DO re-designed per q3 could only win back a loss against that
+    change = {
+        (v, s): (traces[v, "lpv+do", s].fit() - traces[v, "lpv", s].fit())
+        - (traces[v, "one-axis+do", s].fit() - traces[v, "one-axis", s].fit())
+        for v in _variants(traces)
+        for s in _seeds(traces)
+    }
+    worst = min(change, key=change.__getitem__)
+    details = ", ".join(
+        f"{v}+do {_mean_fit(traces, v, 'one-axis+do') - _mean_fit(traces, v, 'one-axis'):+.2f}"
+        f" -> {_mean_fit(traces, v, 'lpv+do') - _mean_fit(traces, v, 'lpv'):+.2f}"
+        for v in _variants(traces)
+    )
+    out.append(
+        Finding(
+            "the DO designed at q0 needs no schedule: around the LPV observer it changes the fit "
+            f"as on the braked arm, within {HOLD_POINTS:g} point or better",
+            change[worst] >= -HOLD_POINTS,
+            f"the DO's change of the fit, one-axis -> two-axis LPV: {details} (means; worst "
+            f"seed: {worst[0]}+do seed {worst[1]}, {change[worst]:+.2f} against the braked arm)",
+        )
+    )
     return out
 
 
@@ -370,3 +393,16 @@ def fig_two_axis(out: Path, traces: Traces, variant: str = "6K+coulomb", seed: i
         f"{variant}, seed {seed}: fit {fx.fit():.2f} % (fixed) and {lp.fit():.2f} % (LPV, "
         "tables on a 5-deg grid, linear, re-scheduled every 10 ms from q3m)."
     )
+
+
+if __name__ == "__main__":  # python -m flexobs.batch.report.two_axis SSP [STOP_TIME]
+    import sys
+
+    from flexobs.batch.report.markdown import _findings_md
+
+    _ssp = sys.argv[1] if len(sys.argv) > 1 else "build/flexobs-fmi3.ssp"
+    _stop = float(sys.argv[2]) if len(sys.argv) > 2 else 4.0
+    _traces = ssp_traces(_ssp, stop_time=_stop)
+    print(two_axis_markdown(_traces))
+    print()
+    print(_findings_md(two_axis_findings(_traces, lambda v, s: coriolis_reason(v, s, _stop))))
