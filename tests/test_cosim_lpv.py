@@ -132,3 +132,27 @@ def test_two_axis_ssp_agrees_across_flavours_and_engines(ssps):
         assert_identical(got, runs["fmi3"])
     assert np.abs(runs["fmi3"]["Excitation.Iref3"]).max() > 0  # the sweep drives axis 3
     assert np.abs(runs["fmi3"]["Plant.q3"]).max() > 0
+
+
+def test_one_axis_sets_override_the_two_axis_bindings(ssps):
+    """Every shipped set states its switches: on flexobs-two-axis-fmi3.ssp (which binds the
+    two-axis plant, the sweep and 6K+coulomb+lpv) the stored 6K+coulomb set runs the fixed
+    design, not the bound LPV tables, and the nominal plant and multisine sets brake axis 3."""
+    from flexobs.ssp.simulation import simulate_ssp
+
+    ssp = ssps["two-axis-fmi3"]
+    kw = {"stop_time": 0.6, "engine": "native", "extra_signals": ("Plant.q3",)}
+    lpv = simulate_ssp(ssp, variant="6K+coulomb+lpv", params=None, **kw)
+    stored = simulate_ssp(ssp, variant="6K+coulomb", params=None, **kw)
+    fresh = simulate_ssp(
+        ssp, variant="6K+coulomb", params=None, design_options={"preset": "simulation"}, **kw
+    )
+    assert abs(stored.fit - fresh.fit) < 1e-6  # the stored design = a design made here
+    assert stored.fit < lpv.fit - 10.0  # and it is the fixed one
+    assert np.abs(lpv.signals["Plant.q3"]).max() > np.radians(5.0)
+    kw["extra_signals"] = ("Plant.q3m", "Excitation.Iref3")
+    moving = simulate_ssp(ssp, variant="6K+coulomb", params=None, **kw)
+    braked = simulate_ssp(ssp, variant="6K+coulomb", params="nominal", excitation="multisine", **kw)
+    assert np.any(moving.signals["Plant.q3m"]) and np.any(moving.signals["Excitation.Iref3"])
+    assert not np.any(braked.signals["Plant.q3m"])
+    assert not np.any(braked.signals["Excitation.Iref3"])
