@@ -3,6 +3,7 @@ fmi3Reset/fmi2Reset) give the results of fresh ones, bit for bit (issue 16)."""
 
 from __future__ import annotations
 
+import os
 import threading
 
 import numpy as np
@@ -118,3 +119,29 @@ def test_each_worker_thread_has_its_own_system_and_instances(ssps, tmp_path):
     t.start()
     t.join()
     assert got[0] is not here and got[0].pool is not here.pool
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
+def test_a_forked_child_leaves_its_parents_unpacked_folders(ssps):
+    """A sweep's local workers are forked on Linux (runner.local_cluster_config): a child that
+    frees its copies of the parent's system and instances removes none of the parent's
+    folders, and the parent runs on from them."""
+    system = LoadedSystem(ssps["fmi3"])
+    try:
+        before = run(system, RUN_A)
+        folders = [system.ssp.directory, *(i._tmpdir for i in system.pool._idle.values())]
+        assert len(folders) == 5 and all(f.is_dir() for f in folders)
+        pid = os.fork()
+        if pid == 0:  # the child: free everything, exit without the parent's exit handlers
+            code = 1
+            try:
+                system.close()
+                code = 0
+            finally:
+                os._exit(code)
+        assert os.waitpid(pid, 0)[1] == 0
+        assert all(f.is_dir() for f in folders)
+        same(run(system, RUN_A), before)
+    finally:
+        system.close()
+    assert not any(f.exists() for f in folders)  # the parent's own close removes them

@@ -373,3 +373,39 @@ def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
     truns = parse_spec(traj).runs  # seeds 0 and 1: two generated inputs, two runs each
     for c in chunks(truns, 1):
         assert len({r.trajectory_key for r in c}) == 1  # a chunk shares one input (or none)
+
+
+def _worker_settings(dask_worker) -> tuple[bool, str, bool]:
+    """The worker's statistical profiler, its event-loop check and whether it was forked
+    from this test process (it then holds pytest's modules, which it never imports)."""
+    import sys
+
+    import dask
+
+    return (
+        "profile" in dask_worker.periodic_callbacks,
+        dask.config.get("distributed.admin.tick.interval"),
+        "_pytest" in sys.modules,
+    )
+
+
+def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
+    """dask's dashboard-only polling is off in the LocalCluster of a sweep (no dashboard), its
+    workers are forked on Linux, and a user's configured start method is kept."""
+    import sys
+
+    import dask
+
+    from flexobs.batch.runner import cluster_client, local_cluster_config
+
+    method = "distributed.worker.multiprocessing-method"
+    linux = sys.platform.startswith("linux")
+    assert (local_cluster_config().get(method) == "fork") == linux
+    with dask.config.set({method: "forkserver"}):
+        assert method not in local_cluster_config()
+    with cluster_client(1) as c:
+        ((profiled, tick, forked),) = c.run(_worker_settings).values()
+        assert not profiled and tick == "1s" and forked == linux
+        scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
+        assert scheduler_tick == 1.0
+    assert dask.config.get("distributed.admin.tick.interval") == "20ms"  # the caller's own

@@ -332,6 +332,45 @@ def _run_inline(
         record(execute_run(run, ssp, iref2, engine))
 
 
+#: dask settings that only feed its dashboard, which a sweep's LocalCluster does not serve:
+#: by default every worker samples its running task's stack every 10 ms (the statistical
+#: profiler) and every dask process wakes every 20 ms to time its event loop, every 100 ms to
+#: read its workers' memory: ~0.05 CPU s per second in each of the client (scheduler and
+#: nannies) and the workers, measured idle, taken from the runs when the workers use every
+#: core. Off, or at a second: a blocked event loop is still reported (after 3 s), memory is
+#: still guarded (the runs check their own need, ``flexobs.memory``).
+QUIET_DASK: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
+
+
+def local_cluster_config() -> dict[str, Any]:
+    """The dask settings of a sweep's LocalCluster: :data:`QUIET_DASK`, and its workers
+    started by ``fork`` on Linux where dask's default ``spawn`` is configured.
+
+    A spawned worker is a new interpreter that imports dask, numpy and flexobs again (~1 CPU s
+    each, measured; W workers at once on W cores, beside the client) and tears them down at
+    the end (~0.5 s); a forked one shares the client's imported modules and starts in ~0.1 s.
+    fork is Python's own default on Linux up to 3.13; elsewhere (macOS, where fork is unsafe,
+    and Windows) dask's default stays. A configured ``forkserver`` or ``fork`` is kept."""
+    import multiprocessing
+    import sys
+
+    import dask
+
+    cfg = dict(QUIET_DASK)
+    method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+    if (
+        method == "spawn"
+        and sys.platform.startswith("linux")
+        and "fork" in multiprocessing.get_all_start_methods()
+    ):
+        cfg["distributed.worker.multiprocessing-method"] = "fork"
+    return cfg
+
+
 @contextmanager
 def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
     """A dask ``Client``: on a new LocalCluster of ``workers`` processes (1 thread each), closed
@@ -346,21 +385,26 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
 
     cluster = None
     if scheduler is None:
+        import dask
+
         try:
-            cluster = LocalCluster(
-                n_workers=max(1, workers),
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
-            )
+            with dask.config.set(local_cluster_config()):
+                cluster = LocalCluster(
+                    n_workers=max(1, workers),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
+                )
+                client = Client(cluster)
         except RuntimeError as exc:
+            if cluster is not None:
+                cluster.close()
             raise InputError(
                 f"could not start {workers} local worker processes ({exc}); dask starts them "
-                "with 'spawn', which re-imports the main script: call run_sweep under "
-                "`if __name__ == '__main__':` (or use workers=0)"
+                "with 'spawn' (except by 'fork' on Linux), which re-imports the main script: "
+                "call run_sweep under `if __name__ == '__main__':` (or use workers=0)"
             ) from None
-        client = Client(cluster)
     else:
         try:
             client = Client(scheduler, timeout=10)

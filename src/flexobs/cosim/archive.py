@@ -12,6 +12,8 @@ stops at :data:`MAX_UNPACKED_BYTES` in all, and turns a bad CRC or corrupt data 
 
 from __future__ import annotations
 
+import os
+import shutil
 import zipfile
 import zlib
 from collections.abc import Iterable
@@ -27,6 +29,7 @@ __all__ = [
     "Unpacker",
     "member_key",
     "check_member",
+    "remove_unpacked",
 ]
 
 #: total uncompressed bytes one archive may unpack (a product FMU is ~1 MB, an .ssp ~4 MB)
@@ -38,6 +41,14 @@ RATIO_MIN_BYTES = 10 << 20
 MAX_DESCRIPTION_BYTES = 64 << 20
 
 _CHUNK = 1 << 20
+
+
+def remove_unpacked(directory: str | os.PathLike[str], owner_pid: int) -> None:
+    """Remove an unpacking folder, in the process that made it (``owner_pid``) only: a forked
+    child (a sweep's local worker on Linux, ``flexobs.batch.runner.local_cluster_config``)
+    holds copies of its parent's objects, whose folders the parent still runs from."""
+    if os.getpid() == owner_pid:
+        shutil.rmtree(directory, ignore_errors=True)
 
 
 def member_key(name: str) -> str:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
-import shutil
+import os
 import tempfile
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -34,7 +34,7 @@ from typing import Any
 import fmpy
 from fmpy import fmi2, fmi3
 
-from flexobs.cosim.archive import Unpacker
+from flexobs.cosim.archive import Unpacker, remove_unpacked
 from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.parameters import AppliedParameter
 from flexobs.errors import FMUError
@@ -153,6 +153,7 @@ class FmuInstance:
             self.unzipdir = Path(fmu_path)
         else:
             self._tmpdir = Path(tempfile.mkdtemp(prefix=f"flexobs-{name}-"))
+            self._owner_pid = os.getpid()
             try:
                 unpacker = Unpacker(Path(fmu_path), self._tmpdir, description.label, what="FMU")
                 # what running needs (FMI 3.0 Sec. 2.5.1, FMI 2.0 Sec. 2.4.4): the model
@@ -395,7 +396,7 @@ class FmuInstance:
 
     def _cleanup_dir(self) -> None:
         if self._tmpdir is not None:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            remove_unpacked(self._tmpdir, self._owner_pid)
             self._tmpdir = None
 
 

@@ -40,7 +40,12 @@ from urllib.parse import unquote, urlparse
 
 from lxml import etree
 
-from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES, Unpacker, check_member
+from flexobs.cosim.archive import (
+    MAX_DESCRIPTION_BYTES,
+    Unpacker,
+    check_member,
+    remove_unpacked,
+)
 from flexobs.cosim.description import FmuDescription, read_fmu_description
 from flexobs.cosim.parameters import (
     AppliedParameter,
@@ -172,7 +177,9 @@ class SSP:
         self._applied_sets: dict[tuple[str, int], Any] = {}
         self._schedules: dict[frozenset[Endpoint], Any] = {}
         self._finalizer = (
-            weakref.finalize(self, shutil.rmtree, str(directory), True) if owned_dir else None
+            weakref.finalize(self, remove_unpacked, str(directory), os.getpid())
+            if owned_dir
+            else None
         )
 
     def resource(self, relative: str) -> Path | None:
