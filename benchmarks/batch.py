@@ -80,16 +80,77 @@ def loop_seconds(ssp: Path, sweep, sample: int = 36) -> float:
         system.close()
 
 
-def sweep_rate(sweep, folder: Path, **where) -> float:
-    """Executed runs per second of the sweep's wall time (run_sweep's own clock)."""
+def cpu_seconds(procs) -> dict[int, float]:
+    """CPU seconds (user + system) of each of ``procs`` and of their descendants, by pid."""
+    import psutil
+
+    out: dict[int, float] = {}
+    for p in procs:
+        try:
+            for q in [p, *p.children(recursive=True)]:
+                t = q.cpu_times()
+                out[q.pid] = t.user + t.system
+        except psutil.Error:  # exited meanwhile
+            pass
+    return out
+
+
+def main_thread_seconds() -> float:
+    import threading
+
+    import psutil
+
+    tid = threading.main_thread().native_id
+    return next(t.user_time + t.system_time for t in psutil.Process().threads() if t.id == tid)
+
+
+def sweep_rate(sweep, folder: Path, cli: list | None = None, **where):
+    """Executed runs per second of the sweep's wall time (run_sweep's own clock), and the CPU
+    seconds per run of each process role: this process's main thread (the sweep's loop: rows,
+    table writes, progress) and its other threads (dask's event loop: the client's messages,
+    and a LocalCluster's scheduler and nannies), or with the CLI cluster ``cli`` (scheduler
+    first) the scheduler's process; the workers' processes (nannies included). The machine's
+    other load is in none of these, so they depend far less on it than the rate does."""
+    import psutil
+
     from flexobs.batch.runner import run_sweep
 
+    me = psutil.Process()
+    cluster = [psutil.Process(p.pid) for p in cli or []]
     out = Path(tempfile.mkdtemp(dir=folder)) / "r.parquet"
-    o = run_sweep(sweep, out, engine="native", progress=False, **where)
+    end: dict[int, float] = {}  # sampled at the last row: a LocalCluster's workers exit with it
+    count = [0]
+
+    def last_row(row) -> None:
+        count[0] += 1
+        if count[0] == len(sweep.runs):
+            end.update(cpu_seconds(me.children(recursive=True) if cli is None else cluster))
+
+    start = cpu_seconds(cluster)
+    own, main = sum(me.cpu_times()[:2]), main_thread_seconds()
+    o = run_sweep(sweep, out, engine="native", progress=False, on_row=last_row, **where)
+    own, main = sum(me.cpu_times()[:2]) - own, main_thread_seconds() - main
     bad = [r for r in o.rows if r["status"] != "ok"]
     if bad:
         raise SystemExit(f"benchmark sweep failed: {bad[0]['error']}")
-    return o.executed / o.wall_seconds
+    used = {pid: t - start.get(pid, 0.0) for pid, t in end.items()}
+    scheduler = set(cpu_seconds(cluster[:1])) if cli else set()
+    n = o.executed
+    cpu = {
+        "client loop": main / n,
+        "client dask" if cli else "client dask, scheduler, nannies": (own - main) / n,
+        "workers": sum(t for pid, t in used.items() if pid not in scheduler) / n,
+    }
+    if cli:
+        cpu["scheduler"] = sum(used.get(pid, 0.0) for pid in scheduler) / n
+    return n / o.wall_seconds, cpu
+
+
+def cpu_line(cpus: list[dict[str, float]], loop: float) -> str:
+    """Median CPU ms per run by role, and the workers' share beyond the loop's time."""
+    med = {k: statistics.median(c[k] for c in cpus) for k in cpus[0]}
+    parts = ", ".join(f"{k} {1e3 * v:.2f}" for k, v in med.items())
+    return f"CPU ms per run: {parts}  (loop {1e3 * loop:.1f})"
 
 
 def start_cli_cluster(folder: Path, n_workers: int) -> tuple[str, list[subprocess.Popen]]:
@@ -173,11 +234,14 @@ def main() -> int:
     try:
         two = spec(ssp, args.runs, 2.0)
         rates: dict[int, list[float]] = {1: [], 2: []}
+        cpus: dict[int, list[dict[str, float]]] = {1: [], 2: []}
         loops = []
         for _ in range(args.reps):
             loops.append(loop_seconds(ssp, two))
             for w in (1, 2):
-                rates[w].append(sweep_rate(two, tmp, workers=w))
+                rate, cpu = sweep_rate(two, tmp, workers=w)
+                rates[w].append(rate)
+                cpus[w].append(cpu)
         loop = statistics.median(loops)
         print(f"\n2-s runs ({len(two.runs)} per sweep; LocalCluster started by each sweep; "
               f"medians of {args.reps} interleaved repeats)")  # fmt: skip
@@ -188,6 +252,7 @@ def main() -> int:
             print(f"  {w} worker{'s' if w > 1 else ' '}  {r:7.1f} runs/s   "
                   f"{100 * r * loop / w:5.1f} % of the limit (goal >= 50 %)   "
                   f"[{', '.join(f'{x:.1f}' for x in rates[w])}]")  # fmt: skip
+            print(f"              {cpu_line(cpus[w], loop)}")
         print(f"  efficiency {100 * r2 / (2 * r1):5.1f} %  (2-worker / 2 x 1-worker; goal >= 90 %)")
 
         four = spec(ssp, args.cli_runs, 4.0)
@@ -198,11 +263,14 @@ def main() -> int:
         for address in (a1, a2):  # first contact: the workers load the .ssp, compile the loop
             sweep_rate(spec(ssp, 4, 0.4), tmp, scheduler=address)
         cli: dict[int, list[float]] = {1: [], 2: []}
+        cli_cpus: dict[int, list[dict[str, float]]] = {1: [], 2: []}
         loops4 = []
         for _ in range(args.reps):
             loops4.append(loop_seconds(ssp, four))
-            cli[1].append(sweep_rate(four, tmp, scheduler=a1))
-            cli[2].append(sweep_rate(four, tmp, scheduler=a2))
+            for w, address, ps in ((1, a1, p1), (2, a2, p2)):
+                rate, cpu = sweep_rate(four, tmp, cli=ps, scheduler=address)
+                cli[w].append(rate)
+                cli_cpus[w].append(cpu)
         loop4 = statistics.median(loops4)
         c1, c2 = statistics.median(cli[1]), statistics.median(cli[2])
         print(f"\n4-s runs ({len(four.runs)} per sweep; workers started by `dask worker "
@@ -212,6 +280,7 @@ def main() -> int:
             print(f"  {w} worker{'s' if w > 1 else ' '}  {r:7.1f} runs/s   "
                   f"{100 * r * loop4 / w:5.1f} % of the limit   "
                   f"[{', '.join(f'{x:.1f}' for x in cli[w])}]")  # fmt: skip
+            print(f"              {cpu_line(cli_cpus[w], loop4)}")
         print(f"  efficiency {100 * c2 / (2 * c1):5.1f} %")
 
         wall, loop10, base = e2e(ssp, 2 * args.reps + 1)

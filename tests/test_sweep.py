@@ -409,3 +409,37 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
         scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
         assert scheduler_tick == 1.0
     assert dask.config.get("distributed.admin.tick.interval") == "20ms"  # the caller's own
+
+
+def _runs_failing_on_seed_1(runs, *args):
+    from flexobs.batch.worker import execute_runs
+
+    if any(r.inputs["seed"] == 1 for r in runs):
+        raise OSError("the chunk's worker lost its disk")
+    return execute_runs(runs, *args)
+
+
+def test_a_chunk_that_fails_on_dask_is_a_row_per_run_with_its_reason(ssps, tmp_path, monkeypatch):
+    """A task of a sweep that raises (not a run: the chunk) gives each of its runs a failed
+    row with the reason; the other chunks' rows are as usual."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    import flexobs.batch.runner as runner
+
+    monkeypatch.setattr(runner, "execute_runs", _runs_failing_on_seed_1)
+    spec = parse_spec(small_spec(str(ssps["fmi3"])))
+    with (
+        LocalCluster(n_workers=1, processes=False, silence_logs=logging.CRITICAL) as cluster,
+        Client(cluster) as c,
+    ):
+        o = run_sweep(spec, tmp_path / "r.parquet", client=c)
+    by_seed = {s: [r for r in o.rows if r["seed"] == s] for s in (0, 1)}
+    assert len(by_seed[1]) == 4 and all(
+        r["status"] == "failed"
+        and r["error_type"] == "OSError"
+        and r["error"] == "the chunk's worker lost its disk"
+        for r in by_seed[1]
+    )
+    assert [r["status"] for r in by_seed[0]] == ["ok", "ok", "ok", "failed"]  # 5L+do: refused

@@ -335,14 +335,17 @@ def _run_inline(
 #: dask settings that only feed its dashboard, which a sweep's LocalCluster does not serve:
 #: by default every worker samples its running task's stack every 10 ms (the statistical
 #: profiler) and every dask process wakes every 20 ms to time its event loop, every 100 ms to
-#: read its workers' memory: ~0.05 CPU s per second in each of the client (scheduler and
-#: nannies) and the workers, measured idle, taken from the runs when the workers use every
-#: core. Off, or at a second: a blocked event loop is still reported (after 3 s), memory is
-#: still guarded (the runs check their own need, ``flexobs.memory``).
+#: read its workers' memory, every 500 ms to sample its CPU, memory and disk counters: ~0.05
+#: CPU s per second in each of the client (scheduler and nannies) and the workers, measured
+#: idle, taken from the runs when the workers use every core. Off, or at a second: a blocked
+#: event loop is still reported (after 3 s), memory is still guarded (the runs check their own
+#: need, ``flexobs.memory``).
 QUIET_DASK: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.memory.monitor-interval": "500ms",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.admin.system-monitor.disk": False,
 }
 
 
@@ -487,11 +490,15 @@ def _run_dask(
     )
     futures = dict(zip(fs, groups, strict=True))
     try:
-        for f in as_completed(fs):
+        # results gathered on dask's event loop as each chunk finishes: ``f.result()`` here
+        # would cost a round trip between this thread and the loop's per chunk (measured: the
+        # client process's CPU per task 4.2 ms -> 2.6 ms, on the second core beside 2 workers)
+        for f, result in as_completed(fs, with_results=True, raise_errors=False):
             group = futures.pop(f)
-            try:
-                rows = f.result()
-            except Exception as exc:  # the chunk's workers died, or its trajectory failed
+            if f.status == "finished":
+                rows = result
+            else:  # the chunk's workers died, or its trajectory failed: (type, exc, tb)
+                exc = result[1] if isinstance(result, tuple) else result
                 rows = []
                 for run in group:
                     row = run.row_inputs()
