@@ -11,12 +11,18 @@ a median over interleaved repeats, and each ratio compares figures of the same m
    the ratio to the limit (goal >= 50 %) and the efficiency rate(2) / (2 rate(1)) (goal
    >= 90 %);
 3. the same with 4-s runs on workers started by dask's CLI (`dask scheduler`, `dask worker
-   ... --nthreads 1`; one cluster of 1 worker and one of 2, already running);
+   ... --nthreads 1`; one cluster of 1 worker and one of 2, already running; with README's
+   DASK_ environment, `--dask-defaults` without);
+
+with each sweep figure the CPU ms per run (medians) of the sweep's loop in this process, of
+its dask threads (a LocalCluster's scheduler and nannies run there), of the CLI scheduler and
+of the workers: per-process CPU seconds, which the machine's other load changes far less
+than it changes wall time;
 4. `flexobs simulate SSP --variant 6L+do --stop-time 10 --engine native` from process start
    against its loop time plus `python3 -c "import numpy, fmpy"` (goal: <= loop + 0.3 s over
    that baseline).
 
-    python benchmarks/batch.py [--runs N] [--reps R]
+    python benchmarks/batch.py [--runs N] [--cli-runs N] [--reps R] [--dask-defaults]
 """
 
 from __future__ import annotations
@@ -153,16 +159,24 @@ def cpu_line(cpus: list[dict[str, float]], loop: float) -> str:
     return f"CPU ms per run: {parts}  (loop {1e3 * loop:.1f})"
 
 
-def start_cli_cluster(folder: Path, n_workers: int) -> tuple[str, list[subprocess.Popen]]:
+def start_cli_cluster(
+    folder: Path, n_workers: int, quiet_cli: bool
+) -> tuple[str, list[subprocess.Popen]]:
+    """A `dask scheduler` and `dask worker --nthreads 1` processes, each worker in its own
+    folder; with ``quiet_cli`` the environment of README's commands (dask's dashboard-only
+    polling off: ``flexobs.batch.runner.quiet_dask_environ``)."""
+    from flexobs.batch.runner import quiet_dask_environ
+
     dask = Path(sys.executable).with_name("dask")
     folder.mkdir(parents=True)
     info = folder / "scheduler.json"
     log = open(folder / "log", "wb")  # noqa: SIM115
     common = {"stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
+    quiet = {**os.environ, **quiet_dask_environ()} if quiet_cli else dict(os.environ)
     procs = [
         subprocess.Popen(
             [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(info)], cwd=folder, **common,
+             "--scheduler-file", str(info)], cwd=folder, env=quiet, **common,
         )
     ]  # fmt: skip
     while not info.is_file():
@@ -171,7 +185,7 @@ def start_cli_cluster(folder: Path, n_workers: int) -> tuple[str, list[subproces
     for i in range(n_workers):
         wdir = folder / f"w{i}"
         wdir.mkdir()
-        env = {**os.environ, "FLEXOBS_CACHE_DIR": str(wdir / "cache")}
+        env = {**quiet, "FLEXOBS_CACHE_DIR": str(wdir / "cache")}
         procs.append(
             subprocess.Popen(
                 [dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
@@ -215,6 +229,11 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=600, help="2-s runs per sweep (>= 100)")
     ap.add_argument("--cli-runs", type=int, default=300, help="4-s runs per CLI sweep")
     ap.add_argument("--reps", type=int, default=3, help="interleaved repeats per figure")
+    ap.add_argument(
+        "--dask-defaults",
+        action="store_true",
+        help="start the CLI cluster with dask's default settings, not README's environment",
+    )
     args = ap.parse_args()
     from flexobs.ssp.product import build_all
 
@@ -256,9 +275,9 @@ def main() -> int:
         print(f"  efficiency {100 * r2 / (2 * r1):5.1f} %  (2-worker / 2 x 1-worker; goal >= 90 %)")
 
         four = spec(ssp, args.cli_runs, 4.0)
-        a1, p1 = start_cli_cluster(tmp / "cli1", 1)
+        a1, p1 = start_cli_cluster(tmp / "cli1", 1, not args.dask_defaults)
         procs += p1
-        a2, p2 = start_cli_cluster(tmp / "cli2", 2)
+        a2, p2 = start_cli_cluster(tmp / "cli2", 2, not args.dask_defaults)
         procs += p2
         for address in (a1, a2):  # first contact: the workers load the .ssp, compile the loop
             sweep_rate(spec(ssp, 4, 0.4), tmp, scheduler=address)
@@ -273,8 +292,10 @@ def main() -> int:
                 cli_cpus[w].append(cpu)
         loop4 = statistics.median(loops4)
         c1, c2 = statistics.median(cli[1]), statistics.median(cli[2])
+        env = "dask's defaults" if args.dask_defaults else "README's DASK_ environment"
         print(f"\n4-s runs ({len(four.runs)} per sweep; workers started by `dask worker "
-              f"--nthreads 1`, already running; medians of {args.reps} interleaved)")  # fmt: skip
+              f"--nthreads 1`, already running, {env}; medians of {args.reps} "
+              "interleaved)")  # fmt: skip
         print(f"  native loop per run          {1e3 * loop4:7.1f} ms")
         for w, r in ((1, c1), (2, c2)):
             print(f"  {w} worker{'s' if w > 1 else ' '}  {r:7.1f} runs/s   "

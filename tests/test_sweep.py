@@ -396,13 +396,21 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
 
     import dask
 
-    from flexobs.batch.runner import cluster_client, local_cluster_config
+    from flexobs.batch.runner import (
+        QUIET_DASK,
+        cluster_client,
+        local_cluster_config,
+        quiet_dask_environ,
+    )
 
     method = "distributed.worker.multiprocessing-method"
     linux = sys.platform.startswith("linux")
     assert (local_cluster_config().get(method) == "fork") == linux
     with dask.config.set({method: "forkserver"}):
         assert method not in local_cluster_config()
+    # the same settings for dask's CLI processes, as dask reads its environment
+    with dask.config.set(dask.config.collect_env(quiet_dask_environ())):
+        assert {k: dask.config.get(k) for k in QUIET_DASK} == QUIET_DASK
     with cluster_client(1) as c:
         ((profiled, tick, forked),) = c.run(_worker_settings).values()
         assert not profiled and tick == "1s" and forked == linux

@@ -349,6 +349,16 @@ QUIET_DASK: dict[str, Any] = {
 }
 
 
+def quiet_dask_environ() -> dict[str, str]:
+    """:data:`QUIET_DASK` as environment variables (dask's ``DASK_...`` names) for the processes
+    of a cluster started by dask's CLI (``dask scheduler``, ``dask worker``), whose settings a
+    sweep cannot set: for workers that use every core of their machine."""
+    return {
+        "DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+        for key, value in QUIET_DASK.items()
+    }
+
+
 def local_cluster_config() -> dict[str, Any]:
     """The dask settings of a sweep's LocalCluster: :data:`QUIET_DASK`, and its workers
     started by ``fork`` on Linux where dask's default ``spawn`` is configured.
