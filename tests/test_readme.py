@@ -30,3 +30,12 @@ def test_second_command_is_a_line_of_ci_run():
     _, second = _two_commands()
     lines = [ln.strip() for ln in (REPO / ".ci" / "run").read_text().splitlines()]
     assert second in lines, "CI must run exactly the README's test command"
+
+
+def test_the_readme_s_dask_environment_is_the_local_cluster_s():
+    from flexobs.batch.runner import quiet_dask_environ
+
+    text = (REPO / "README.md").read_text()
+    block = text.split("export DASK_", 1)[1].split("```", 1)[0]
+    assigned = dict(re.findall(r"(DASK_\w+)=(\S+)", "DASK_" + block))
+    assert assigned == quiet_dask_environ()

@@ -354,15 +354,22 @@ def test_report_exits_1_when_a_run_errored(monkeypatch, tmp_path, capsys):
 
 
 def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
-    """Issue 16: dask's cost per task (~1-10 ms) is paid per chunk, not per 12-ms run."""
+    """Issue 16: dask's cost per task (~2-10 ms) is paid per chunk, not per 12-ms run; the
+    chunks shrink towards the sweep's end so that the workers finish together."""
     from flexobs.batch.runner import CHUNK_SIMULATED_SECONDS, chunks
 
     base = {"experiment": {"name": "c"}, "defaults": {"variant": "6L", "stop_time": 2.0}}
-    runs = parse_spec({**base, "grid": {"seed": list(range(400))}}).runs
+    runs = parse_spec({**base, "grid": {"seed": list(range(800))}}).runs
     got = chunks(runs, 2)
     assert [r.key for c in got for r in c] == [r.key for r in runs]  # each run once, in order
-    assert max(len(c) for c in got) == CHUNK_SIMULATED_SECONDS / 2.0  # 20 s simulated
-    assert len(chunks(runs[:32], 2)) == 16  # every worker gets at least 8 tasks
+    sizes = [len(c) for c in got]
+    assert sizes[0] == CHUNK_SIMULATED_SECONDS / 2.0  # 60 s simulated
+    # guided: never larger than the one before, down to single runs at the end, where each
+    # holds at most a quarter of what is left (2 workers)
+    assert all(b <= a for a, b in zip(sizes, sizes[1:], strict=False)) and sizes[-3:] == [1] * 3
+    assert all(4 * n <= max(4, sum(sizes[i:])) for i, n in enumerate(sizes))
+    assert len(got) < 800 / 10  # fewer tasks than 20-s chunks would make
+    assert len(chunks(runs[:32], 2)) >= 16  # every worker gets at least 8 tasks
     assert [len(c) for c in chunks(runs[:3], 4)] == [1, 1, 1]
     traj = {
         **base,

@@ -332,14 +332,14 @@ def _run_inline(
         record(execute_run(run, ssp, iref2, engine))
 
 
-#: dask settings that only feed its dashboard, which a sweep's LocalCluster does not serve:
-#: by default every worker samples its running task's stack every 10 ms (the statistical
-#: profiler) and every dask process wakes every 20 ms to time its event loop, every 100 ms to
-#: read its workers' memory, every 500 ms to sample its CPU, memory and disk counters: ~0.05
-#: CPU s per second in each of the client (scheduler and nannies) and the workers, measured
-#: idle, taken from the runs when the workers use every core. Off, or at a second: a blocked
-#: event loop is still reported (after 3 s), memory is still guarded (the runs check their own
-#: need, ``flexobs.memory``).
+#: dask settings of a sweep's LocalCluster (which serves no dashboard) for dask's diagnostics
+#: and memory guard. By default every worker samples its running task's stack every 10 ms
+#: (the statistical profiler) and every dask process wakes every 20 ms to time its event loop,
+#: every 100 ms to read its workers' memory, every 500 ms to sample its CPU, memory and disk
+#: counters: ~0.05 CPU s per second in each of the client (scheduler and nannies) and the
+#: workers, measured idle, taken from the runs when the workers use every core. Off, or at
+#: about a second: a blocked event loop is still reported (after 3 s), memory still guarded
+#: (and the runs check their own need, ``flexobs.memory``).
 QUIET_DASK: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
@@ -436,31 +436,40 @@ def _ssp_task(blob: SspBlob) -> SspBlob:
     return blob
 
 
-#: a task of a sweep simulates at most this many seconds (about 0.1 s of native ticks) ...
-CHUNK_SIMULATED_SECONDS = 20.0
-#: ... and every worker gets at least this many tasks (balance; little to redo if one dies)
+#: a task of a sweep simulates at most this many seconds (about 0.5 s of native ticks) ...
+CHUNK_SIMULATED_SECONDS = 60.0
+#: ... and every worker gets at least this many tasks (balance; little to redo if one dies) ...
 CHUNKS_PER_WORKER = 8
+#: ... and a task holds at most 1/(this x workers) of the simulated time not yet in a task
+GUIDED_SHARE = 2
 
 
 def chunks(todo: Sequence[Run], workers: int) -> list[list[Run]]:
     """The runs grouped into the tasks of a sweep, in order: dask's cost per task (scheduling,
-    messages: ~1 ms on an idle machine, ~10 ms on a busy one) is paid once per chunk instead
-    of once per run, whose ticks may take only ~12 ms. A chunk holds runs of one generated
-    input (or of none), at most :data:`CHUNK_SIMULATED_SECONDS` simulated and at most
-    1/:data:`CHUNKS_PER_WORKER` of a worker's share."""
-    cap = max(1, -(-len(todo) // (CHUNKS_PER_WORKER * max(1, workers))))
+    messages, gathering: measured 2.6-5 ms of the client process's CPU on this 2-core machine
+    under load, on the cores the workers use) is paid once per chunk instead of once per run,
+    whose ticks may take only ~12 ms. A chunk holds runs of one generated input (or of none),
+    at most :data:`CHUNK_SIMULATED_SECONDS` simulated, at most 1/:data:`CHUNKS_PER_WORKER` of
+    a worker's share of the runs, and at most 1/(:data:`GUIDED_SHARE` x workers) of what is
+    left to chunk: large chunks first (few tasks), then smaller ones (guided
+    self-scheduling: Polychronopoulos & Kuck 1987), so that the workers finish together."""
+    w = max(1, workers)
+    cap = max(1, -(-len(todo) // (CHUNKS_PER_WORKER * w)))
+    left = sum(float(run.inputs["stop_time"]) for run in todo)  # simulated s not yet chunked
     out: list[list[Run]] = []
-    open_: dict[str | None, tuple[list[Run], float]] = {}
+    open_: dict[str | None, tuple[list[Run], float, float]] = {}
     for run in todo:
         tk = run.trajectory_key
-        chunk, seconds = open_.get(tk, ([], 0.0))
+        chunk, seconds, limit = open_.get(tk, ([], 0.0, 0.0))
         t = float(run.inputs["stop_time"])
-        if chunk and (len(chunk) >= cap or seconds + t > CHUNK_SIMULATED_SECONDS):
-            chunk, seconds = [], 0.0
+        if chunk and (len(chunk) >= cap or seconds + t > limit):
+            chunk = []
         if not chunk:
+            seconds, limit = 0.0, min(CHUNK_SIMULATED_SECONDS, left / (GUIDED_SHARE * w))
             out.append(chunk)
         chunk.append(run)
-        open_[tk] = (chunk, seconds + t)
+        left -= t
+        open_[tk] = (chunk, seconds + t, limit)
     return out
 
 
