@@ -165,14 +165,16 @@ def start_cli_cluster(
     """A `dask scheduler` and `dask worker --nthreads 1` processes, each worker in its own
     folder; with ``quiet_cli`` the environment of README's commands (dask's dashboard-only
     polling off: ``flexobs.batch.runner.quiet_dask_environ``)."""
-    from flexobs.batch.runner import quiet_dask_environ
-
     dask = Path(sys.executable).with_name("dask")
     folder.mkdir(parents=True)
     info = folder / "scheduler.json"
     log = open(folder / "log", "wb")  # noqa: SIM115
     common = {"stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
-    quiet = {**os.environ, **quiet_dask_environ()} if quiet_cli else dict(os.environ)
+    quiet = dict(os.environ)
+    if quiet_cli:
+        from flexobs.batch.runner import quiet_dask_environ
+
+        quiet.update(quiet_dask_environ())
     procs = [
         subprocess.Popen(
             [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
