@@ -418,12 +418,13 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
     # the same settings for dask's CLI processes, as dask reads its environment
     with dask.config.set(dask.config.collect_env(quiet_dask_environ())):
         assert {k: dask.config.get(k) for k in QUIET_DASK} == QUIET_DASK
+    callers = dask.config.get("distributed.admin.tick.interval")
     with cluster_client(1) as c:
         ((profiled, tick, forked),) = c.run(_worker_settings).values()
         assert not profiled and tick == "1s" and forked == linux
         scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
         assert scheduler_tick == 1.0
-    assert dask.config.get("distributed.admin.tick.interval") == "20ms"  # the caller's own
+    assert dask.config.get("distributed.admin.tick.interval") == callers  # left as it was
 
 
 def _runs_failing_on_seed_1(runs, *args):
