@@ -418,6 +418,8 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
     # the same settings for dask's CLI processes, as dask reads its environment
     with dask.config.set(dask.config.collect_env(quiet_dask_environ())):
         assert {k: dask.config.get(k) for k in QUIET_DASK} == QUIET_DASK
+    import distributed  # noqa: F401 - dask's config holds distributed's defaults from here
+
     callers = dask.config.get("distributed.admin.tick.interval")
     with cluster_client(1) as c:
         ((profiled, tick, forked),) = c.run(_worker_settings).values()
