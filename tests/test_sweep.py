@@ -354,15 +354,22 @@ def test_report_exits_1_when_a_run_errored(monkeypatch, tmp_path, capsys):
 
 
 def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
-    """Issue 16: dask's cost per task (~1-10 ms) is paid per chunk, not per 12-ms run."""
+    """Issue 16: dask's cost per task (~2-10 ms) is paid per chunk, not per 12-ms run; the
+    chunks shrink towards the sweep's end so that the workers finish together."""
     from flexobs.batch.runner import CHUNK_SIMULATED_SECONDS, chunks
 
     base = {"experiment": {"name": "c"}, "defaults": {"variant": "6L", "stop_time": 2.0}}
-    runs = parse_spec({**base, "grid": {"seed": list(range(400))}}).runs
+    runs = parse_spec({**base, "grid": {"seed": list(range(800))}}).runs
     got = chunks(runs, 2)
     assert [r.key for c in got for r in c] == [r.key for r in runs]  # each run once, in order
-    assert max(len(c) for c in got) == CHUNK_SIMULATED_SECONDS / 2.0  # 20 s simulated
-    assert len(chunks(runs[:32], 2)) == 16  # every worker gets at least 8 tasks
+    sizes = [len(c) for c in got]
+    assert sizes[0] == CHUNK_SIMULATED_SECONDS / 2.0  # 60 s simulated
+    # guided: never larger than the one before, down to single runs at the end, where each
+    # holds at most a quarter of what is left (2 workers)
+    assert all(b <= a for a, b in zip(sizes, sizes[1:], strict=False)) and sizes[-3:] == [1] * 3
+    assert all(4 * n <= max(4, sum(sizes[i:])) for i, n in enumerate(sizes))
+    assert len(got) < 800 / 10  # fewer tasks than 20-s chunks would make
+    assert len(chunks(runs[:32], 2)) >= 16  # every worker gets at least 8 tasks
     assert [len(c) for c in chunks(runs[:3], 4)] == [1, 1, 1]
     traj = {
         **base,
@@ -373,3 +380,84 @@ def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
     truns = parse_spec(traj).runs  # seeds 0 and 1: two generated inputs, two runs each
     for c in chunks(truns, 1):
         assert len({r.trajectory_key for r in c}) == 1  # a chunk shares one input (or none)
+
+
+def _worker_settings(dask_worker) -> tuple[bool, str, bool]:
+    """The worker's statistical profiler, its event-loop check and whether it was forked
+    from this test process (it then holds pytest's modules, which it never imports)."""
+    import sys
+
+    import dask
+
+    return (
+        "profile" in dask_worker.periodic_callbacks,
+        dask.config.get("distributed.admin.tick.interval"),
+        "_pytest" in sys.modules,
+    )
+
+
+def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
+    """dask's dashboard-only polling is off in the LocalCluster of a sweep (no dashboard), its
+    workers are forked on Linux, and a user's configured start method is kept."""
+    import sys
+
+    import dask
+
+    from flexobs.batch.runner import (
+        QUIET_DASK,
+        cluster_client,
+        local_cluster_config,
+        quiet_dask_environ,
+    )
+
+    method = "distributed.worker.multiprocessing-method"
+    linux = sys.platform.startswith("linux")
+    assert (local_cluster_config().get(method) == "fork") == linux
+    with dask.config.set({method: "forkserver"}):
+        assert method not in local_cluster_config()
+    # the same settings for dask's CLI processes, as dask reads its environment
+    with dask.config.set(dask.config.collect_env(quiet_dask_environ())):
+        assert {k: dask.config.get(k) for k in QUIET_DASK} == QUIET_DASK
+    import distributed  # noqa: F401 - dask's config holds distributed's defaults from here
+
+    callers = dask.config.get("distributed.admin.tick.interval")
+    with cluster_client(1) as c:
+        ((profiled, tick, forked),) = c.run(_worker_settings).values()
+        assert not profiled and tick == "1s" and forked == linux
+        scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
+        assert scheduler_tick == 1.0
+    assert dask.config.get("distributed.admin.tick.interval") == callers  # left as it was
+
+
+def _runs_failing_on_seed_1(runs, *args):
+    from flexobs.batch.worker import execute_runs
+
+    if any(r.inputs["seed"] == 1 for r in runs):
+        raise OSError("the chunk's worker lost its disk")
+    return execute_runs(runs, *args)
+
+
+def test_a_chunk_that_fails_on_dask_is_a_row_per_run_with_its_reason(ssps, tmp_path, monkeypatch):
+    """A task of a sweep that raises (not a run: the chunk) gives each of its runs a failed
+    row with the reason; the other chunks' rows are as usual."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    import flexobs.batch.runner as runner
+
+    monkeypatch.setattr(runner, "execute_runs", _runs_failing_on_seed_1)
+    spec = parse_spec(small_spec(str(ssps["fmi3"])))
+    with (
+        LocalCluster(n_workers=1, processes=False, silence_logs=logging.CRITICAL) as cluster,
+        Client(cluster) as c,
+    ):
+        o = run_sweep(spec, tmp_path / "r.parquet", client=c)
+    by_seed = {s: [r for r in o.rows if r["seed"] == s] for s in (0, 1)}
+    assert len(by_seed[1]) == 4 and all(
+        r["status"] == "failed"
+        and r["error_type"] == "OSError"
+        and r["error"] == "the chunk's worker lost its disk"
+        for r in by_seed[1]
+    )
+    assert [r["status"] for r in by_seed[0]] == ["ok", "ok", "ok", "failed"]  # 5L+do: refused

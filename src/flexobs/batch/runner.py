@@ -332,6 +332,58 @@ def _run_inline(
         record(execute_run(run, ssp, iref2, engine))
 
 
+#: dask settings of a sweep's LocalCluster (which serves no dashboard) for dask's diagnostics
+#: and memory guard. By default every worker samples its running task's stack every 10 ms
+#: (the statistical profiler) and every dask process wakes every 20 ms to time its event loop,
+#: every 100 ms to read its workers' memory, every 500 ms to sample its CPU, memory and disk
+#: counters: ~0.05 CPU s per second in each of the client (scheduler and nannies) and the
+#: workers, measured idle, taken from the runs when the workers use every core. Off, or at
+#: about a second: a blocked event loop is still reported (after 3 s), memory still guarded
+#: (and the runs check their own need, ``flexobs.memory``).
+QUIET_DASK: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.admin.system-monitor.disk": False,
+}
+
+
+def quiet_dask_environ() -> dict[str, str]:
+    """:data:`QUIET_DASK` as environment variables (dask's ``DASK_...`` names) for the processes
+    of a cluster started by dask's CLI (``dask scheduler``, ``dask worker``), whose settings a
+    sweep cannot set: for workers that use every core of their machine."""
+    return {
+        "DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+        for key, value in QUIET_DASK.items()
+    }
+
+
+def local_cluster_config() -> dict[str, Any]:
+    """The dask settings of a sweep's LocalCluster: :data:`QUIET_DASK`, and its workers
+    started by ``fork`` on Linux where dask's default ``spawn`` is configured.
+
+    A spawned worker is a new interpreter that imports dask, numpy and flexobs again (~1 CPU s
+    each, measured; W workers at once on W cores, beside the client) and tears them down at
+    the end (~0.5 s); a forked one shares the client's imported modules and starts in ~0.1 s.
+    fork is Python's own default on Linux up to 3.13; elsewhere (macOS, where fork is unsafe,
+    and Windows) dask's default stays. A configured ``forkserver`` or ``fork`` is kept."""
+    import multiprocessing
+    import sys
+
+    import dask
+
+    cfg = dict(QUIET_DASK)
+    method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+    if (
+        method == "spawn"
+        and sys.platform.startswith("linux")
+        and "fork" in multiprocessing.get_all_start_methods()
+    ):
+        cfg["distributed.worker.multiprocessing-method"] = "fork"
+    return cfg
+
+
 @contextmanager
 def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
     """A dask ``Client``: on a new LocalCluster of ``workers`` processes (1 thread each), closed
@@ -346,21 +398,26 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
 
     cluster = None
     if scheduler is None:
+        import dask
+
         try:
-            cluster = LocalCluster(
-                n_workers=max(1, workers),
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
-            )
+            with dask.config.set(local_cluster_config()):
+                cluster = LocalCluster(
+                    n_workers=max(1, workers),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
+                )
+                client = Client(cluster)
         except RuntimeError as exc:
+            if cluster is not None:
+                cluster.close()
             raise InputError(
                 f"could not start {workers} local worker processes ({exc}); dask starts them "
-                "with 'spawn', which re-imports the main script: call run_sweep under "
-                "`if __name__ == '__main__':` (or use workers=0)"
+                "with 'spawn' (except by 'fork' on Linux), which re-imports the main script: "
+                "call run_sweep under `if __name__ == '__main__':` (or use workers=0)"
             ) from None
-        client = Client(cluster)
     else:
         try:
             client = Client(scheduler, timeout=10)
@@ -379,31 +436,40 @@ def _ssp_task(blob: SspBlob) -> SspBlob:
     return blob
 
 
-#: a task of a sweep simulates at most this many seconds (about 0.1 s of native ticks) ...
-CHUNK_SIMULATED_SECONDS = 20.0
-#: ... and every worker gets at least this many tasks (balance; little to redo if one dies)
+#: a task of a sweep simulates at most this many seconds (about 0.5 s of native ticks) ...
+CHUNK_SIMULATED_SECONDS = 60.0
+#: ... and every worker gets at least this many tasks (balance; little to redo if one dies) ...
 CHUNKS_PER_WORKER = 8
+#: ... and a task holds at most 1/(this x workers) of the simulated time not yet in a task
+GUIDED_SHARE = 2
 
 
 def chunks(todo: Sequence[Run], workers: int) -> list[list[Run]]:
     """The runs grouped into the tasks of a sweep, in order: dask's cost per task (scheduling,
-    messages: ~1 ms on an idle machine, ~10 ms on a busy one) is paid once per chunk instead
-    of once per run, whose ticks may take only ~12 ms. A chunk holds runs of one generated
-    input (or of none), at most :data:`CHUNK_SIMULATED_SECONDS` simulated and at most
-    1/:data:`CHUNKS_PER_WORKER` of a worker's share."""
-    cap = max(1, -(-len(todo) // (CHUNKS_PER_WORKER * max(1, workers))))
+    messages, gathering: measured 2.6-5 ms of the client process's CPU on this 2-core machine
+    under load, on the cores the workers use) is paid once per chunk instead of once per run,
+    whose ticks may take only ~12 ms. A chunk holds runs of one generated input (or of none),
+    at most :data:`CHUNK_SIMULATED_SECONDS` simulated, at most 1/:data:`CHUNKS_PER_WORKER` of
+    a worker's share of the runs, and at most 1/(:data:`GUIDED_SHARE` x workers) of what is
+    left to chunk: large chunks first (few tasks), then smaller ones (guided
+    self-scheduling: Polychronopoulos & Kuck 1987), so that the workers finish together."""
+    w = max(1, workers)
+    cap = max(1, -(-len(todo) // (CHUNKS_PER_WORKER * w)))
+    left = sum(float(run.inputs["stop_time"]) for run in todo)  # simulated s not yet chunked
     out: list[list[Run]] = []
-    open_: dict[str | None, tuple[list[Run], float]] = {}
+    open_: dict[str | None, tuple[list[Run], float, float]] = {}
     for run in todo:
         tk = run.trajectory_key
-        chunk, seconds = open_.get(tk, ([], 0.0))
+        chunk, seconds, limit = open_.get(tk, ([], 0.0, 0.0))
         t = float(run.inputs["stop_time"])
-        if chunk and (len(chunk) >= cap or seconds + t > CHUNK_SIMULATED_SECONDS):
-            chunk, seconds = [], 0.0
+        if chunk and (len(chunk) >= cap or seconds + t > limit):
+            chunk = []
         if not chunk:
+            seconds, limit = 0.0, min(CHUNK_SIMULATED_SECONDS, left / (GUIDED_SHARE * w))
             out.append(chunk)
         chunk.append(run)
-        open_[tk] = (chunk, seconds + t)
+        left -= t
+        open_[tk] = (chunk, seconds + t, limit)
     return out
 
 
@@ -443,11 +509,15 @@ def _run_dask(
     )
     futures = dict(zip(fs, groups, strict=True))
     try:
-        for f in as_completed(fs):
+        # results gathered on dask's event loop as each chunk finishes: ``f.result()`` here
+        # would cost a round trip between this thread and the loop's per chunk (measured: the
+        # client process's CPU per task 4.2 ms -> 2.6 ms, on the second core beside 2 workers)
+        for f, result in as_completed(fs, with_results=True, raise_errors=False):
             group = futures.pop(f)
-            try:
-                rows = f.result()
-            except Exception as exc:  # the chunk's workers died, or its trajectory failed
+            if f.status == "finished":
+                rows = result
+            else:  # the chunk's workers died, or its trajectory failed: (type, exc, tb)
+                exc = result[1] if isinstance(result, tuple) else result
                 rows = []
                 for run in group:
                     row = run.row_inputs()
