@@ -254,6 +254,10 @@ def main() -> int:
     procs: list[subprocess.Popen] = []
     try:
         two = spec(ssp, args.runs, 2.0)
+        # once per process: the first local cluster starts dask's forkserver on Linux (~1 s,
+        # the imports every later cluster's workers are forked with); a user's batch script
+        # pays it once too, not per sweep
+        sweep_rate(spec(ssp, 4, 0.4), tmp, workers=2)
         rates: dict[int, list[float]] = {1: [], 2: []}
         cpus: dict[int, list[dict[str, float]]] = {1: [], 2: []}
         loops = []
@@ -264,7 +268,8 @@ def main() -> int:
                 rates[w].append(rate)
                 cpus[w].append(cpu)
         loop = statistics.median(loops)
-        print(f"\n2-s runs ({len(two.runs)} per sweep; LocalCluster started by each sweep; "
+        print(f"\n2-s runs ({len(two.runs)} per sweep; LocalCluster started by each sweep, "
+              "its start included, after one warm-up sweep that starts the forkserver; "
               f"medians of {args.reps} interleaved repeats)")  # fmt: skip
         print(f"  native loop per run          {1e3 * loop:7.1f} ms   "
               f"(limit {1 / loop:6.1f} runs/s per worker)")  # fmt: skip

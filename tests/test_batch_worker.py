@@ -123,9 +123,9 @@ def test_each_worker_thread_has_its_own_system_and_instances(ssps, tmp_path):
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
 def test_a_forked_child_leaves_its_parents_unpacked_folders(ssps):
-    """A sweep's local workers are forked on Linux (runner.local_cluster_config): a child that
-    frees its copies of the parent's system and instances removes none of the parent's
-    folders, and the parent runs on from them."""
+    """A process forked from one holding a loaded system (a user's fork-based multiprocessing,
+    dask's ``fork`` start method): a child that frees its copies of the parent's system and
+    instances removes none of the parent's folders, and the parent runs on from them."""
     system = LoadedSystem(ssps["fmi3"])
     try:
         before = run(system, RUN_A)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 import numpy as np
 import pytest
@@ -382,23 +383,24 @@ def test_runs_are_chunked_into_tasks_by_count_length_and_trajectory():
         assert len({r.trajectory_key for r in c}) == 1  # a chunk shares one input (or none)
 
 
-def _worker_settings(dask_worker) -> tuple[bool, str, bool]:
-    """The worker's statistical profiler, its event-loop check and whether it was forked
-    from this test process (it then holds pytest's modules, which it never imports)."""
-    import sys
+def _worker_settings(dask_worker) -> tuple[bool, str, int]:
+    """The worker's statistical profiler, its event-loop check and its parent's pid (a
+    forkserver child's parent is the server, not the process that started the cluster)."""
+    import os
 
     import dask
 
     return (
         "profile" in dask_worker.periodic_callbacks,
         dask.config.get("distributed.admin.tick.interval"),
-        "_pytest" in sys.modules,
+        os.getppid(),
     )
 
 
-def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
+def test_a_sweeps_local_cluster_polls_less_and_uses_a_forkserver_on_linux():
     """dask's dashboard-only polling is off in the LocalCluster of a sweep (no dashboard), its
-    workers are forked on Linux, and a user's configured start method is kept."""
+    workers come from a forkserver on Linux (not forked from this multi-threaded process, not
+    spawned), and a user's configured start method is kept."""
     import sys
 
     import dask
@@ -412,8 +414,8 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
 
     method = "distributed.worker.multiprocessing-method"
     linux = sys.platform.startswith("linux")
-    assert (local_cluster_config().get(method) == "fork") == linux
-    with dask.config.set({method: "forkserver"}):
+    assert (local_cluster_config().get(method) == "forkserver") == linux
+    with dask.config.set({method: "fork"}):
         assert method not in local_cluster_config()
     # the same settings for dask's CLI processes, as dask reads its environment
     with dask.config.set(dask.config.collect_env(quiet_dask_environ())):
@@ -422,8 +424,9 @@ def test_a_sweeps_local_cluster_polls_less_and_forks_on_linux():
 
     callers = dask.config.get("distributed.admin.tick.interval")
     with cluster_client(1) as c:
-        ((profiled, tick, forked),) = c.run(_worker_settings).values()
-        assert not profiled and tick == "1s" and forked == linux
+        ((profiled, tick, parent),) = c.run(_worker_settings).values()
+        assert not profiled and tick == "1s"
+        assert (parent != os.getpid()) == linux  # spawned elsewhere: a child of this process
         scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
         assert scheduler_tick == 1.0
     assert dask.config.get("distributed.admin.tick.interval") == callers  # left as it was

@@ -361,13 +361,16 @@ def quiet_dask_environ() -> dict[str, str]:
 
 def local_cluster_config() -> dict[str, Any]:
     """The dask settings of a sweep's LocalCluster: :data:`QUIET_DASK`, and its workers
-    started by ``fork`` on Linux where dask's default ``spawn`` is configured.
+    started by ``forkserver`` on Linux where dask's default ``spawn`` is configured.
 
     A spawned worker is a new interpreter that imports dask, numpy and flexobs again (~1 CPU s
     each, measured; W workers at once on W cores, beside the client) and tears them down at
-    the end (~0.5 s); a forked one shares the client's imported modules and starts in ~0.1 s.
-    fork is Python's own default on Linux up to 3.13; elsewhere (macOS, where fork is unsafe,
-    and Windows) dask's default stays. A configured ``forkserver`` or ``fork`` is kept."""
+    the end (~0.25 s). A forkserver imports them once per process (dask preloads distributed
+    and its packages there) and forks each worker from that single-threaded server: measured
+    on 2 workers, 1.1 s for the first cluster of a process, then 0.24 s to start and 0.05 s to
+    close, as fast as ``fork``, which would fork the sweep's own process while dask's event
+    loop thread runs (unsafe with threads: Python 3.12 warns, 3.14 stopped defaulting to it).
+    Elsewhere (macOS, Windows) dask's default stays; a configured start method is kept."""
     import multiprocessing
     import sys
 
@@ -378,9 +381,9 @@ def local_cluster_config() -> dict[str, Any]:
     if (
         method == "spawn"
         and sys.platform.startswith("linux")
-        and "fork" in multiprocessing.get_all_start_methods()
+        and "forkserver" in multiprocessing.get_all_start_methods()
     ):
-        cfg["distributed.worker.multiprocessing-method"] = "fork"
+        cfg["distributed.worker.multiprocessing-method"] = "forkserver"
     return cfg
 
 
@@ -415,7 +418,7 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
                 cluster.close()
             raise InputError(
                 f"could not start {workers} local worker processes ({exc}); dask starts them "
-                "with 'spawn' (except by 'fork' on Linux), which re-imports the main script: "
+                "with 'spawn' (by a 'forkserver' on Linux), which re-imports the main script: "
                 "call run_sweep under `if __name__ == '__main__':` (or use workers=0)"
             ) from None
     else:
