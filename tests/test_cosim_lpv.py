@@ -5,13 +5,16 @@ Clocks that are no whole multiple of the tick are refused (flexobs.cosim.timebas
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from test_native import assert_identical, both_engines
 
-from flexobs.cosim import Master
 from flexobs.cosim.description import read_fmu_description
 from flexobs.cosim.timebase import time_base
 from flexobs.design import design_observer
@@ -21,6 +24,7 @@ from flexobs.model.params import NOMINAL
 from flexobs.reference.lpv_observer import LPVObserver
 from flexobs.reference.two_axis_runs import run_lpv_observer
 
+HERE = Path(__file__).parent
 STOP = 0.8  # 2000 ticks, 80 schedules
 K = 2000
 RECORD = ["Observer.Iref2", "Observer.q2m", "Observer.dq2_hat", "Observer.e"]
@@ -126,8 +130,13 @@ def test_two_axis_ssp_agrees_across_flavours_and_engines(ssps):
         py, nat = both_engines(ssps[f"two-axis-{flavour}"], 0.4, record=TWO_AXIS_RECORD)
         assert_identical(py, nat)
         runs[flavour] = py
-    with Master(ssps["two-axis-pythonfmu"], record=TWO_AXIS_RECORD, progress=False) as m:
-        runs["pythonfmu"] = m.run(0.4)
+    # pythonfmu FMUs instantiate once per process (README): their run in a fresh one
+    r = subprocess.run(
+        [sys.executable, str(HERE / "ssp_case.py"), str(ssps["two-axis-pythonfmu"]),
+         "--as-bound", "0.4", *TWO_AXIS_RECORD],
+        capture_output=True, text=True, timeout=300, check=True,
+    )  # fmt: skip
+    runs["pythonfmu"] = {k: np.asarray(v) for k, v in json.loads(r.stdout).items()}
     for got in runs.values():
         assert_identical(got, runs["fmi3"])
     assert np.abs(runs["fmi3"]["Excitation.Iref3"]).max() > 0  # the sweep drives axis 3
