@@ -18,14 +18,14 @@ import functools
 import math
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fmpy.model_description import ModelDescription, ValidationError, read_model_description
 from lxml import etree
 
 from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES, check_member
-from flexobs.errors import FMUError, SSPError
+from flexobs.errors import FlexobsError, FMUError, SSPError
 
 __all__ = ["Variable", "Clock", "FmuDescription", "read_fmu_description", "SSP_TYPE"]
 
@@ -159,6 +159,16 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
         raise SSPError(f"FMU {label} does not exist")
     if not fmu.is_dir():  # fmpy reads the member straight from the archive: bound it first
         check_member(fmu, "modelDescription.xml", f"FMU {label}", MAX_DESCRIPTION_BYTES)
+    key = _cache_key(fmu)
+    cached = _cache_load(key)
+    if cached is not None:
+        return replace(cached, label=label)
+    desc = _read_description(fmu, label)
+    _cache_store(key, desc)
+    return desc
+
+
+def _read_description(fmu: Path, label: str) -> FmuDescription:
     try:
         md = _read_validated(fmu)
     except ValidationError as exc:
@@ -182,6 +192,88 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
         raise FMUError(f"FMU {label} has no Co-Simulation interface")
     version = int(md.fmiVersion.split(".")[0])
     return _digest(md, version, label, _clock_attributes(fmu) if version == 3 else {})
+
+
+# ------------------------------------------------------------------ the digests, cached
+# Reading and validating a description is most of what loading an SSP costs a short run (the
+# LPV Observer's 3353 variables: ~0.25 s of the 4 FMUs' 0.3 s). A digest is a pure function of
+# the two members it reads, this module's code and fmpy's version, so it is kept in the user's
+# cache under the SHA-256 of all of them; a valid description is digested once per machine.
+# Refusals are never kept: an invalid FMU is read and refused every time.
+
+#: bumped with the digest's layout (this module's hash changes with its code anyway)
+_CACHE_FORMAT = 1
+
+
+def _member_bytes(fmu: Path, name: str) -> bytes | None:
+    if fmu.is_dir():
+        path = fmu / name
+        return path.read_bytes() if path.is_file() else None
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return zf.read(name) if name in zf.namelist() else None
+    except (OSError, zipfile.BadZipFile):
+        return None  # the reader says why, in its own words
+
+
+def _cache_key(fmu: Path) -> str | None:
+    """SHA-256 over the cache format, this module's source, fmpy's version and the bytes of
+    modelDescription.xml and sources/buildDescription.xml; None when unreadable."""
+    import hashlib
+
+    import fmpy
+
+    description = _member_bytes(fmu, "modelDescription.xml")
+    if description is None:
+        return None
+    h = hashlib.sha256()
+    for part in (
+        str(_CACHE_FORMAT).encode(),
+        Path(__file__).read_bytes(),
+        fmpy.__version__.encode(),
+        description,
+        _member_bytes(fmu, "sources/buildDescription.xml") or b"",
+    ):
+        h.update(hashlib.sha256(part).digest())
+    return h.hexdigest()
+
+
+def _cache_file(key: str) -> Path:
+    from flexobs.toolchain import cache_dir, private_dir
+
+    return private_dir(cache_dir() / "descriptions") / f"{key}.pickle"
+
+
+def _cache_load(key: str | None) -> FmuDescription | None:
+    """The digest kept under ``key``, or None (missing, unreadable, another key inside, not a
+    digest: the description is then read again and the file replaced)."""
+    import pickle
+
+    if key is None:
+        return None
+    try:
+        stored_key, desc = pickle.loads(_cache_file(key).read_bytes())
+    except FileNotFoundError:
+        return None
+    except Exception:  # noqa: BLE001 - a damaged or foreign file is a miss, never an error
+        return None
+    if stored_key != key or not isinstance(desc, FmuDescription):
+        return None
+    return desc
+
+
+def _cache_store(key: str | None, desc: FmuDescription) -> None:
+    """Keep the digest (atomically; a cache that cannot be written costs only time)."""
+    import pickle
+
+    from flexobs.outputs import write_atomic
+
+    if key is None:
+        return
+    try:
+        write_atomic(_cache_file(key), pickle.dumps((key, desc), pickle.HIGHEST_PROTOCOL))
+    except (OSError, FlexobsError):
+        pass
 
 
 @functools.cache
