@@ -45,8 +45,8 @@ _CHUNK = 1 << 20
 
 def remove_unpacked(directory: str | os.PathLike[str], owner_pid: int) -> None:
     """Remove an unpacking folder, in the process that made it (``owner_pid``) only: a forked
-    child (a sweep's local worker on Linux, ``flexobs.batch.runner.local_cluster_config``)
-    holds copies of its parent's objects, whose folders the parent still runs from."""
+    child (a user's fork-based multiprocessing, dask's ``fork`` start method) holds copies of
+    its parent's objects, whose folders the parent still runs from."""
     if os.getpid() == owner_pid:
         shutil.rmtree(directory, ignore_errors=True)
 

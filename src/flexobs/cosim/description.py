@@ -206,24 +206,27 @@ _CACHE_FORMAT = 1
 
 
 def _member_bytes(fmu: Path, name: str) -> bytes | None:
+    """A member of the FMU (its archive or unpacked folder), None when it has none."""
     if fmu.is_dir():
         path = fmu / name
         return path.read_bytes() if path.is_file() else None
-    try:
-        with zipfile.ZipFile(fmu) as zf:
-            return zf.read(name) if name in zf.namelist() else None
-    except (OSError, zipfile.BadZipFile):
-        return None  # the reader says why, in its own words
+    with zipfile.ZipFile(fmu) as zf:
+        return zf.read(name) if name in zf.namelist() else None
 
 
 def _cache_key(fmu: Path) -> str | None:
     """SHA-256 over the cache format, this module's source, fmpy's version and the bytes of
-    modelDescription.xml and sources/buildDescription.xml; None when unreadable."""
+    modelDescription.xml and sources/buildDescription.xml; None when unreadable (the reader
+    then says why, in its own words)."""
     import hashlib
 
     import fmpy
 
-    description = _member_bytes(fmu, "modelDescription.xml")
+    try:
+        description = _member_bytes(fmu, "modelDescription.xml")
+        build = _member_bytes(fmu, "sources/buildDescription.xml")
+    except (OSError, zipfile.BadZipFile):
+        return None
     if description is None:
         return None
     h = hashlib.sha256()
@@ -232,7 +235,7 @@ def _cache_key(fmu: Path) -> str | None:
         Path(__file__).read_bytes(),
         fmpy.__version__.encode(),
         description,
-        _member_bytes(fmu, "sources/buildDescription.xml") or b"",
+        build or b"",
     ):
         h.update(hashlib.sha256(part).digest())
     return h.hexdigest()
@@ -285,14 +288,8 @@ def _fmpy_schema(relative: str) -> etree.XMLSchema:
 
 
 def _member_root(fmu: Path, name: str) -> etree._Element | None:
-    if fmu.is_dir():
-        path = fmu / name
-        return etree.parse(str(path)).getroot() if path.is_file() else None
-    with zipfile.ZipFile(fmu) as zf:
-        if name not in zf.namelist():
-            return None
-        with zf.open(name) as f:
-            return etree.parse(f).getroot()
+    data = _member_bytes(fmu, name)
+    return etree.fromstring(data) if data is not None else None
 
 
 def _read_validated(fmu: Path) -> ModelDescription:
