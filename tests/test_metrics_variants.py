@@ -32,5 +32,6 @@ def test_lpv_suffix_parses_with_and_without_the_do():
     assert not Variant.parse("6L+coulomb").lpv
     v = Variant.parse("4L+do+lpv")
     assert v.do and v.lpv and str(v) == "4L+do+lpv" and str(v.without_lpv()) == "4L+do"
+    assert str(Variant.parse("6L+coulomb+do+lpv").without_do()) == "6L+coulomb+lpv"
     with pytest.raises(DesignError, match="once each"):
         Variant.parse("4L+lpv+lpv")

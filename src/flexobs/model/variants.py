@@ -73,6 +73,10 @@ class Variant:
         """The same observer designed once, at q0."""
         return Variant(self.n, self.kind, self.coulomb, self.do, False)
 
+    def without_do(self) -> Variant:
+        """The same observer without its disturbance observer (the inner observer alone)."""
+        return Variant(self.n, self.kind, self.coulomb, False, self.lpv)
+
     def with_compensation(self, compensation: str) -> Variant:
         return Variant(self.n, self.kind, "coulomb" in compensation, "do" in compensation, self.lpv)
 

@@ -138,7 +138,7 @@ def _design(variant: str, plant: PlantParams, opts: Mapping[str, Any]) -> dict[s
         try:
             v = Variant.parse(variant)
             if v.lpv:  # issue 18: the per-q3 tables, linear interpolation; a DO designed at q0
-                lpv = design_lpv(v.with_compensation("coulomb" if v.coulomb else ""), plant, **opts)
+                lpv = design_lpv(v.without_do(), plant, **opts)
                 at_q0 = design_observer(v.without_lpv(), plant, **opts) if v.do else lpv.designs[0]
                 hit = {
                     "Observer": lpv_observer_parameters(lpv),

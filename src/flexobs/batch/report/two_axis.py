@@ -91,10 +91,8 @@ def reference_traces(
     from flexobs.design.lpv import design_lpv
     from flexobs.model.params import NOMINAL
     from flexobs.reference import Excitation, ExcitationConfig, Plant, run_observer, run_plant
-    from flexobs.reference.axis3_sweep import Axis3SweepConfig
     from flexobs.reference.lpv_observer import LPVObserver
-    from flexobs.reference.two_axis_plant import TwoAxisPlant
-    from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
+    from flexobs.reference.two_axis_runs import run_lpv_observer
 
     fixed = {v: design_observer(v, NOMINAL) for v in variants}
     with_do = {v: design_observer(f"{v}+do", NOMINAL) for v in variants}
@@ -102,13 +100,10 @@ def reference_traces(
     lpv = {v: design_lpv(v, NOMINAL) for v in variants}
     out: dict[tuple[str, str, int], Trace] = {}
     for seed in seeds:
-        cfg = ExcitationConfig(seed=seed)
-        one = run_plant(Plant(NOMINAL), stop_time=stop_time, excitation=Excitation(cfg))
-        two = run_two_axis_plant(
-            TwoAxisPlant(NOMINAL, axis3_moving=True),
-            stop_time=stop_time,
-            excitation=Excitation(cfg, axis3=Axis3SweepConfig(seed=seed)),
+        one = run_plant(
+            Plant(NOMINAL), stop_time=stop_time, excitation=Excitation(ExcitationConfig(seed=seed))
         )
+        two = _two_axis_run(seed, stop_time)
         zeros = np.zeros_like(one.t)
         for v in variants:
             r1 = run_observer(fixed[v], one.Iref2, one.q2m)
@@ -129,6 +124,22 @@ def reference_traces(
             )
             out[v, "lpv+do", seed] = Trace(two.t, two.dq2, r.dq2_hat, two.q3)
     return out
+
+
+def _two_axis_run(seed: int, stop_time: float) -> Any:
+    """The reference's two-axis run of the scenario: nominal plant with axis 3 moving, the
+    multisine (seed s) on axis 2, the axis-3 sweep (seed s)."""
+    from flexobs.model.params import NOMINAL
+    from flexobs.reference import Excitation, ExcitationConfig
+    from flexobs.reference.axis3_sweep import Axis3SweepConfig
+    from flexobs.reference.two_axis_plant import TwoAxisPlant
+    from flexobs.reference.two_axis_runs import run_two_axis_plant
+
+    return run_two_axis_plant(
+        TwoAxisPlant(NOMINAL, axis3_moving=True),
+        stop_time=stop_time,
+        excitation=Excitation(ExcitationConfig(seed=seed), axis3=Axis3SweepConfig(seed=seed)),
+    )
 
 
 def ssp_traces(
@@ -339,23 +350,16 @@ def coriolis_reason(variant: str, seed: int, stop_time: float) -> str:
     from flexobs.model.params import NOMINAL
     from flexobs.model.two_link import NOMINAL_ARM
     from flexobs.model.variants import Variant
-    from flexobs.reference import Excitation, ExcitationConfig
-    from flexobs.reference.axis3_sweep import Axis3SweepConfig
     from flexobs.reference.lpv_observer import LPVObserver
-    from flexobs.reference.two_axis_plant import TwoAxisPlant
-    from flexobs.reference.two_axis_runs import run_lpv_observer, run_two_axis_plant
+    from flexobs.reference.two_axis_runs import run_lpv_observer
 
     v = Variant.parse(variant)
-    two = run_two_axis_plant(
-        TwoAxisPlant(NOMINAL, axis3_moving=True),
-        stop_time=stop_time,
-        excitation=Excitation(ExcitationConfig(seed=seed), axis3=Axis3SweepConfig(seed=seed)),
-    )
+    two = _two_axis_run(seed, stop_time)
     tau_c = np.array(
         [NOMINAL_ARM.coriolis(a, b, c)[0] for a, b, c in zip(two.q3, two.dq2, two.dq3, strict=True)]
     )
-    lpv = design_lpv(v.with_compensation("coulomb" if v.coulomb else ""), NOMINAL)
-    dd = design_observer(str(v).replace("+lpv", ""), NOMINAL).disturbance if v.do else None
+    lpv = design_lpv(v.without_do(), NOMINAL)
+    dd = design_observer(v.without_lpv(), NOMINAL).disturbance if v.do else None
     fits = []
     for tau in (None, tau_c):
         r = run_lpv_observer(LPVObserver(lpv), two.Iref2, two.q2m, two.q3m, dd, tau)
