@@ -228,6 +228,60 @@ def test_observer_and_do_equal_reference(fmu, version, variant, plant_signals):
         assert np.all(got[:, 3] == 0.0)
 
 
+#: Eq. (27) at the encoder's velocity (issue 17): the estimate-free compensation, with and
+#: without a DO
+ENCODER_VARIANTS = ("4L+coulomb-enc", "6L+coulomb-enc+do", "7K+coulomb-enc")
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("variant", ENCODER_VARIANTS)
+def test_coulomb_at_the_encoder_equals_reference(fmu, version, variant, plant_signals):
+    d = design_observer(variant, NOMINAL)
+    assert observer_parameters(d)["coulomb_velocity"] == 1
+    pr = plant_signals
+    ref = run_observer(d, pr.Iref2, pr.q2m)
+    got = _observer_run(fmu, version, d, pr.Iref2, pr.q2m)
+    assert close(got[:, 0], ref.dq2_hat)
+    assert close(got[:, 2], ref.e)
+    if d.disturbance is not None:
+        assert close(got[:, 3], ref.d_hat)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_observer_state_holds_the_encoder_angle(fmu, version, plant_signals):
+    """q2m(k-1) is the Observer's state too: a restored (or deserialised) state replays
+    ``+coulomb-enc`` bit for bit, and a state taken before the first tick gives that tick's
+    velocity 0 again (not (q2m - q2m(k-1))/Ts of the later run)."""
+    d = design_observer("7K+coulomb-enc", NOMINAL)
+    pr = plant_signals
+    obs = Driver(fmu("Observer", version), outputs=["dq2_hat"])
+    obs.initialize(observer_parameters(d))
+    f = obs.fmu
+    get = f.getFMUState if obs.version == 3 else f.getFMUstate
+    set_ = f.setFMUState if obs.version == 3 else f.setFMUstate
+    ser = f.serializeFMUState if obs.version == 3 else f.serializeFMUstate
+    deser = f.deserializeFMUState if obs.version == 3 else f.deSerializeFMUstate
+
+    def run(k0: int, k1: int) -> list[float]:
+        obs.k = k0
+        return [obs.tick({"Iref2": pr.Iref2[k], "q2m": pr.q2m[k]})[0] for k in range(k0, k1)]
+
+    fresh = get()
+    first = run(0, 300)
+    mid = get()
+    blob = ser(mid)
+    second = run(300, 600)
+    set_(mid)
+    assert run(300, 600) == second
+    set_(deser(blob))
+    assert run(300, 600) == second
+    set_(fresh)
+    assert run(0, 300) == first
+    ref = run_observer(d, pr.Iref2[:600], pr.q2m[:600]).dq2_hat
+    assert close(np.array(first + second), ref)
+    obs.free()
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 def test_nine_state_do_equals_reference(fmu, version, plant_signals):
     """The m = 3 DO of 6L on the identified set with Table 8's poles (issue 17): n_do = 9, the
@@ -322,6 +376,7 @@ def test_non_finite_input_refused_and_logged(fmu, version, bad, port):
         ("Plant", {"delay": 0.00066}, "multiple of h"),
         ("Observer", {"n": 4}, "beyond n"),  # the default 6-state matrices stay set
         ("Observer", {"comp_index": 7}, "comp_index"),
+        ("Observer", {"coulomb_velocity": 2}, "coulomb_velocity"),
         ("DisturbanceObserver", {"n_do": 3}, "beyond n_do"),
         ("Excitation", {"f_max": 2000.0}, "band"),
         # the arm and the axis-3 drive (issue 18), whether or not axis 3 moves

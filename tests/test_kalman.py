@@ -90,3 +90,8 @@ def test_rest_radius_is_the_compensated_observers_stability_at_rest():
         return abs(st.x_hat[design.comp_index]) / 1e-9
 
     assert grown(d) > 10 and grown(design_observer("7K", NOMINAL)) < 1
+    # at the encoder's velocity the compensation is an input: at rest it is atan(0) = 0, and
+    # the radius is that of the observer without it (issue 17)
+    enc = design_observer("7K+coulomb-enc", NOMINAL)
+    assert enc.rest_radius == max(abs(enc.poles)) < 1
+    assert grown(enc) < 1

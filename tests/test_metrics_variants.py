@@ -35,3 +35,23 @@ def test_lpv_suffix_parses_with_and_without_the_do():
     assert str(Variant.parse("6L+coulomb+do+lpv").without_do()) == "6L+coulomb+lpv"
     with pytest.raises(DesignError, match="once each"):
         Variant.parse("4L+lpv+lpv")
+
+
+def test_coulomb_enc_suffix_is_eq27_at_the_encoder():
+    """``+coulomb-enc`` (issue 17): Coulomb compensation at the encoder's velocity; it is a
+    Coulomb compensation (``coulomb`` true), kept through without_do/without_lpv and spelled
+    back as parsed; with ``+coulomb`` it is refused, and ``coulomb_encoder`` needs ``coulomb``."""
+    v = Variant.parse("7k+Coulomb-Enc")
+    assert (v.coulomb, v.coulomb_encoder, v.do) == (True, True, False)
+    assert str(v) == "7K+coulomb-enc" and v.compensation == "coulomb-enc"
+    w = Variant.parse("6L+do+coulomb-enc+lpv")
+    assert str(w) == "6L+coulomb-enc+do+lpv" and Variant.parse(str(w)) == w
+    assert str(w.without_do()) == "6L+coulomb-enc+lpv"
+    assert str(w.without_lpv()) == "6L+coulomb-enc+do"
+    assert str(Variant.parse("4L").with_compensation("coulomb-enc+do")) == "4L+coulomb-enc+do"
+    assert not Variant.parse("6L+coulomb").coulomb_encoder
+    for bad in ("6L+coulomb+coulomb-enc", "6L+enc", "6L+coulomb-enc+coulomb-enc"):
+        with pytest.raises(DesignError):
+            Variant.parse(bad)
+    with pytest.raises(DesignError, match="needs coulomb"):
+        Variant(6, "L", coulomb=False, coulomb_encoder=True)

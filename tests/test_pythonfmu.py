@@ -121,7 +121,7 @@ def test_excitation_iref3_equals_reference(built_fmus):
     assert np.abs(got[:, 1]).max() > 0.1
 
 
-@pytest.mark.parametrize("variant", variant_names())
+@pytest.mark.parametrize("variant", [*variant_names(), "7K+coulomb-enc", "6L+coulomb-enc+do"])
 def test_observer_and_do_equal_reference(built_fmus, variant):
     got = np.array(case(built_fmus, "observer", variant))
     pr = run_plant(Plant(NOMINAL, encoder_bits=0), Excitation().current(np.arange(K)))

@@ -193,7 +193,7 @@ def test_simulate_matches_separate_runs():
     assert np.allclose(r.q2m_hat + r.e, pr.q2m, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("variant", ["6L+coulomb+do", "4L", "7K+coulomb"])
+@pytest.mark.parametrize("variant", ["6L+coulomb+do", "4L", "7K+coulomb", "6L+coulomb-enc+do"])
 def test_observers_from_fmu_parameters_equal_those_from_the_design(variant):
     """Observer/DisturbanceObserver.from_parameters (stored numbers, e.g. an .ssv) build the
     very observer the design does, so a prediction from stored numbers runs the same code."""
@@ -202,7 +202,8 @@ def test_observers_from_fmu_parameters_equal_those_from_the_design(variant):
 
     d = design_observer(variant, NOMINAL)
     a, b = Observer(d), Observer.from_parameters(observer_parameters(d))
-    for name in ("n", "Phi", "G1", "G2", "Gd", "Gp", "C", "L", "coulomb", "Cw", "i", "dq2_index"):
+    names = ("n", "Phi", "G1", "G2", "Gd", "Gp", "C", "L", "coulomb", "coulomb_velocity", "Cw")
+    for name in (*names, "i", "dq2_index"):
         assert getattr(b, name) == getattr(a, name), name
     assert (b.g_sin, b.g_cos, b.Ntr) == (a.g_sin, a.g_cos, a.Ntr)
     do = DisturbanceObserver.from_parameters(disturbance_parameters(d))
@@ -214,3 +215,27 @@ def test_observers_from_fmu_parameters_equal_those_from_the_design(variant):
     bad = dict(observer_parameters(d), comp_index=d.n + 1)
     with pytest.raises(ParameterError, match="comp_index"):
         Observer.from_parameters(bad)
+    with pytest.raises(ParameterError, match="coulomb_velocity"):
+        Observer.from_parameters(dict(observer_parameters(d), coulomb_velocity=2))
+
+
+def test_coulomb_at_the_encoder_is_eq27_at_the_backward_difference():
+    """``+coulomb-enc`` (issue 17): the observer is the one without compensation driven by
+    d = -Cw atan((q2m(k) - q2m(k-1))/Ts), 0 at the first tick; it is that, to the bit, with
+    the compensation fed in by hand through d_hat."""
+    from flexobs.constants import TS
+    from flexobs.reference import Observer, fxmath
+
+    pr = run_plant(Plant(NOMINAL, encoder_bits=20), Excitation().current(np.arange(1500)))
+    enc = design_observer("7K+coulomb-enc", NOMINAL)
+    got = run_observer(enc, pr.Iref2, pr.q2m)
+    plain = Observer(design_observer("7K", NOMINAL))
+    s = plain.initial_state()
+    out = []
+    for k in range(len(pr.q2m)):
+        out.append(s.x_hat[0])
+        v = (pr.q2m[k] - pr.q2m[k - 1]) / TS if k else 0.0
+        plain.update(s, float(pr.Iref2[k]), float(pr.q2m[k]), 0.0, -enc.Cw * fxmath.atan(v))
+    assert np.array_equal(got.dq2_hat, np.array(out))
+    bare = run_observer(design_observer("7K", NOMINAL), pr.Iref2, pr.q2m)
+    assert not np.array_equal(got.dq2_hat, bare.dq2_hat)

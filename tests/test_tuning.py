@@ -100,7 +100,7 @@ def test_als_7_state_is_refused_with_the_reason(linear_log):
         tune_from_innovations("7K", p, log["Iref2"], log["q2m"], encoder_bits=BITS, noise_std=SIGMA)
 
 
-@pytest.mark.parametrize("variant", ["6K", "6K+coulomb", "5K"])
+@pytest.mark.parametrize("variant", ["6K", "6K+coulomb", "5K", "7K+coulomb-enc"])
 def test_fast_observer_equals_the_reference(nominal_log, variant):
     """The search's observer (modal lfilter / matrix loop) is the reference's equations."""
     p, log = nominal_log

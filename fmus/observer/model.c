@@ -80,6 +80,9 @@ const char *model_validate(const ModelData *m, FmuMsg *msg) {
     if (n < 4 || n > NMAX) return fmu_msgf(msg, "n = %d must be 4, 5, 6 or 7", n);
     if (m->comp_index < 1 || m->comp_index > n)
         return fmu_msgf(msg, "comp_index = %d must lie in 1..n = %d", m->comp_index, n);
+    if (m->coulomb_velocity != 0 && m->coulomb_velocity != 1)
+        return fmu_msgf(msg, "coulomb_velocity = %d must be 0 (the estimate) or 1 (the encoder)",
+                        (int)m->coulomb_velocity);
     for (i = 0; i < NMAX; i++)
         for (j = 0; j < NMAX; j++) {
             double v = m->Phi[i][j];
@@ -116,6 +119,9 @@ const char *model_validate_state(const ModelData *m, FmuMsg *msg) {
     }
     if (!(fabs(m->u1) < INFINITY && fabs(m->u2) < INFINITY))
         return fmu_msgf(msg, "the past currents u1 = %g, u2 = %g must be finite", m->u1, m->u2);
+    if (!(fabs(m->q2m1) < INFINITY) || (m->q2m1_set != 0 && m->q2m1_set != 1))
+        return fmu_msgf(msg, "q2m(k-1) = %g must be finite and its flag %d 0 or 1", m->q2m1,
+                        (int)m->q2m1_set);
     if (m->lpv) { /* the scheduled matrices: finite, 0 beyond n, as model_schedule leaves them */
         int j, b;
         if (!(fabs(m->theta1) < INFINITY))
@@ -143,6 +149,8 @@ void model_initialize(ModelData *m) {
     for (i = 0; i < NMAX; i++) m->x[i] = 0.0;
     m->u1 = 0.0;
     m->u2 = 0.0;
+    m->q2m1 = 0.0;
+    m->q2m1_set = 0;
     for (i = 0; i < NMAX; i++) {
         for (j = 0; j < NMAX; j++) m->Phi_s[i][j] = m->Phi[i][j];
         m->Gamma1_s[i] = m->Gamma1[i];
@@ -222,7 +230,11 @@ const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg) {
     int i, j;
     (void)now;
     (void)msg;
-    if (m->coulomb) d = d - m->Cw * fx_atan(m->x[m->comp_index - 1]);
+    if (m->coulomb) { /* Eq. (27) at the estimate, or at the encoder's velocity (issue 17) */
+        double v = m->x[m->comp_index - 1];
+        if (m->coulomb_velocity == 1) v = m->q2m1_set ? (m->q2m - m->q2m1) / MODEL_TS : 0.0;
+        d = d - m->Cw * fx_atan(v);
+    }
     if (m->g_sin22 != 0.0 || m->g_cos22 != 0.0) {
         double q2 = m->q2m / m->Ntr2; /* link angle as if rigid (Sec. 5) */
         tp = tp + m->g_sin22 * fx_sin(q2) + m->g_cos22 * fx_cos(q2);
@@ -243,6 +255,8 @@ const char *model_tick(ModelData *m, const FmuTime *now, FmuMsg *msg) {
     for (i = 0; i < n; i++) m->x[i] = xn[i];
     m->u2 = m->u1;
     m->u1 = m->Iref2;
+    m->q2m1 = m->q2m;
+    m->q2m1_set = 1;
     return NULL;
 }
 

@@ -39,7 +39,8 @@ Spec format::
 
 Run keys (``RUN_KEYS``; lists and tables in TOML syntax):
 
-* ``variant`` (``6L+coulomb``), ``compensation`` (``none|coulomb|do|coulomb+do``: replaces the
+* ``variant`` (``6L+coulomb``), ``compensation`` (``none|coulomb|do|coulomb+do``, or
+  ``coulomb-enc``/``coulomb-enc+do`` for Eq. (27) at the encoder's velocity: replaces the
   variant's suffixes, so ``variant`` x ``compensation`` spans the Table 7 analogue);
 * ``params``: plant set ``nominal|identified`` (or an .ssv path); ``design``: the set the
   observers are designed on (default: as ``params``); ``preset``: gain preset ``simulation``
@@ -102,6 +103,9 @@ __all__ = [
 SCHEMA_VERSION = 1
 
 #: run keys and their defaults (None = "not set": the product's default applies)
+#: what ``compensation`` may say: the Table 7 columns, and Eq. (27) at the encoder's velocity
+SPEC_COMPENSATIONS = ("none", "coulomb", "do", "coulomb+do", "coulomb-enc", "coulomb-enc+do")
+
 RUN_KEYS: dict[str, Any] = {
     "variant": None,
     "compensation": None,
@@ -432,14 +436,10 @@ def _normalise_run(raw: Mapping[str, Any], where: str) -> dict[str, Any]:
     r.update(copy.deepcopy(dict(raw)))
     if not isinstance(r["variant"], str):
         raise InputError(f'{where}: every run needs a variant (e.g. variant = "6L+coulomb")')
-    if r["compensation"] is not None and r["compensation"] not in (
-        "none",
-        "coulomb",
-        "do",
-        "coulomb+do",
-    ):
+    if r["compensation"] is not None and r["compensation"] not in SPEC_COMPENSATIONS:
         raise InputError(
-            f"{where}: compensation {r['compensation']!r} must be none, coulomb, do or coulomb+do"
+            f"{where}: compensation {r['compensation']!r} must be one of "
+            + ", ".join(SPEC_COMPENSATIONS)
         )
     for k in ("params", "design", "preset", "excitation", "trajectory"):
         if r[k] is not None and not isinstance(r[k], str):

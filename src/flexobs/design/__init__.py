@@ -64,13 +64,13 @@ class ObserverDesign:
         time constant Jm2/beta_c22 of about one tick), applied at x_hat_i(k) and held over the
         tick; the gain L is designed without it. Above 1 the compensated observer is unstable
         wherever dq2m stays near 0 (robot experiment: 7K 1.0097, 6L on the identified set with
-        Table 8's poles 1.0014; the fits of those rows fall when the compensation is added)."""
+        Table 8's poles 1.0014; the fits of those rows fall when the compensation is added).
+        Evaluated at the encoder's velocity (``+coulomb-enc``) the compensation is an input, not
+        part of the loop: the radius is then that of Phi - L C."""
         dm = self.dm
-        F = (
-            dm.Phi
-            - np.outer(self.L, dm.C)
-            - self.Cw * np.outer(dm.Gamma_d, np.eye(dm.n)[self.comp_index])
-        )
+        F = dm.Phi - np.outer(self.L, dm.C)
+        if not self.variant.coulomb_encoder:
+            F = F - self.Cw * np.outer(dm.Gamma_d, np.eye(dm.n)[self.comp_index])
         return float(np.max(np.abs(np.linalg.eigvals(F))))
 
 

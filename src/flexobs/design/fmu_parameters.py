@@ -69,6 +69,7 @@ def observer_parameters(d: ObserverDesign) -> dict[str, float | int | bool]:
     out["comp_index"] = d.comp_index + 1
     out["Cw"] = d.Cw
     out["coulomb"] = bool(d.variant.coulomb)
+    out["coulomb_velocity"] = int(d.variant.coulomb_encoder)
     out["g_sin22"] = p.g_sin22
     out["g_cos22"] = p.g_cos22
     out["Ntr2"] = p.Ntr2

@@ -92,6 +92,8 @@ def mac_count(design: ObserverDesign) -> tuple[int, int]:
     """(observer, DO) multiply-adds per tick of ``design`` (module docstring)."""
     n = design.n
     mac_obs = n * n + 6 * n + (1 + ATAN_MAC if design.variant.coulomb else 0)
+    if design.variant.coulomb_encoder:  # the backward difference: a subtraction and a division
+        mac_obs += 1
     n_do = 0 if design.disturbance is None else design.disturbance.n_do
     return mac_obs, n_do * n_do + 2 * n_do
 

@@ -341,6 +341,7 @@ class _FastObserver:
     b0 = Gamma1 u(k-1) + Gamma2 u(k-2) + Gamma_p tau_pred(k) independent of L. Without the
     Coulomb term it is linear: in F's eigenvector basis each mode is a first-order recursion,
     which ``scipy.signal.lfilter`` runs in C; with it (or a badly conditioned basis), a loop.
+    At the encoder's velocity (``+coulomb-enc``) the Coulomb term is an input, part of b0.
     """
 
     def __init__(self, design: ObserverDesign, Iref2: np.ndarray, q2m: np.ndarray) -> None:
@@ -352,7 +353,11 @@ class _FastObserver:
         if p.g_sin22 != 0.0 or p.g_cos22 != 0.0:  # the observer's own gravity prediction
             tp = p.g_sin22 * np.sin(q2m / p.Ntr2) + p.g_cos22 * np.cos(q2m / p.Ntr2)
             b0 += np.outer(dm.Gamma_p, tp)
+        if design.variant.coulomb_encoder:  # Eq. (27) at (q2m(k) - q2m(k-1))/Ts, 0 at k = 0
+            v = np.concatenate([[0.0], np.diff(q2m) / TS])
+            b0 -= np.outer(dm.Gamma_d * design.Cw, np.arctan(v))
         self.b0 = b0
+        self._loop = design.variant.coulomb and not design.variant.coulomb_encoder
 
     def states(self, L: np.ndarray) -> np.ndarray:
         """x_hat(k) for k = 0..K-1 (K x n) of the observer with gain ``L``."""
@@ -362,7 +367,7 @@ class _FastObserver:
         dm = d.dm
         F = dm.Phi - np.outer(L, dm.C)
         lam, V = np.linalg.eig(F)
-        if not d.variant.coulomb and np.linalg.cond(V) < 1e6:
+        if not self._loop and np.linalg.cond(V) < 1e6:
             Vi = np.linalg.inv(V)
             W = Vi @ self.b0 + np.outer(Vi @ L, self.q2m)  # modal inputs, one row per mode
             Z = [lfilter([0.0, 1.0], [1.0, -li], wi) for li, wi in zip(lam, W, strict=True)]
@@ -375,7 +380,7 @@ class _FastObserver:
         for k in range(len(out)):
             out[k] = x
             xn = F @ x + drive[k]
-            if d.variant.coulomb:
+            if self._loop:
                 xn -= gd * math.atan(x[i])
             x = xn
         return out

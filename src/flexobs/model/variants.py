@@ -1,5 +1,5 @@
-"""Observer variant names: ``<n><L|K>[+coulomb][+do][+lpv]`` (e.g. ``6L+coulomb``, ``4L+do``,
-``6K+coulomb+lpv``, ``6L+do+lpv``)."""
+"""Observer variant names: ``<n><L|K>[+coulomb|+coulomb-enc][+do][+lpv]`` (e.g. ``6L+coulomb``,
+``4L+do``, ``6K+coulomb+lpv``, ``6L+do+lpv``, ``7K+coulomb-enc``)."""
 
 from __future__ import annotations
 
@@ -16,15 +16,24 @@ class Variant:
     feed-forward compensation (Eq. (27)) and disturbance observer (Sec. 5.2); ``lpv``: the
     observer re-scheduled every 10 ms on the link-3 angle (issue 18, the paper's future work 1;
     ``flexobs.design.lpv``); with ``do`` too, the DO designed at q0 closes the loop around it
-    unscheduled (why that suffices, measured: ``flexobs.batch.report.two_axis``)."""
+    unscheduled (why that suffices, measured: ``flexobs.batch.report.two_axis``).
+
+    ``coulomb_encoder`` (``+coulomb-enc``, issue 17): Eq. (27)'s compensation evaluated at the
+    encoder's velocity (q2m(k) - q2m(k-1))/Ts instead of the estimate x_hat_dq2m. The
+    compensation is then an input computed from the measurement, outside the observer's loop:
+    it cannot destabilise the observer at rest, where Eq. (27)'s atan on the estimate is a
+    stiff friction the gain was not designed for (``ObserverDesign.rest_radius``)."""
 
     n: int
     kind: str
     coulomb: bool = False
     do: bool = False
     lpv: bool = False
+    coulomb_encoder: bool = False
 
     def __post_init__(self) -> None:
+        if self.coulomb_encoder and not self.coulomb:
+            raise DesignError("coulomb_encoder needs coulomb: it says where Eq. (27) is evaluated")
         if self.n not in (4, 5, 6, 7):
             raise DesignError(f"observer order {self.n} is not one of 4, 5, 6, 7")
         if self.kind not in ("L", "K"):
@@ -41,13 +50,17 @@ class Variant:
     @property
     def compensation(self) -> str:
         """'none', 'coulomb', 'do' or 'coulomb+do' (the columns of the Table 7 analogue)."""
-        parts = [p for p, on in (("coulomb", self.coulomb), ("do", self.do)) if on]
+        parts = [p for p, on in ((self._coulomb_token, self.coulomb), ("do", self.do)) if on]
         return "+".join(parts) if parts else "none"
+
+    @property
+    def _coulomb_token(self) -> str:
+        return "coulomb-enc" if self.coulomb_encoder else "coulomb"
 
     def __str__(self) -> str:
         return (
             self.base
-            + ("+coulomb" if self.coulomb else "")
+            + ("+" + self._coulomb_token if self.coulomb else "")
             + ("+do" if self.do else "")
             + ("+lpv" if self.lpv else "")
         )
@@ -58,27 +71,35 @@ class Variant:
         head = parts[0]
         if len(head) < 2 or not head[:-1].isdigit() or head[-1].upper() not in "LK":
             raise DesignError(
-                f"bad variant {text!r}: expected <n><L|K>[+coulomb][+do][+lpv], e.g. 6L+coulomb"
+                f"bad variant {text!r}: expected <n><L|K>[+coulomb|+coulomb-enc][+do][+lpv], "
+                "e.g. 6L+coulomb"
             )
-        flags = parts[1:]
-        bad = [f for f in flags if f.lower() not in ("coulomb", "do", "lpv")]
-        if bad or len(set(f.lower() for f in flags)) != len(flags):
+        low = [f.lower() for f in parts[1:]]
+        bad = [f for f in low if f not in ("coulomb", "coulomb-enc", "do", "lpv")]
+        if bad or len(set(low)) != len(low) or {"coulomb", "coulomb-enc"} <= set(low):
             raise DesignError(
-                f"bad variant {text!r}: suffixes are +coulomb, +do and +lpv, once each"
+                f"bad variant {text!r}: suffixes are +coulomb or +coulomb-enc, +do and +lpv, "
+                "once each"
             )
-        low = [f.lower() for f in flags]
-        return cls(int(head[:-1]), head[-1].upper(), "coulomb" in low, "do" in low, "lpv" in low)
+        enc = "coulomb-enc" in low
+        coulomb = enc or "coulomb" in low
+        return cls(int(head[:-1]), head[-1].upper(), coulomb, "do" in low, "lpv" in low, enc)
 
     def without_lpv(self) -> Variant:
         """The same observer designed once, at q0."""
-        return Variant(self.n, self.kind, self.coulomb, self.do, False)
+        return Variant(self.n, self.kind, self.coulomb, self.do, False, self.coulomb_encoder)
 
     def without_do(self) -> Variant:
         """The same observer without its disturbance observer (the inner observer alone)."""
-        return Variant(self.n, self.kind, self.coulomb, False, self.lpv)
+        return Variant(self.n, self.kind, self.coulomb, False, self.lpv, self.coulomb_encoder)
 
     def with_compensation(self, compensation: str) -> Variant:
-        return Variant(self.n, self.kind, "coulomb" in compensation, "do" in compensation, self.lpv)
+        """The same observer with ``compensation`` (one of :data:`COMPENSATIONS`, or with
+        ``coulomb-enc`` in place of ``coulomb``)."""
+        parts = compensation.split("+")
+        enc = "coulomb-enc" in parts
+        coulomb = enc or "coulomb" in parts
+        return Variant(self.n, self.kind, coulomb, "do" in parts, self.lpv, enc)
 
 
 #: The observers of the paper's Table 7, in its order.

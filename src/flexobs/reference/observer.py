@@ -1,5 +1,8 @@
-"""The Observer, x(k+1) = Phi x + G1 u(k-1) + G2 u(k-2) + Gd (d_hat - comp Cw atan(x_i))
-+ Gp tau_pred + L e (Eqs. (19), (27)), and the strictly proper DisturbanceObserver of Sec. 5.2."""
+"""The Observer, x(k+1) = Phi x + G1 u(k-1) + G2 u(k-2) + Gd (d_hat - comp Cw atan(v))
++ Gp tau_pred + L e (Eqs. (19), (27)), and the strictly proper DisturbanceObserver of Sec. 5.2.
+
+v is Eq. (27)'s estimate x_hat_i of dq2m, or with ``coulomb_velocity`` = 1 (``+coulomb-enc``)
+the encoder's backward difference (q2m(k) - q2m(k-1))/Ts, 0 at the first tick."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flexobs.constants import TS
 from flexobs.errors import ParameterError
 from flexobs.reference import fxmath
 
@@ -21,6 +25,8 @@ class ObserverState:
     x_hat: list[float]
     u1: float = 0.0  # u(k-1)
     u2: float = 0.0  # u(k-2)
+    q2m1: float = 0.0  # q2m(k-1), for the encoder's velocity
+    q2m1_set: bool = False  # False before the first tick: that velocity is then 0
 
 
 class Observer:
@@ -41,6 +47,7 @@ class Observer:
             for vec in (dm.Gamma1, dm.Gamma2, dm.Gamma_d, dm.Gamma_p, dm.C, design.L)
         )
         self.coulomb = design.variant.coulomb if coulomb is None else coulomb
+        self.coulomb_velocity = int(design.variant.coulomb_encoder)
         self.Cw = design.Cw
         self.i = design.comp_index
         p = design.params
@@ -73,6 +80,12 @@ class Observer:
             for b in ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "C", "L")
         )
         obs.coulomb = bool(v["coulomb"])
+        obs.coulomb_velocity = int(v["coulomb_velocity"])
+        if obs.coulomb_velocity not in (0, 1):
+            raise ParameterError(
+                f"coulomb_velocity = {obs.coulomb_velocity} must be 0 (the estimate) or 1 "
+                "(the encoder)"
+            )
         obs.Cw = float(v["Cw"])
         obs.i = int(v["comp_index"]) - 1
         obs.g_sin, obs.g_cos, obs.Ntr = float(v["g_sin22"]), float(v["g_cos22"]), float(v["Ntr2"])
@@ -110,7 +123,11 @@ class Observer:
         x = state.x_hat
         d = d_hat
         if self.coulomb:
-            d = d - self.Cw * fxmath.atan(x[self.i])
+            if self.coulomb_velocity == 1:
+                v = (q2m - state.q2m1) / TS if state.q2m1_set else 0.0
+            else:
+                v = x[self.i]
+            d = d - self.Cw * fxmath.atan(v)
         tp = self.tau_pred(q2m, tau_pred)
         u1, u2 = state.u1, state.u2
         new = []
@@ -128,6 +145,7 @@ class Observer:
             )
         state.x_hat = new
         state.u2, state.u1 = u1, iref2
+        state.q2m1, state.q2m1_set = q2m, True
         return e
 
 
