@@ -109,6 +109,26 @@ def test_design_writes_ssv(tmp_path, capsys):
     assert obs["n"] == 6 and obs["coulomb"] is True and obs["comp_index"] == 3
     assert obs["Phi[7,7]"] == 0.0 and obs["Phi[1,1]"] != 0.0
     assert do["n_do"] == 7 and "A_do[9,9]" in do
+    assert obs["coulomb_velocity"] == 0
+
+
+def test_design_coulomb_enc_writes_the_encoder_switch(tmp_path, capsys):
+    """--coulomb-enc (issue 17): the +coulomb-enc variant, its .ssv says coulomb_velocity = 1,
+    its JSON says where the compensation is evaluated and a rest radius below 1; with --coulomb
+    as well it is a usage error."""
+    from flexobs.ssp.ssv import read_ssv
+
+    argv = ["design", "--model", "7", "--observer", "kalman", "--coulomb-enc"]
+    assert main([*argv, "--json", "--ssv", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["variant"] == "7K+coulomb-enc" and out["coulomb_velocity"] == "encoder"
+    assert out["coulomb"] is True and out["rest_radius"] < 1
+    obs = read_ssv(tmp_path / "7K+coulomb-enc.Observer.ssv")
+    assert obs["coulomb"] is True and obs["coulomb_velocity"] == 1
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--coulomb"])
+    assert e.value.code == 2
+    assert "not allowed with argument --coulomb-enc" in capsys.readouterr().err
 
 
 def test_table_json(capsys):

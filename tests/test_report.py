@@ -6,7 +6,7 @@ import pytest
 
 from flexobs.batch.report import make_report, simulation_findings, summarise, table7_markdown
 from flexobs.batch.report.figures import fig_frequency_response
-from flexobs.batch.report.tables import Cell
+from flexobs.batch.report.tables import Cell, paper_robot_variant
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_quick_report_writes_figures_and_tables(quick_report):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
         assert f"]({png.relative_to(quick_report.markdown.parent).as_posix()})" in md
     robot = quick_report.outcomes["robot"].rows
-    assert all(r["status"] == "ok" for r in robot) and len(robot) == 36
+    assert all(r["status"] == "ok" for r in robot) and len(robot) == 72
     # Table 1 (issue 17): measured per feasible variant, the paper's labels checked
     assert "## Table 1" in md and "| 4-state | Low | 4L |" in md
     assert all(f.passed for f in quick_report.findings["cost"])
@@ -55,17 +55,25 @@ def test_quick_report_writes_figures_and_tables(quick_report):
     # the LPV design holds within a point, or the report says why with the predictor's number
     assert two[1].passed or "fed as tau_pred from the true motion" in two[1].detail
     assert two[2].passed  # the q0 DO needs no schedule
-    # every robot row the paper reports is computed; one below 80 % says why, with numbers
+    # every robot row the paper reports is computed (ours: with Eq. (27) at the encoder's
+    # velocity) and fits >= 80 % (issue 17), and beats the row as labelled, which has no
+    # friction model or leaves it to the DO alone
+    columns = (("nominal", "simulation"), ("identified", "identified"))
+    fits = {(r["variant"], r["design"], r["trajectory"]): r["fit"] for r in robot}
     paper = [
         r
         for r in robot
-        if (r["design"], r["preset"]) in (("nominal", "simulation"), ("identified", "identified"))
+        if (r["design"], r["preset"]) in columns and r["variant"].count("coulomb-enc")
     ]
-    low = [r for r in paper if r["fit"] < 80.0]
+    assert len(paper) == 24 and min(r["fit"] for r in paper) >= 80.0
     ev = next(f for f in quick_report.findings["robot"] if f.name.startswith("every row"))
-    assert ev.passed == (not low)
-    for r in low:
-        assert f"{r['variant']} " in ev.detail and "without it the fit is" in ev.detail
+    assert ev.passed and f"24 of 24 runs; lowest {min(r['fit'] for r in paper):.1f} %" in ev.detail
+    for label in ("7K", "6L+do"):
+        for design in ("nominal", "identified"):
+            bare = fits[(label, design, "exciting")]
+            assert fits[(paper_robot_variant(label), design, "exciting")] > bare + 5
+    md_rows = [line for line in md.splitlines() if "| **7K+coulomb-enc** |" in line]
+    assert len(md_rows) == 2  # bold in Table 10 and 12: the row checked against the paper's
 
 
 def test_findings_fail_when_compensation_is_within_the_spread():
@@ -137,17 +145,19 @@ def test_robot_finding_every_paper_row_above_80():
             "error": None,
         }
 
+    ours = "6K+coulomb-enc+do"  # the paper's 6K+do row (tables.paper_robot_variant)
     rows = [
-        row("6K+do", "nominal", "simulation", 97.9),
-        row("6K+do", "identified", "identified", 88.9),
+        row(ours, "nominal", "simulation", 97.9),
+        row(ours, "identified", "identified", 88.9),
     ]
-    rows.append(row("6K+do", "identified", "simulation", 12.0))  # not a column of the paper's
+    rows.append(row(ours, "identified", "simulation", 12.0))  # not a column of the paper's
+    rows.append(row("6K+do", "identified", "identified", 12.0))  # as labelled: not checked
     f = {x.name.split(" (")[0]: x for x in robot_findings(rows)}
     assert f["every row the paper reports is computed and fits >= 80 %"].passed
     rows[1]["fit"] = 79.0
     f = {x.name.split(" (")[0]: x for x in robot_findings(rows)}
     ev = f["every row the paper reports is computed and fits >= 80 %"]
-    assert not ev.passed and "6K+do identified data, normal, seed 0: 79.0 %" in ev.detail
+    assert not ev.passed and f"{ours} identified data, normal, seed 0: 79.0 %" in ev.detail
 
 
 def test_reason_sentence_names_the_motor_friction_and_its_handling():
@@ -211,3 +221,23 @@ def test_friction_handling_of_a_do_row_names_its_bandwidth_and_the_refused_choic
     assert text.startswith("its DO, m=3 at 10 Hz (noise gain 1.00)")
     assert "m=1 at 10 Hz is refused with noise gain 94" in text
     assert text.endswith(f"; without a DO the fit is {row_fit(run, variant='6L'):.1f} %")
+
+
+def test_design_contrast_of_a_model_that_integrates_the_disturbance(robot_quick_runs):
+    """5K's tau_ext state absorbs a constant motor-side disturbance in both columns, so their
+    DC sensitivities are rounding (~1e-16): the contrast then names the slowest poles."""
+    from flexobs.batch.report.diagnosis import (
+        _design,
+        design_contrast,
+        motor_sensitivity,
+        slowest_pole_hz,
+    )
+
+    pair = [robot_quick_runs[("5K+coulomb-enc", d, "exciting")] for d in ("nominal", "identified")]
+    assert all(abs(motor_sensitivity(_design(r))) < 1e-12 for r in pair)
+    fa, fb = (slowest_pole_hz(_design(r)) for r in pair)
+    assert design_contrast(*pair) == (
+        "both designs reject a constant motor-side disturbance (a model state integrates it); "
+        f"their slowest observer pole {fa:.3g} -> {fb:.3g} Hz"
+    )
+    assert 0 < fa and 0 < fb

@@ -200,7 +200,7 @@ def test_shipped_specs_parse_with_quick_overrides():
     assert len(sim.runs) == 6 * 4 * 5 and len(quick.runs) == 6 * 4 * 3
     assert {r.inputs["stop_time"] for r in quick.runs} == {2.0}
     robot = load_spec(experiments_folder() / "robot.toml")
-    assert len(robot.runs) == 12 * 2 * 2 * 3
+    assert len(robot.runs) == 18 * 2 * 2 * 3  # variants x trajectories x seeds x cases
     r = robot.runs[0]
     assert r.trajectory_def is not None and r.plant_overrides()["seed"] == 0  # noisy encoder
     assert r.simulate_kwargs()["observer_overrides"]["g_sin22"] == pytest.approx(25.0622)

@@ -63,7 +63,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from flexobs.ssp.ssv import write_ssv
 
     kind = "L" if args.observer == "luenberger" else "K"
-    v = Variant(args.model, kind, args.coulomb, args.disturbance_observer)
+    coulomb = args.coulomb or args.coulomb_enc
+    v = Variant(args.model, kind, coulomb, args.disturbance_observer, False, args.coulomb_enc)
     d = _design_from_args(args, str(v))
     m = d.dm.model
     out: dict = {
@@ -84,6 +85,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         "L": d.L.tolist(),
         "observer_poles": _complex_list(d.poles),
         "coulomb": v.coulomb,
+        "coulomb_velocity": "encoder" if v.coulomb_encoder else "estimate",
         "Cw": d.Cw,
         "comp_index": d.comp_index + 1,
         "rest_radius": d.rest_radius,
@@ -256,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", help="design one observer and print it as JSON")
     p.add_argument("--model", type=int, choices=(4, 5, 6, 7), required=True)
     p.add_argument("--observer", choices=("luenberger", "kalman"), required=True)
-    p.add_argument("--coulomb", action="store_true", help="Coulomb compensation (Eq. (27))")
+    types.add_coulomb_options(p)
     p.add_argument("--disturbance-observer", action="store_true", help="add the DO (Sec. 5.2)")
     p.add_argument("--json", action="store_true", help="print compact JSON")
     p.add_argument("--ssv", metavar="DIR", help="write <variant>.Observer/.DisturbanceObserver.ssv")

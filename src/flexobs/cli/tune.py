@@ -90,7 +90,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     cols = read_csv_columns(args.log, columns, time_column=args.time, tick=TS)
     params = get_params(args.params)
     preset = args.preset or ("identified" if args.params == "identified" else "simulation")
-    variant = Variant(args.model, "K", args.coulomb, False)
+    variant = Variant(
+        args.model, "K", args.coulomb or args.coulomb_enc, False, False, args.coulomb_enc
+    )
     common = {
         "G0": G0,
         "preset": preset,
@@ -117,6 +119,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     design_cmd = (
         f"flexobs design --model {args.model} --observer kalman"
         + (" --coulomb" if args.coulomb else "")
+        + (" --coulomb-enc" if args.coulomb_enc else "")
         + f" --params {args.params} --kalman-g {args.out} --encoder-bits {args.encoder_bits}"
         + (f" --noise-std {args.noise_std:g}" if args.noise_std else "")
     )
@@ -164,7 +167,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--observer", choices=("kalman",), required=True, help="kalman (a Luenberger has no Q, R)"
     )
-    p.add_argument("--coulomb", action="store_true", help="Coulomb compensation (Eq. (27))")
+    types.add_coulomb_options(p)
     p.add_argument("--out", required=True, metavar="G.json", help="where the tuned G goes")
     p.add_argument("--time", default="time", metavar="COL", help="time column [s] (k Ts)")
     p.add_argument("--current", default="Iref2", metavar="COL", help="current reference [A]")

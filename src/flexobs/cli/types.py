@@ -5,7 +5,15 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["Parser", "SEED_MAX", "ENCODER_BITS_MAX", "seed", "encoder_bits", "finite_float"]
+__all__ = [
+    "Parser",
+    "SEED_MAX",
+    "ENCODER_BITS_MAX",
+    "seed",
+    "encoder_bits",
+    "finite_float",
+    "add_coulomb_options",
+]
 
 #: seeds are integers in 0..2**31-1 in every command (the FMUs' seed parameter is an Int32)
 SEED_MAX = 2**31 - 1
@@ -51,3 +59,15 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"flexobs: error: {message} (see {self.prog} --help)\n")
+
+
+def add_coulomb_options(p: argparse.ArgumentParser) -> None:
+    """--coulomb (Eq. (27) at the estimate) or --coulomb-enc (at the encoder's velocity)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--coulomb", action="store_true", help="Coulomb compensation (Eq. (27))")
+    g.add_argument(
+        "--coulomb-enc",
+        action="store_true",
+        help="Eq. (27)'s compensation at the encoder's velocity (q2m(k)-q2m(k-1))/Ts "
+        "(variant suffix +coulomb-enc)",
+    )

@@ -37,6 +37,7 @@ __all__ = [
     "friction_handling",
     "design_contrast",
     "motor_sensitivity",
+    "slowest_pole_hz",
 ]
 
 #: (what, plant changes): the robot's effects that no observer model holds
@@ -162,10 +163,11 @@ def friction_handling(run: Run) -> str:
         if do.rejected:
             m, f, g = do.rejected[0]
             text += f"; m={m} at {f:g} Hz is refused with noise gain {g:.3g}"
-        inner = str(Variant(v.n, v.kind, v.coulomb, False))
+        inner = str(v.without_do())
         return text + f"; without a DO the fit is {row_fit(run, variant=inner):.1f} %"
     if v.coulomb:
-        return "Eq. (27) compensates its atan part only"
+        at = "the encoder's velocity" if v.coulomb_encoder else "the estimate"
+        return f"Eq. (27) at {at} compensates its atan part only"
     comp = str(v.with_compensation("coulomb"))
     fit = row_fit(run, variant=comp)
     radius = _design(run, comp).rest_radius
@@ -229,4 +231,15 @@ def design_contrast(nominal: Run, identified: Run) -> str:
     if np.array_equal(_design(same_set).L, di.L):
         return "the identified preset has no gains of its own for this model: the set alone"
     sn, si = motor_sensitivity(dn), motor_sensitivity(di)
+    if max(abs(sn), abs(si)) < 1e-9:  # rounding: a model state (5-state tau_ext) integrates it
+        fa, fb = slowest_pole_hz(dn), slowest_pole_hz(di)
+        return (
+            "both designs reject a constant motor-side disturbance (a model state integrates "
+            f"it); their slowest observer pole {fa:.3g} -> {fb:.3g} Hz"
+        )
     return f"dq2_hat's sensitivity to a motor-side disturbance {sn:.2g} -> {si:.2g} rad/s per A"
+
+
+def slowest_pole_hz(design: Any) -> float:
+    """The slowest pole of the inner observer, |ln z| / (2 pi Ts) [Hz]."""
+    return float(np.min(np.abs(np.log(design.poles.astype(complex)))) / (2 * np.pi * TS))

@@ -115,7 +115,7 @@ def robot_findings(
     sweep's Run objects by key; with them, a statement that differs says why, with numbers
     (``diagnosis``)."""
     from flexobs.batch.report.diagnosis import design_contrast, unmodelled_reason
-    from flexobs.batch.report.tables import PAPER_ROBOT
+    from flexobs.batch.report.tables import PAPER_ROBOT, paper_robot_variant
 
     out = []
     for traj in ("normal", "exciting"):
@@ -144,10 +144,11 @@ def robot_findings(
                 detail,
             )
         )
+    ours = {t: {paper_robot_variant(v) for v in labels} for t, labels in PAPER_ROBOT.items()}
     paper_rows = [
         r
         for r in rows
-        if r["variant"] in PAPER_ROBOT.get(r["trajectory"], {})
+        if r["variant"] in ours.get(r["trajectory"], set())
         and (r["design"], r["preset"]) in _PAPER_COLUMNS
     ]
     if paper_rows:
@@ -172,7 +173,7 @@ def robot_findings(
         out.append(
             Finding(
                 f"every row the paper reports is computed and fits >= {ROBOT_FIT_MIN:g} % "
-                "(the paper's lowest: 89.36 %)",
+                "(the paper's lowest: 89.36 %; our rows with Eq. (27) at the encoder's velocity)",
                 not low,
                 detail,
             )

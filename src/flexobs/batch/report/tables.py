@@ -13,6 +13,8 @@ import numpy as np
 __all__ = [
     "PAPER_TABLE7",
     "PAPER_ROBOT",
+    "PAPER_ROBOT_COMPENSATION",
+    "paper_robot_variant",
     "PAPER_TABLE1",
     "COMPENSATIONS",
     "KALMAN_ROWS",
@@ -67,6 +69,25 @@ PAPER_TABLE1: dict[int, str] = {
 
 TABLE7_ORDER = ("4L", "6L", "6K", "5L", "5K", "7K")  # the paper's row order
 COMPENSATIONS = ("none", "coulomb", "do", "coulomb+do")
+#: The friction compensation of our rows for the paper's Tables 10-13 (issue 17). The paper
+#: labels its robot observers by their DO only (Sec. 5: a Coulomb feed-forward, a DO, or both
+#: handle the motor friction) and does not say whether they had a Coulomb model. Ours have
+#: Eq. (27) at the encoder's velocity: at the estimate it destabilises 7K at rest
+#: (ObserverDesign.rest_radius 1.0097), and our robot's Coulomb + Stribeck friction left to the
+#: DO alone is faster than any DO within the noise-gain bound can follow. The rows as labelled
+#: and with Eq. (27) at the estimate are reported beside them.
+PAPER_ROBOT_COMPENSATION = "coulomb-enc"
+
+
+def paper_robot_variant(label: str) -> str:
+    """Our variant for the paper's robot row ``label`` (``7K`` -> ``7K+coulomb-enc``, ``6L+do``
+    -> ``6L+coulomb-enc+do``): :data:`PAPER_ROBOT_COMPENSATION` added."""
+    from flexobs.model.variants import Variant
+
+    v = Variant.parse(label)
+    return str(v.with_compensation(PAPER_ROBOT_COMPENSATION + ("+do" if v.do else "")))
+
+
 KALMAN_ROWS = ("6K+do", "5K", "7K")
 LUENBERGER_ROWS = ("6L+do", "5L", "4L+do")
 #: robot design columns: (design set, gain preset, heading)
@@ -162,7 +183,9 @@ def table7_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str) -> str:
     """One of Tables 10-13: ``kind`` "K" (Kalman) or "L" (Luenberger); each of the paper's
-    rows as labelled (DO yes/no) and, where the sweep has it, with the Coulomb model too."""
+    rows as labelled (DO yes/no) and, where the sweep has them, with Eq. (27) at the estimate
+    and at the encoder; the row checked against the paper's (:func:`paper_robot_variant`) in
+    bold."""
     from flexobs.model.variants import Variant
 
     rs = [r for r in rows if r["trajectory"] == trajectory]
@@ -171,10 +194,12 @@ def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str
     body = []
     for v in KALMAN_ROWS if kind == "K" else LUENBERGER_ROWS:
         pv = Variant.parse(v)
-        for variant in (v, str(Variant(pv.n, pv.kind, True, pv.do))):
+        ours = paper_robot_variant(v)
+        for variant in (v, str(pv.with_compensation("coulomb+do" if pv.do else "coulomb")), ours):
             if variant not in have:
                 continue
-            line = [f"{pv.n}-state", "YES" if pv.do else "NO", variant]
+            name = f"**{variant}**" if variant == ours else variant
+            line = [f"{pv.n}-state", "YES" if pv.do else "NO", name]
             line += [cells.get((variant, d, p), Cell(())).text() for d, p, _ in ROBOT_COLUMNS]
             paper = PAPER_ROBOT[trajectory][v]
             line += [f"{paper[0]:.2f}", f"{paper[1]:.2f}"]
@@ -187,7 +212,11 @@ def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str
         "paper: nominal",
         "paper: ident.",
     ]
-    return _md_table(header, body)
+    return (
+        _md_table(header, body)
+        + "\n\nIn bold: our row for the paper's, with Eq. (27)'s Coulomb compensation at the "
+        "encoder's velocity (the paper does not say whether its robot observers had one)."
+    )
 
 
 def table1_markdown(costs: Sequence[Any], note: str = "") -> str:
