@@ -11,8 +11,16 @@ a median over interleaved repeats, and each ratio compares figures of the same m
    the ratio to the limit (goal >= 50 %) and the efficiency rate(2) / (2 rate(1)) (goal
    >= 90 %);
 3. the same with 4-s runs on workers started by dask's CLI (`dask scheduler`, `dask worker
-   ... --nthreads 1`; one cluster of 1 worker and one of 2, already running; with README's
+   ... --nthreads 1`; one cluster of 1 worker and one of 2, already running, the other one
+   stopped (SIGSTOP) while one is measured, as a user would have only one; with README's
    DASK_ environment, `--dask-defaults` without);
+
+beside 2 and 3, the machine's own scaling of the same runs without dask, interleaved with the
+sweeps: the runs in one plain process (`simulate_ssp` in a loop: no rows, statistics or
+table), then the same runs in each of two processes at once (their rates summed: what a
+perfect dynamic balancing of two workers would reach). On a VM the second vCPU slows the
+first (shared caches, the host's other tenants): these say how much in those minutes, and
+what share of two plain processes' throughput the two workers reach;
 
 with each sweep figure the CPU ms per run (medians) of the sweep's loop in this process, of
 its dask threads (a LocalCluster's scheduler and nannies run there), of the CLI scheduler and
@@ -39,6 +47,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # no BLAS threads spinning on the other core
@@ -201,6 +210,66 @@ def start_cli_cluster(
     return address, procs
 
 
+def plain_worker(n: int, stop: float) -> int:
+    """``--plain-worker N STOP``: load the .ssp, warm up, say "ready", then on a line of stdin
+    run the sweep's first N runs of STOP s in this process and print the seconds taken."""
+    from flexobs.ssp.simulation import LoadedSystem, simulate_ssp
+
+    runs = spec(ROOT / "build" / "flexobs-fmi3.ssp", n, stop).runs
+    system = LoadedSystem(ROOT / "build" / "flexobs-fmi3.ssp")
+    for r in runs[:4]:
+        simulate_ssp(system, engine="native", **r.simulate_kwargs())
+    print("ready", flush=True)
+    sys.stdin.readline()
+    t0 = time.perf_counter()
+    for r in runs:
+        simulate_ssp(system, engine="native", **r.simulate_kwargs())
+    print(time.perf_counter() - t0, flush=True)
+    system.close()
+    return 0
+
+
+def plain_rate(n: int, stop: float, processes: int) -> float:
+    """Runs per second of ``processes`` plain processes (no dask), each running the same n runs
+    at once after all are loaded and warm: the sum of their own rates."""
+    argv = [sys.executable, __file__, "--plain-worker", str(n), str(stop)]
+    ps = [subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+          for _ in range(processes)]  # fmt: skip
+    try:
+        for p in ps:
+            if p.stdout.readline().strip() != "ready":
+                raise SystemExit("a plain benchmark process failed to start")
+        for p in ps:
+            p.stdin.write("\n")
+            p.stdin.flush()
+        return sum(n / float(p.stdout.readline()) for p in ps)
+    finally:
+        for p in ps:
+            p.wait()
+
+
+@contextmanager
+def stopped(procs: list[subprocess.Popen]):
+    """A CLI cluster's processes (their whole process groups) stopped meanwhile."""
+    for p in procs:
+        os.killpg(p.pid, signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGCONT)
+
+
+def print_machine(plain: dict[int, list[float]], rates: tuple[float, float]) -> None:
+    """The plain processes' rates and scaling (medians), and the sweeps' share of their rates."""
+    m1, m2 = statistics.median(plain[1]), statistics.median(plain[2])
+    for w, m, r in ((1, m1, rates[0]), (2, m2, rates[1])):
+        print(f"  machine, {w} plain process{'es' if w > 1 else '  '} {m:7.1f} runs/s   "
+              f"[{', '.join(f'{x:.1f}' for x in plain[w])}]   the sweep's {w} "
+              f"worker{'s' if w > 1 else ' '} reach {100 * r / m:5.1f} % of it")  # fmt: skip
+    print(f"  machine's own scaling {100 * m2 / (2 * m1):5.1f} %  (2 plain / 2 x 1 plain, no dask)")
+
+
 def e2e(ssp: Path, reps: int) -> tuple[float, float, float]:
     """Medians: `flexobs simulate` wall time, its loop time, the import baseline [s]."""
     exe = shutil.which("flexobs")
@@ -236,7 +305,10 @@ def main() -> int:
         action="store_true",
         help="start the CLI cluster with dask's default settings, not README's environment",
     )
+    ap.add_argument("--plain-worker", nargs=2, metavar=("N", "STOP"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.plain_worker:
+        return plain_worker(int(args.plain_worker[0]), float(args.plain_worker[1]))
     from flexobs.ssp.product import build_all
 
     build = ROOT / "build"
@@ -260,6 +332,7 @@ def main() -> int:
         sweep_rate(spec(ssp, 4, 0.4), tmp, workers=2)
         rates: dict[int, list[float]] = {1: [], 2: []}
         cpus: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+        plain: dict[int, list[float]] = {1: [], 2: []}
         loops = []
         for _ in range(args.reps):
             loops.append(loop_seconds(ssp, two))
@@ -267,6 +340,8 @@ def main() -> int:
                 rate, cpu = sweep_rate(two, tmp, workers=w)
                 rates[w].append(rate)
                 cpus[w].append(cpu)
+            for w in (1, 2):
+                plain[w].append(plain_rate(len(two.runs), 2.0, w))
         loop = statistics.median(loops)
         print(f"\n2-s runs ({len(two.runs)} per sweep; LocalCluster started by each sweep, "
               "its start included, after one warm-up sweep that starts the forkserver; "
@@ -280,6 +355,7 @@ def main() -> int:
                   f"[{', '.join(f'{x:.1f}' for x in rates[w])}]")  # fmt: skip
             print(f"              {cpu_line(cpus[w], loop)}")
         print(f"  efficiency {100 * r2 / (2 * r1):5.1f} %  (2-worker / 2 x 1-worker; goal >= 90 %)")
+        print_machine(plain, (r1, r2))
 
         four = spec(ssp, args.cli_runs, 4.0)
         a1, p1 = start_cli_cluster(tmp / "cli1", 1, not args.dask_defaults)
@@ -290,11 +366,16 @@ def main() -> int:
             sweep_rate(spec(ssp, 4, 0.4), tmp, scheduler=address)
         cli: dict[int, list[float]] = {1: [], 2: []}
         cli_cpus: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+        plain4: dict[int, list[float]] = {1: [], 2: []}
         loops4 = []
         for _ in range(args.reps):
-            loops4.append(loop_seconds(ssp, four))
-            for w, address, ps in ((1, a1, p1), (2, a2, p2)):
-                rate, cpu = sweep_rate(four, tmp, cli=ps, scheduler=address)
+            with stopped(p1 + p2):
+                loops4.append(loop_seconds(ssp, four))
+                for w in (1, 2):
+                    plain4[w].append(plain_rate(len(four.runs), 4.0, w))
+            for w, address, ps, other in ((1, a1, p1, p2), (2, a2, p2, p1)):
+                with stopped(other):
+                    rate, cpu = sweep_rate(four, tmp, cli=ps, scheduler=address)
                 cli[w].append(rate)
                 cli_cpus[w].append(cpu)
         loop4 = statistics.median(loops4)
@@ -309,7 +390,8 @@ def main() -> int:
                   f"{100 * r * loop4 / w:5.1f} % of the limit   "
                   f"[{', '.join(f'{x:.1f}' for x in cli[w])}]")  # fmt: skip
             print(f"              {cpu_line(cli_cpus[w], loop4)}")
-        print(f"  efficiency {100 * c2 / (2 * c1):5.1f} %")
+        print(f"  efficiency {100 * c2 / (2 * c1):5.1f} %  (goal >= 90 %)")
+        print_machine(plain4, (c1, c2))
 
         wall, loop10, base = e2e(ssp, 2 * args.reps + 1)
         over = wall - loop10 - base
