@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -430,6 +432,28 @@ def test_a_sweeps_local_cluster_polls_less_and_uses_a_forkserver_on_linux():
         scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
         assert scheduler_tick == 1.0
     assert dask.config.get("distributed.admin.tick.interval") == callers  # left as it was
+
+
+PRELOAD_CASE = """
+import sys
+from flexobs.batch.runner import WORKER_MODULES, cluster_client
+
+with cluster_client(1) as c:
+    (missing,) = c.run(lambda: [m for m in WORKER_MODULES if m not in sys.modules]).values()
+print(repr(missing))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the forkserver is Linux's")
+def test_a_local_clusters_workers_start_with_the_worker_modules_imported():
+    """dask's forkserver preloads flexobs's worker modules (scipy, fmpy, the designs, the
+    loop), so a worker of a new LocalCluster has them before its first task instead of
+    importing them in every sweep; in a fresh process, whose forkserver is not yet running."""
+    out = subprocess.run(
+        [sys.executable, "-c", PRELOAD_CASE], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
 def _runs_failing_on_seed_1(runs, *args):

@@ -370,7 +370,9 @@ def local_cluster_config() -> dict[str, Any]:
     on 2 workers, 1.1 s for the first cluster of a process, then 0.24 s to start and 0.05 s to
     close, as fast as ``fork``, which would fork the sweep's own process while dask's event
     loop thread runs (unsafe with threads: Python 3.12 warns, 3.14 stopped defaulting to it).
-    Elsewhere (macOS, Windows) dask's default stays; a configured start method is kept."""
+    The server also preloads :data:`WORKER_MODULES` (scipy, fmpy, flexobs's designs and loop):
+    measured, a worker's first run then takes 0.12-0.19 s instead of 0.19-0.32 s, in every
+    sweep. Elsewhere (macOS, Windows) dask's default stays; a configured start method is kept."""
     import multiprocessing
     import sys
 
@@ -385,6 +387,36 @@ def local_cluster_config() -> dict[str, Any]:
     ):
         cfg["distributed.worker.multiprocessing-method"] = "forkserver"
     return cfg
+
+
+#: what a worker imports for its runs (designs, loading the .ssp, the native loop): preloaded
+#: in dask's forkserver with dask's own list, so that each worker forked from it starts with
+#: them instead of importing them again in every cluster (:func:`local_cluster_config`)
+WORKER_MODULES = (
+    "scipy.linalg",
+    "fmpy",
+    "flexobs.batch.worker",
+    "flexobs.ssp.simulation",
+    "flexobs.design",
+    "flexobs.design.lpv",
+    "flexobs.design.fmu_parameters",
+    "flexobs.cosim.native",
+)
+
+
+def _preload_worker_modules() -> None:
+    """Add :data:`WORKER_MODULES` to the forkserver's preload list (kept if the server already
+    runs: then it has them, or they are imported at a worker's first run as before)."""
+    import multiprocessing.forkserver
+
+    from distributed.utils import get_mp_context
+
+    ctx = get_mp_context()  # sets dask's own preload list, once per process
+    if ctx.get_start_method() != "forkserver":
+        return
+    server = multiprocessing.forkserver._forkserver
+    have = list(getattr(server, "_preload_modules", None) or ["distributed"])
+    ctx.set_forkserver_preload(have + [m for m in WORKER_MODULES if m not in have])
 
 
 @contextmanager
@@ -405,6 +437,7 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
 
         try:
             with dask.config.set(local_cluster_config()):
+                _preload_worker_modules()
                 cluster = LocalCluster(
                     n_workers=max(1, workers),
                     threads_per_worker=1,
