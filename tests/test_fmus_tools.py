@@ -50,8 +50,11 @@ def test_fmpy_simulate_excitation_and_plant(built_fmus):
         assert np.array_equal(res[name], getattr(pr, name)), name
 
 
-def test_fmpy_simulate_observer_with_an_input_file(built_fmus, tmp_path):
-    """The Observer driven by a recorded log (Iref2, q2m) as fmpy's input file."""
+@pytest.mark.parametrize("variant", ["6L+coulomb", "7K+coulomb-enc"])
+def test_fmpy_simulate_observer_with_an_input_file(built_fmus, tmp_path, variant):
+    """The Observer driven by a recorded log (Iref2, q2m) as fmpy's input file; with Eq. (27)
+    at the estimate, and at the encoder's velocity (issue 17: q2m(k-1) kept across fmpy's
+    steps)."""
     pr = run_plant(Plant(NOMINAL, encoder_bits=0), Excitation().current(np.arange(K + 1)))
     log = tmp_path / "log.csv"
     np.savetxt(
@@ -64,7 +67,7 @@ def test_fmpy_simulate_observer_with_an_input_file(built_fmus, tmp_path):
     )
     from fmpy.util import read_csv
 
-    d = design_observer("6L+coulomb", NOMINAL)
+    d = design_observer(variant, NOMINAL)
     start = {k: v for k, v in observer_parameters(d).items()}
     res = simulate_fmu(
         str(built_fmus["Observer"][2]),
