@@ -86,6 +86,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.errors import InputError, unknown_name
+from flexobs.model.variants import COMPENSATIONS
 from flexobs.reference.plant import PLANT_OPTIONS  # the rest of a ``plant`` table: PlantParams
 
 __all__ = [
@@ -102,10 +103,10 @@ __all__ = [
 #: bumped when the meaning of a run key's inputs changes (old results are then not reused)
 SCHEMA_VERSION = 1
 
-#: run keys and their defaults (None = "not set": the product's default applies)
 #: what ``compensation`` may say: the Table 7 columns, and Eq. (27) at the encoder's velocity
-SPEC_COMPENSATIONS = ("none", "coulomb", "do", "coulomb+do", "coulomb-enc", "coulomb-enc+do")
+SPEC_COMPENSATIONS = (*COMPENSATIONS, "coulomb-enc", "coulomb-enc+do")
 
+#: run keys and their defaults (None = "not set": the product's default applies)
 RUN_KEYS: dict[str, Any] = {
     "variant": None,
     "compensation": None,
