@@ -170,8 +170,17 @@ def test_clocked_loop_refused_and_units_checked(tmp_path: Path, fmus: FmuSet) ->
         '<ssd:Connector name="u" kind="input"><ssc:Real unit="mA"/></ssd:Connector>',
     )
     p = write_ssp(tmp_path / "units.ssp", text, files)  # type: ignore[arg-type]
-    with pytest.raises(SSPError, match=r"units differ \('A' -> 'mA'\) and unit conversion is not"):
+    with pytest.raises(SSPError, match=r"units differ \('A' -> 'mA'\) and 'mA' is not defined"):
         load_ssp(p)
+    # defined in the SSD's Units, A -> mA is a factor of 1000 on the connection
+    units = (
+        '<ssd:Units><ssc:Unit name="mA"><ssc:BaseUnit A="1" factor="0.001"/></ssc:Unit>'
+        "</ssd:Units></ssd:SystemStructureDescription>"
+    )
+    defined = text.replace("</ssd:SystemStructureDescription>", units)
+    with load_ssp(write_ssp(tmp_path / "mA.ssp", defined, files)) as s:  # type: ignore[arg-type]
+        (c,) = s.connections
+        assert (c.factor, c.offset) == (1000.0, 0.0)
     text = text.replace("<ssd:Connection ", '<ssd:Connection suppressUnitConversion="true" ')
     p = write_ssp(tmp_path / "units.ssp", text, files)  # type: ignore[arg-type]
     load_ssp(p).close()

@@ -161,8 +161,15 @@ def test_connector_checks(
 
 def test_unsupported_structures_are_named(tmp_path: Path, fmus: FmuSet) -> None:
     nested = chain().replace("</ssd:Elements>", '<ssd:System name="Inner"/></ssd:Elements>', 1)
-    with pytest.raises(SSPError, match="nested system 'Inner': only flat systems"):
-        load_ssp(package(tmp_path, fmus, nested))
+    with load_ssp(package(tmp_path, fmus, nested)) as s:  # nested systems are flattened
+        assert s.nested_systems == ("Inner",) and list(s.components) == ["S", "A"]
+    dictionary = chain().replace(
+        "</ssd:Elements>",
+        '<ssd:SignalDictionaryReference name="D" dictionary="bus"/></ssd:Elements>',
+        1,
+    )
+    with pytest.raises(SSPError, match=r"line \d+: signal dictionaries are not supported \('D'\)"):
+        load_ssp(package(tmp_path, fmus, dictionary))
     mapping = chain(
         connections=[
             (

@@ -9,13 +9,22 @@ co-simulation:
   does not read from the XML, are read here with lxml;
 * the output dependencies of ModelStructure (FMI 3.0 Sec. 2.4.8, FMI 2.0 Sec. 2.2.8) are mapped
   to input *names*; a missing ``dependencies`` attribute means "depends on all inputs", as both
-  standards say, and an output missing from ModelStructure is treated the same way (conservative).
+  standards say, and an output missing from ModelStructure is treated the same way (conservative);
+* FMI 3.0 ``<Alias>`` names (Sec. 2.4.7.6) resolve to their variable (:meth:`FmuDescription.
+  resolve`), FMI 3.0 arrays (``<Dimension>``, Sec. 2.4.7.5) have their shape, and their
+  elements are named ``name[i]`` / ``name[i,j]`` (1-based, row-major as FMI 3 serializes
+  them: :meth:`FmuDescription.element`);
+* ``lenient=True`` turns the defects of fmpy's semantic checks that do not prevent a correct run
+  (an undefined unit, an Enumeration with continuous variability, ...) into one warning each;
+  the XSD and everything a run depends on stay errors.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import re
+import warnings
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -25,9 +34,25 @@ from fmpy.model_description import ModelDescription, ValidationError, read_model
 from lxml import etree
 
 from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES, check_member
+from flexobs.cosim.units import BaseUnit, from_fmpy
 from flexobs.errors import FlexobsError, FMUError, SSPError
 
-__all__ = ["Variable", "Clock", "FmuDescription", "read_fmu_description", "SSP_TYPE"]
+__all__ = [
+    "Variable",
+    "Clock",
+    "FmuDescription",
+    "read_fmu_description",
+    "SSP_TYPE",
+    "DescriptionWarning",
+]
+
+
+class DescriptionWarning(UserWarning):
+    """A modelDescription defect tolerated by ``lenient=True`` (one per defect)."""
+
+
+#: ``name[i]`` / ``name[i,j]``: an element of an FMI 3 array variable
+_ELEMENT = re.compile(r"(.+)\[(\d+(?:,\d+)*)\]")
 
 #: (FMI version, integer type) -> the C type's range (FMI 2.0 Sec. 2.1: fmi2Integer is a C int,
 #: 32 bits on every supported platform; FMI 3.0 Sec. 2.2: IntN/UIntN; FMI 3 enumerations are
@@ -87,6 +112,9 @@ class Variable:
     #: Integer/Enumeration variables: the values it can take, (lo, hi) inclusive -- its FMI
     #: type's range (FMI 2 Integer: Int32) narrowed by the declared min/max; None otherwise
     value_range: tuple[int, int] | None = None
+    #: FMI 3 arrays: the size of each dimension (its ``start`` or its structural parameter's
+    #: start value; -1 when neither is known); () for a scalar
+    shape: tuple[int, ...] = ()
 
     @property
     def ssp_type(self) -> str | None:
@@ -134,6 +162,42 @@ class FmuDescription:
     clocks: tuple[Clock, ...]
     log_categories: tuple[str, ...]
     can_be_instantiated_only_once_per_process: bool
+    #: FMI 3 ``<Alias>`` name -> the name of its variable
+    aliases: Mapping[str, str] = field(default_factory=dict)
+    #: the FMU's UnitDefinitions that have a BaseUnit
+    units: Mapping[str, BaseUnit] = field(default_factory=dict)
+    #: the defects ``lenient=True`` tolerated (empty when read strictly)
+    tolerated: tuple[str, ...] = ()
+
+    def resolve(self, name: str) -> Variable | None:
+        """The variable named ``name`` or one of its FMI 3 aliases, else None."""
+        var = self.variables.get(name)
+        if var is None and name in self.aliases:
+            var = self.variables[self.aliases[name]]
+        return var
+
+    def element(self, name: str) -> tuple[Variable, int] | None:
+        """``name[i]`` / ``name[i,j]`` of an FMI 3 array variable (or alias) as (variable,
+        0-based row-major offset), None when ``name`` is no such element.  Indices are 1-based
+        like the scalar families of FMI 2 structured names; SSPError when out of range."""
+        m = _ELEMENT.fullmatch(name)
+        var = self.resolve(m.group(1)) if m else None
+        if var is None or var.scalar or m is None:
+            return None
+        index = [int(i) for i in m.group(2).split(",")]
+        if len(index) != len(var.shape) or any(
+            not 1 <= i <= n for i, n in zip(index, var.shape, strict=True) if n >= 0
+        ):
+            raise SSPError(
+                f"FMU {self.label}: {name}: {var.name} has shape "
+                f"{'x'.join(str(n) for n in var.shape)}, indices are 1-based"
+            )
+        if any(n < 0 for n in var.shape):
+            raise SSPError(f"FMU {self.label}: {name}: the size of {var.name} is not known")
+        offset = 0
+        for i, n in zip(index, var.shape, strict=True):
+            offset = offset * n + (i - 1)
+        return var, offset
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -151,9 +215,12 @@ class FmuDescription:
         return deps
 
 
-def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
+def read_fmu_description(fmu: str | Path, label: str, *, lenient: bool = False) -> FmuDescription:
     """Read, validate (fmpy, i.e. the FMI XSD plus fmpy's checks) and digest an FMU's
-    modelDescription.xml.  ``fmu`` is the .fmu archive or its unpacked directory."""
+    modelDescription.xml.  ``fmu`` is the .fmu archive or its unpacked directory.
+
+    ``lenient``: fmpy's semantic checks (not the XSD) warn (:class:`DescriptionWarning`, one
+    line per defect) instead of refusing the FMU."""
     fmu = Path(fmu)
     if not fmu.exists():
         raise SSPError(f"FMU {label} does not exist")
@@ -163,14 +230,16 @@ def read_fmu_description(fmu: str | Path, label: str) -> FmuDescription:
     cached = _cache_load(key)
     if cached is not None:
         return replace(cached, label=label)
-    desc = _read_description(fmu, label)
-    _cache_store(key, desc)
+    desc = _read_description(fmu, label, lenient)
+    if not desc.tolerated:  # a defective description is read (and warned about) every time
+        _cache_store(key, desc)
     return desc
 
 
-def _read_description(fmu: Path, label: str) -> FmuDescription:
+def _read_description(fmu: Path, label: str, lenient: bool = False) -> FmuDescription:
+    tolerated: list[str] = []
     try:
-        md = _read_validated(fmu)
+        md = _read_validated(fmu, tolerated if lenient else None)
     except ValidationError as exc:
         raise FMUError(f"FMU {label}: invalid modelDescription.xml: {exc}") from None
     except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError) as exc:
@@ -191,7 +260,11 @@ def _read_description(fmu: Path, label: str) -> FmuDescription:
     if md.coSimulation is None:
         raise FMUError(f"FMU {label} has no Co-Simulation interface")
     version = int(md.fmiVersion.split(".")[0])
-    return _digest(md, version, label, _clock_attributes(fmu) if version == 3 else {})
+    desc = _digest(md, version, label, _clock_attributes(fmu) if version == 3 else {})
+    for problem in tolerated:
+        line = " ".join(str(problem).split())
+        warnings.warn(f"FMU {label}: tolerated (lenient): {line}", DescriptionWarning, 2)
+    return replace(desc, tolerated=tuple(tolerated)) if tolerated else desc
 
 
 # ------------------------------------------------------------------ the digests, cached
@@ -202,7 +275,7 @@ def _read_description(fmu: Path, label: str) -> FmuDescription:
 # Refusals are never kept: an invalid FMU is read and refused every time.
 
 #: bumped with the digest's layout (this module's hash changes with its code anyway)
-_CACHE_FORMAT = 1
+_CACHE_FORMAT = 2
 
 
 def _member_bytes(fmu: Path, name: str) -> bytes | None:
@@ -292,7 +365,7 @@ def _member_root(fmu: Path, name: str) -> etree._Element | None:
     return etree.fromstring(data) if data is not None else None
 
 
-def _read_validated(fmu: Path) -> ModelDescription:
+def _read_validated(fmu: Path, tolerated: list[str] | None = None) -> ModelDescription:
     """``fmpy.read_model_description(fmu, validate=True)``, the same checks in the same order
     (the FMI XSD, an FMI 3 buildDescription's XSD, fmpy's own rules), with the XSDs compiled
     once per process: fmpy compiles them on every call, ~10 ms each, twice per FMI 3 source
@@ -327,7 +400,9 @@ def _read_validated(fmu: Path) -> ModelDescription:
     problems = validation.validate_model_description(
         md, validate_variable_names=False, validate_model_structure=False
     )
-    if problems:
+    if problems and tolerated is not None:
+        tolerated.extend(problems)  # fmpy's own rules, beyond the XSD: lenient warns
+    elif problems:
         raise ValidationError(problems)
     return md
 
@@ -336,10 +411,14 @@ def _digest(
     md: ModelDescription, version: int, label: str, clock_attrs: Mapping[int, dict[str, str]]
 ) -> FmuDescription:
     variables: dict[str, Variable] = {}
+    aliases: dict[str, str] = {}
     clocks: list[Clock] = []
     for v in md.modelVariables:
         if getattr(v, "alias", None) is not None:
             continue  # FMI 3 alias entries repeat their base variable under another name
+        for a in getattr(v, "aliases", ()) or ():
+            if a.name and a.name != v.name:
+                aliases[a.name] = v.name
         items: dict[str, int] = {}
         if v.type == "Enumeration" and v.declaredType is not None:
             items = {it.name: int(it.value) for it in getattr(v.declaredType, "items", [])}
@@ -358,6 +437,7 @@ def _digest(
             scalar=not v.dimensions,
             enumeration_items=items,
             value_range=_value_range(v, version, label),
+            shape=_shape(v, md),
         )
         if v.type == "Clock":
             a = clock_attrs.get(int(v.valueReference), {})
@@ -407,7 +487,29 @@ def _digest(
         clocks=tuple(clocks),
         log_categories=tuple(c.name for c in md.logCategories),
         can_be_instantiated_only_once_per_process=bool(cs.canBeInstantiatedOnlyOncePerProcess),
+        aliases={a: b for a, b in aliases.items() if a not in variables},
+        units=from_fmpy(getattr(md, "unitDefinitions", ())),
     )
+
+
+def _shape(v: object, md: ModelDescription) -> tuple[int, ...]:
+    """An FMI 3 array's dimensions (FMI 3.0 Sec. 2.4.7.5): ``start``, else the start value of
+    the structural parameter ``valueReference`` names; -1 where neither gives a size."""
+    dims = getattr(v, "dimensions", None) or ()
+    out = []
+    for d in dims:
+        text = getattr(d, "start", None)
+        if text in (None, "") and getattr(d, "valueReference", None) is not None:
+            ref = getattr(d, "variable", None)
+            if ref is None:
+                by_vr = {int(x.valueReference): x for x in md.modelVariables}
+                ref = by_vr.get(int(d.valueReference))
+            text = getattr(ref, "start", None)
+        try:
+            out.append(int(str(text)))
+        except ValueError:
+            out.append(-1)
+    return tuple(out)
 
 
 def _value_range(v: object, version: int, label: str) -> tuple[int, int] | None:

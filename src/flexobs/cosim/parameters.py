@@ -12,15 +12,19 @@ SSP 1.0 semantics implemented (SSD ``ssd:ParameterBinding`` and the SSV/SSM form
   entries (``source`` -> ``target``) and transforms their values (``ssc:LinearTransformation``
   for Real, ``ssc:IntegerMappingTransformation`` / ``ssc:BooleanMappingTransformation``,
   ``ssc:EnumerationMappingTransformation``); names without a mapping entry are used as they are;
-* component-level names are the FMU's variable names; system-level names are hierarchical,
-  ``<Component>.<variable>``.
+* component-level names are the FMU's variable names (or FMI 3 aliases); system-level names
+  are hierarchical, ``<Component>.<variable>``, relative to the system that holds the binding
+  (a nested system's binding has the system's path as its ``scope``);
+* SSP 2.0 parameter sets may type values with the FMI 3 names (``ssv:Float64``, ``ssv:Int32``,
+  ...): they are read as Real and Integer.
 
 Precedence (lowest to highest), following SSP 1.0's ParameterBinding rules:
 
 1. the FMU's own start values;
 2. component-level bindings, in document order (a later binding overrides an earlier one);
-3. system-level bindings, in document order ("bindings at a system level take precedence over
-   bindings at a ... component level");
+3. system-level bindings, the innermost system first and the root system last, each system's
+   in document order ("bindings at a higher hierarchy level take precedence over lower levels",
+   SSP 1.0 Sec. 5.2.3);
 4. run-time overrides (:class:`flexobs.cosim.Master`'s ``extra_parameters``), in the order given.
 
 Deliberate strictness beyond SSP 1.0: the standard says names that match no variable "are
@@ -64,6 +68,13 @@ __all__ = [
 Scalar = float | int | bool | str
 
 _SSV_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+#: SSP 2.0's FMI 3 value types and the SSP 1.0 kind they are read as
+_SSV2_TYPES = {
+    "Float64": "Real",
+    "Float32": "Real",
+    **{t: "Integer" for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32")},
+    **{t: "Integer" for t in ("Int64", "UInt64")},
+}
 
 
 @dataclass(frozen=True)
@@ -132,6 +143,9 @@ class ParameterBinding:
     prefix: str = ""
     mapping: ParameterMapping | None = None
     where: str = ""  # "component Plant" or "system Sys", for messages
+    #: the path of the nested system that holds the binding (``"Sub."``), prepended to every
+    #: name after prefix and mapping: the flat system's name of what it binds
+    scope: str = ""
 
 
 @dataclass(frozen=True)
@@ -156,12 +170,17 @@ def parse_parameter_set(root: etree._Element, origin: str) -> ParameterSet:
         if name in values:
             raise SSPError(f"{origin}: parameter {name!r} is given twice")
         typed = [c for c in p if etree.QName(c).namespace == NS["ssv"]]
-        typed = [c for c in typed if etree.QName(c).localname in _SSV_TYPES]
+        typed = [c for c in typed if etree.QName(c).localname in (*_SSV_TYPES, *_SSV2_TYPES)]
         if not typed:
             raise SSPError(f"{origin}: parameter {name!r} has no value")
         el = typed[0]
         kind = etree.QName(el).localname
-        values[name] = _parameter_value(kind, el, origin, name)
+        if el.find("ssc:Dimension", NS) is not None or el.find("ssv:Dimension", NS) is not None:
+            raise SSPError(
+                f"{origin}: line {el.sourceline}: parameter {name!r}: array parameter values "
+                f"(SSP 2.0) are not supported; give the elements as scalars name[i]"
+            )
+        values[name] = _parameter_value(_SSV2_TYPES.get(kind, kind), el, origin, name)
     return ParameterSet(name=root.get("name", ""), values=values, origin=origin)
 
 
@@ -308,7 +327,7 @@ def resolve_parameters(
                 _assign(out, fmus, comp, target, pv, entry, b.values.origin, b.where, shown)
     for b in system_bindings:
         for target, pv, entry in _mapped(b):
-            comp, var = _split_system_name(target, fmus, b)
+            comp, var = _split_system_name(b.scope + target, fmus, b)
             shown = _shown(target, entry, b)
             _assign(out, fmus, comp, var, pv, entry, b.values.origin, b.where, shown)
     return apply_overrides(out, fmus, overrides or {})
@@ -419,7 +438,7 @@ def _assign(
     shown: str | None = None,
 ) -> None:
     fmu = fmus[comp]
-    var = fmu.variables.get(name)
+    var = fmu.resolve(name)  # a name or an FMI 3 alias
     ctx = f"{origin} ({where})"
     if var is None:
         hint = close_matches(name, fmu.variables)
@@ -442,7 +461,7 @@ def _assign(
             f"{ctx}: {comp}.{name} has unit {var.unit!r} but the parameter is given in "
             f"{pv.unit!r}; unit conversion is not supported"
         )
-    out[comp][name] = AppliedParameter(variable=var, value=value, origin=ctx)
+    out[comp][var.name] = AppliedParameter(variable=var, value=value, origin=ctx)
 
 
 def _convert(pv: ParameterValue, var: Variable, ctx: str, full: str) -> Scalar:

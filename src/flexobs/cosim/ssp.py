@@ -47,9 +47,11 @@ from flexobs.cosim.archive import (
     remove_unpacked,
 )
 from flexobs.cosim.description import FmuDescription, read_fmu_description
+from flexobs.cosim.hierarchy import Connector, Flat, Node, compose, flatten, read_connector
 from flexobs.cosim.parameters import (
     AppliedParameter,
     LinearTransformation,
+    MappingTransformation,
     ParameterBinding,
     ParameterMapping,
     ParameterSet,
@@ -57,10 +59,11 @@ from flexobs.cosim.parameters import (
     parse_parameter_set,
     parse_ssm_bytes,
     parse_ssv_bytes,
-    parse_transformation,
     resolve_parameters,
 )
-from flexobs.cosim.xsd import NS, parse_xml, validate
+from flexobs.cosim.ssp2 import ClockLink, check_clock, refuse_unrun, validate_document
+from flexobs.cosim.units import BaseUnit, parse_units
+from flexobs.cosim.xsd import NS, parse_xml
 from flexobs.errors import SSPError, close_matches
 
 __all__ = [
@@ -83,6 +86,12 @@ _KIND_CAUSALITY = {
     "output": ("output",),
     "parameter": ("parameter", "structuralParameter"),
     "calculatedParameter": ("calculatedParameter",),
+    # SSP 2.0
+    "structuralParameter": ("structuralParameter",),
+    "local": ("local",),
+    "constant": ("output", "local"),
+    "inout": (),
+    "unspecified": (),
 }
 
 
@@ -95,16 +104,6 @@ class Endpoint:
 
     def __str__(self) -> str:
         return f"{self.component}.{self.variable}"
-
-
-@dataclass(frozen=True)
-class Connector:
-    """An ``ssd:Connector`` of a component."""
-
-    name: str
-    kind: str
-    type: str | None = None  # ssc type (Real, Integer, ...) if the SSD gives one
-    unit: str | None = None
 
 
 @dataclass(frozen=True)
@@ -167,6 +166,14 @@ class SSP:
         #: component -> variable -> value from the SSD's bindings (SSP precedence applied)
         self.parameters = parameters
         self.default_stop_time = default_stop_time
+        #: DefaultExperiment startTime (0 when not given)
+        self.default_start_time = 0.0
+        #: the SSD's version attribute ("1.0", "2.0", ...)
+        self.version = "1.0"
+        #: SSP 2.0: the root system's clocks that drive the FMUs' input clocks
+        self.clock_links: tuple[ClockLink, ...] = ()
+        #: the paths of the nested systems that were flattened ("Sub", "Sub.Inner", ...)
+        self.nested_systems: tuple[str, ...] = ()
         #: unpacks further members of the archive on demand (None: an unpacked directory)
         self._unpacker: Unpacker | None = None
         #: parameter sets read from the archive (:func:`read_parameter_source`)
@@ -217,12 +224,23 @@ class SSP:
         return f"SSP({str(self.path)!r}, system={self.name!r}, components={list(self.components)})"
 
 
-def load_ssp(path: str | os.PathLike[str], *, ssd: str = "SystemStructure.ssd") -> SSP:
-    """Load and validate an SSP 1.0 package (a ``.ssp`` zip or its unpacked directory).
+def load_ssp(
+    path: str | os.PathLike[str],
+    *,
+    ssd: str = "SystemStructure.ssd",
+    system: str | None = None,
+    lenient: bool = False,
+) -> SSP:
+    """Load and validate an SSP 1.0 or 2.0 package (a ``.ssp`` zip or its unpacked directory).
 
-    ``ssd`` selects the system structure inside the package (SSP 1.0 allows variant SSDs; the
-    default one is ``SystemStructure.ssd``).  Raises :class:`SSPError` for anything malformed
-    or inconsistent and :class:`flexobs.errors.FMUError` for an unreadable FMU.
+    ``ssd`` selects the system structure inside the package (SSP allows variant SSDs; the
+    default one is ``SystemStructure.ssd``); ``system`` does the same by the file name of an
+    .ssd in the package (``"Variant"`` or ``"Variant.ssd"``) or by the ``name`` of its
+    SystemStructureDescription, and wins over ``ssd``.  Nested systems are flattened
+    (:mod:`flexobs.cosim.hierarchy`).  ``lenient`` turns the modelDescription defects that do
+    not prevent a correct run into one :class:`~flexobs.cosim.description.DescriptionWarning`
+    each.  Raises :class:`SSPError` for anything malformed or inconsistent and
+    :class:`flexobs.errors.FMUError` for an unreadable FMU.
     """
     path = Path(path)
     unpacker: Unpacker | None = None
@@ -230,21 +248,75 @@ def load_ssp(path: str | os.PathLike[str], *, ssd: str = "SystemStructure.ssd") 
         directory, owned = path, False
     elif path.is_file():
         directory, owned = Path(tempfile.mkdtemp(prefix="flexobs-ssp-")), True
-        try:
-            unpacker = _unpack_referenced(path, directory, ssd)
-        except BaseException:
-            shutil.rmtree(directory, ignore_errors=True)
-            raise
     else:
         raise SSPError(f"SSP {path} does not exist")
     try:
-        ssp = _load(path, directory, ssd, owned)
+        if system is not None:
+            ssd = _choose_ssd(path, directory, system)
+        elif owned and ssd == "SystemStructure.ssd":
+            ssd = _default_ssd(path)
+        if owned:
+            unpacker = _unpack_referenced(path, directory, ssd)
+        ssp = _load(path, directory, ssd, owned, lenient)
         ssp._unpacker = unpacker
         return ssp
     except BaseException:
         if owned:
             shutil.rmtree(directory, ignore_errors=True)
         raise
+
+
+def _ssd_names(path: Path) -> list[str]:
+    """The .ssd files at the top of a package (archive or directory)."""
+    if path.is_dir():
+        return sorted(p.name for p in path.glob("*.ssd"))
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return sorted(n for n in zf.namelist() if n.endswith(".ssd") and "/" not in n)
+    except (zipfile.BadZipFile, OSError):
+        return []  # the unpacker says what is wrong with the archive
+
+
+def _default_ssd(path: Path) -> str:
+    """SystemStructure.ssd; an archive without one but with other .ssd files needs a choice."""
+    names = _ssd_names(path)
+    if names and "SystemStructure.ssd" not in names:
+        raise SSPError(
+            f"{path} has no SystemStructure.ssd; choose one of its systems with system= "
+            f"(--system): {', '.join(names)}"
+        )
+    return "SystemStructure.ssd"
+
+
+def _choose_ssd(path: Path, directory: Path, system: str) -> str:
+    """The .ssd that ``system`` names: a file name (with or without .ssd) or the name
+    attribute of a SystemStructureDescription."""
+    names = _ssd_names(path)
+    for candidate in (system, f"{system}.ssd"):
+        if candidate in names:
+            return candidate
+    by_name = []
+    for n in names:
+        data = (path / n).read_bytes() if path.is_dir() else _read_member(path, n)
+        try:
+            root = parse_xml(data, n)
+        except SSPError:
+            continue
+        if root.get("name") == system:
+            by_name.append(n)
+    if len(by_name) == 1:
+        return by_name[0]
+    if len(by_name) > 1:
+        raise SSPError(
+            f"{path}: system {system!r} is the name of {', '.join(by_name)}: give the file"
+        )
+    raise SSPError(f"{path}: no system {system!r}; its .ssd files: {', '.join(names) or 'none'}")
+
+
+def _read_member(archive: Path, name: str) -> bytes:
+    check_member(archive, name, f"SSP {archive.name}", MAX_DESCRIPTION_BYTES)
+    with zipfile.ZipFile(archive) as zf:
+        return zf.read(name)
 
 
 def _unpack_referenced(archive: Path, directory: Path, ssd: str) -> Unpacker:
@@ -292,35 +364,29 @@ def _resolve(base: Path, uri: str, what: str) -> Path:
     return base.joinpath(*rel.parts)
 
 
-def _load(path: Path, directory: Path, ssd_name: str, owned: bool) -> SSP:
+def _load(path: Path, directory: Path, ssd_name: str, owned: bool, lenient: bool = False) -> SSP:
     ssd_file = _resolve(directory, ssd_name, "SSD")
     label = f"{path.name}/{ssd_name}" if path.is_file() else str(ssd_file)
     if not ssd_file.is_file():
         raise SSPError(f"{path} contains no {ssd_name}")
     root = parse_xml(ssd_file.read_bytes(), label)
-    validate(root, "ssd", label)
+    validate_document(root, "ssd", label)
     base = ssd_file.parent
     system = root.find("ssd:System", NS)
     sys_name = system.get("name")
 
-    # system connectors are allowed as long as nothing connects to them (see _connections)
-    for el in system.iterfind("ssd:Elements/*", NS):
-        local = etree.QName(el).localname
-        if local == "System":
-            raise SSPError(
-                f"{label}: nested system {el.get('name')!r}: only flat systems are supported"
-            )
-        if local == "SignalDictionaryReference":
-            raise SSPError(f"{label}: signal dictionaries are not supported ({el.get('name')!r})")
-    if system.find("ssd:SignalDictionaries", NS) is not None:
-        raise SSPError(f"{label}: signal dictionaries are not supported")
+    def component(el: etree._Element, flat_name: str) -> Component:
+        return _component(el, base, label, flat_name, lenient)
 
-    components: dict[str, Component] = {}
-    for el in system.iterfind("ssd:Elements/ssd:Component", NS):
-        comp = _component(el, base, label)
-        if comp.name in components:
-            raise SSPError(f"{label}: two components are named {comp.name!r}")
+    def bindings(el: etree._Element, where: str, scope: str) -> list[ParameterBinding]:
+        return _bindings(el, base, label, where, None, scope)
+
+    flat = flatten(system, label, component, bindings)
+    components: dict[str, Component] = flat.components
+    for comp in components.values():
         for other in components.values():
+            if other is comp:
+                break
             if (
                 other.fmu_path == comp.fmu_path
                 and comp.fmu.can_be_instantiated_only_once_per_process
@@ -329,26 +395,27 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool) -> SSP:
                     f"{label}: components {other.name} and {comp.name} both use {comp.source}, "
                     f"which can be instantiated only once per process"
                 )
-        components[comp.name] = comp
     if not components:
         raise SSPError(f"{label}: the system has no components")
 
-    connections = _connections(system, components, label)
-    sys_bindings = tuple(_bindings(system, base, label, f"system {sys_name}", None))
+    units = {u: b for c in components.values() for u, b in c.fmu.units.items()}
+    units.update(parse_units(root, NS["ssc"], label))  # the SSD's own definitions first
+    connections, clocks = _connections(flat, components, units, label)
+    sys_bindings = flat.system_bindings()
     fmus = {c.name: c.fmu for c in components.values()}
     parameters = resolve_parameters(
         fmus, {c.name: c.bindings for c in components.values()}, sys_bindings
     )
 
-    stop = None
+    start, stop = 0.0, None
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
         start = float(de.get("startTime", "0"))
-        if start != 0.0:
+        if start != 0.0:  # until the master honours it (issue 24, part 5: the run side)
             raise SSPError(f"{label}: DefaultExperiment startTime={start}: runs start at t = 0")
         if de.get("stopTime") is not None:
             stop = float(de.get("stopTime"))
-    return SSP(
+    ssp = SSP(
         path=path,
         directory=directory,
         ssd=ssd_name,
@@ -360,64 +427,68 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool) -> SSP:
         default_stop_time=stop,
         owned_dir=owned,
     )
+    ssp.default_start_time = start
+    ssp.version = root.get("version")
+    ssp.clock_links = clocks
+    ssp.nested_systems = tuple(flat.systems)
+    return ssp
 
 
-def _component(el: etree._Element, base: Path, label: str) -> Component:
+def _component(
+    el: etree._Element, base: Path, label: str, flat_name: str, lenient: bool = False
+) -> Component:
     name = el.get("name")
     source = el.get("source")
     mime = el.get("type", _FMU_MIME)
+    at = f"{label}: line {el.sourceline}: component {flat_name}"
     if mime != _FMU_MIME:
-        raise SSPError(f"{label}: component {name}: type {mime!r} is not supported (FMUs only)")
+        raise SSPError(f"{at}: type {mime!r} is not supported (FMUs only)")
     impl = el.get("implementation", "any")
     if impl == "ModelExchange":
         raise SSPError(f"{label}: component {name}: Model Exchange is not supported")
+    if impl == "ScheduledExecution":
+        raise SSPError(f"{at}: implementation 'ScheduledExecution' (FMI 3) is not supported")
+    if source is None:
+        raise SSPError(f"{at}: has no source")
     fmu_path = _resolve(base, source, f"component {name}: source")
     if not fmu_path.exists():
         raise SSPError(f"{label}: component {name}: FMU {source!r} is missing from the SSP")
-    fmu = read_fmu_description(fmu_path, source)
+    fmu = read_fmu_description(fmu_path, source, lenient=lenient)
 
     connectors: dict[str, Connector] = {}
     for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
-        con = _connector(c)
-        where = f"{label}: component {name}: connector {con.name!r}"
+        con = read_connector(c)
+        where = f"{label}: component {flat_name}: connector {con.name!r}"
         if con.name in connectors:
             raise SSPError(f"{where} is declared twice")
-        var = fmu.variables.get(con.name)
+        var = fmu.resolve(con.name)  # a variable or an FMI 3 alias (SSP 2.0: either)
         if var is None:
             hint = close_matches(con.name, fmu.variables)
             also = f"; close matches: {', '.join(hint)}" if hint else ""
             raise SSPError(f"{where} is not a variable of its FMU {source}{also}")
+        refuse_unrun(con, flat_name, label, connected=False)
         if con.kind not in _KIND_CAUSALITY or var.causality not in _KIND_CAUSALITY[con.kind]:
             raise SSPError(
                 f"{where} has kind {con.kind!r} but the FMU variable has causality "
                 f"{var.causality!r}"
             )
-        if con.type is not None and con.type != var.ssp_type:
+        if con.type is not None and con.type not in (var.ssp_type, var.type):
             raise SSPError(
                 f"{where}: type mismatch: the connector is {con.type}, the FMU variable is "
                 f"{var.type}"
             )
         connectors[con.name] = con
-    bindings = tuple(_bindings(el, base, label, f"component {name}", fmu_path))
-    return Component(name, source, fmu_path, fmu, connectors, bindings)
-
-
-def _connector(c: etree._Element) -> Connector:
-    kind_el = None
-    for child in c:
-        if etree.QName(child).namespace == NS["ssc"]:
-            kind_el = child
-            break
-    return Connector(
-        name=c.get("name"),
-        kind=c.get("kind"),
-        type=etree.QName(kind_el).localname if kind_el is not None else None,
-        unit=kind_el.get("unit") if kind_el is not None else None,
-    )
+    bindings = tuple(_bindings(el, base, label, f"component {flat_name}", fmu_path))
+    return Component(flat_name, source, fmu_path, fmu, connectors, bindings)
 
 
 def _bindings(
-    el: etree._Element, base: Path, label: str, where: str, fmu_path: Path | None
+    el: etree._Element,
+    base: Path,
+    label: str,
+    where: str,
+    fmu_path: Path | None,
+    scope: str = "",
 ) -> list[ParameterBinding]:
     out = []
     for i, b in enumerate(el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS), 1):
@@ -437,12 +508,12 @@ def _bindings(
             if ps is None:
                 raise SSPError(f"{ctx}: ParameterValues holds no ssv:ParameterSet")
             origin = f"inline parameter set ({label}, {where})"
-            validate(ps, "ssv", origin)
+            validate_document(ps, "ssv", origin)
             values = parse_parameter_set(ps, origin)
         else:
             raise SSPError(f"{ctx}: has neither a source nor inline ParameterValues")
         mapping = _mapping(b, base, fmu_path, ctx, label, where)
-        out.append(ParameterBinding(values, b.get("prefix", ""), mapping, where))
+        out.append(ParameterBinding(values, b.get("prefix", ""), mapping, where, scope))
     return out
 
 
@@ -465,7 +536,7 @@ def _mapping(
     if inline is None:
         raise SSPError(f"{ctx}: the parameter mapping has neither a source nor inline content")
     origin = f"inline parameter mapping ({label}, {where})"
-    validate(inline, "ssm", origin)
+    validate_document(inline, "ssm", origin)
     return parse_parameter_mapping(inline, origin)
 
 
@@ -498,77 +569,88 @@ def _read_ref(
 
 
 def _connections(
-    system: etree._Element, components: Mapping[str, Component], label: str
-) -> tuple[Connection, ...]:
+    flat: Flat, components: Mapping[str, Component], units: Mapping[str, BaseUnit], label: str
+) -> tuple[tuple[Connection, ...], tuple[ClockLink, ...]]:
+    """The flat connections (each FMU input traced back through system connectors to the FMU
+    output that feeds it) and the SSP 2.0 clock links; checks types, units, transformations."""
     out: list[Connection] = []
-    fed: dict[Endpoint, Endpoint] = {}
-    for i, c in enumerate(system.iterfind("ssd:Connections/ssd:Connection", NS), 1):
-        se, sc = c.get("startElement"), c.get("startConnector")
-        ee, ec = c.get("endElement"), c.get("endConnector")
-        ctx = f"{label}: connection {i} ({se or '<system>'}.{sc} -> {ee or '<system>'}.{ec})"
-        if se is None or ee is None:
-            raise SSPError(f"{ctx}: connections to system connectors are not supported")
-        a = _endpoint(se, sc, components, ctx)
-        b = _endpoint(ee, ec, components, ctx)
-        ka, kb = components[se].connectors[sc].kind, components[ee].connectors[ec].kind
-        # SSP 1.0: start/end do not denote direction; information flows output -> input
-        if (ka, kb) == ("output", "input"):
-            src, dst = a, b
-        elif (ka, kb) == ("input", "output"):
-            src, dst = b, a
-        elif {ka, kb} == {"calculatedParameter", "parameter"}:
-            raise SSPError(f"{ctx}: parameter connections are not supported")
-        else:
+    clocks: list[ClockLink] = []
+
+    def unit_of(node: Node) -> str | None:
+        con = flat.connectors[node]
+        if con.unit or node.system:
+            return con.unit
+        var = components[node.owner].fmu.resolve(node.connector)
+        return var.unit if var is not None else None
+
+    for target, last in flat.fed_by.items():
+        if target.system:
+            continue  # a relay: reached from the FMU inputs it feeds
+        hops = flat.trace(target)
+        if hops is None:
+            continue  # fed by a relay nothing feeds: the input keeps its start value
+        first = hops[0].source
+        ctx = last.ctx
+        dst_comp = components[target.owner]
+        vd = dst_comp.fmu.resolve(target.connector)
+        if vd.type == "Clock":
+            clocks.append(_clock_link(flat, first, target, vd, dst_comp, ctx))
+            continue
+        if first.system:
+            continue  # a root system input nobody outside feeds: the input keeps its start
+        src_comp = components[first.owner]
+        vs = src_comp.fmu.resolve(first.connector)
+        src, dst = Endpoint(first.owner, vs.name), Endpoint(target.owner, vd.name)
+        for hop in hops:
+            for node in (hop.source, hop.target):
+                refuse_unrun(flat.connectors[node], node.owner.rstrip("."), label, True)
+        if vs.type == "Clock":
             raise SSPError(
-                f"{ctx}: connects a {ka} to a {kb}; one end must be an output, the other an input"
+                f"{ctx}: {src} is an output clock: clocks driven by FMUs (SSP 2.0) are not "
+                f"supported"
             )
-        vs = components[src.component].fmu.variables[src.variable]
-        vd = components[dst.component].fmu.variables[dst.variable]
         if vs.ssp_type != vd.ssp_type:
             raise SSPError(f"{ctx}: type mismatch: {src} is {vs.type}, {dst} is {vd.type}")
         if vs.ssp_type not in ("Real", "Integer", "Boolean", "Enumeration"):
             raise SSPError(f"{ctx}: {vs.type} connections are not supported")
         if not (vs.scalar and vd.scalar):
             raise SSPError(f"{ctx}: array variables cannot be connected")
+        real = vs.ssp_type == "Real"
         try:
-            tr = parse_transformation(c, ctx)
-        except ValueError as exc:
-            raise SSPError(f"{ctx}: invalid transformation: {exc}") from None
-        if tr is not None and not isinstance(tr, LinearTransformation):
-            raise SSPError(f"{ctx}: {tr.kind}MappingTransformation on connections is not supported")
-        if tr is not None and vs.ssp_type != "Real":
-            raise SSPError(
-                f"{ctx}: a LinearTransformation needs Real connectors, not {vs.ssp_type}"
-            )
-        suppress = c.get("suppressUnitConversion", "false") in ("true", "1")
-        us = components[src.component].connectors[src.variable].unit or vs.unit
-        ud = components[dst.component].connectors[dst.variable].unit or vd.unit
-        if us and ud and us != ud and not suppress:
-            raise SSPError(
-                f"{ctx}: units differ ({us!r} -> {ud!r}) and unit conversion is not supported; "
-                f'set suppressUnitConversion="true" (with a LinearTransformation if needed)'
-            )
-        if dst in fed:
-            raise SSPError(f"{ctx}: input {dst} is connected twice (also from {fed[dst]})")
-        fed[dst] = src
+            tr, suppress = compose(hops, unit_of(first), unit_of(target), units, unit_of, real)
+        except SSPError as exc:
+            if "LinearTransformation needs Real" in str(exc):
+                raise SSPError(f"{exc} (not {vs.ssp_type})") from None
+            raise
+        if isinstance(tr, MappingTransformation):
+            if any(k != v for k, v in tr.table.items()):
+                raise SSPError(
+                    f"{ctx}: {tr.kind}MappingTransformation on connections is not run by this "
+                    f"master (parameter mappings apply them)"
+                )
+            tr = None  # an identity table
         out.append(Connection(src, dst, tr, suppress))
-    return tuple(out)
+    return tuple(out), tuple(clocks)
 
 
-def _endpoint(
-    element: str, connector: str, components: Mapping[str, Component], ctx: str
-) -> Endpoint:
-    comp = components.get(element)
-    if comp is None:
+def _clock_link(
+    flat: Flat, first: Node, target: Node, var: Any, comp: Component, ctx: str
+) -> ClockLink:
+    """An FMU input clock fed through clocked connections: from the root system's input clock
+    (the master drives it, SSP 2.0) or refused."""
+    if not first.system or first.owner != "":
         raise SSPError(
-            f"{ctx}: unknown component {element!r} (components: {', '.join(components)})"
+            f"{ctx}: {target} is fed by {first}: only the root system's input clocks may drive "
+            f"FMU input clocks (SSP 2.0 clocks)"
         )
-    if connector not in comp.connectors:
-        extra = ""
-        if connector in comp.fmu.variables:
-            extra = " (the FMU has such a variable: declare it in the component's ssd:Connectors)"
-        raise SSPError(f"{ctx}: component {element} has no connector {connector!r}{extra}")
-    return Endpoint(element, connector)
+    attrs = flat.connectors[first].clock
+    if flat.connectors[first].type != "Clock":
+        raise SSPError(f"{ctx}: {target} is a clock but the system connector {first} is not")
+    text = attrs.get("intervalDecimal")
+    link = ClockLink(first.connector, comp.name, var.name, float(text) if text else None)
+    declared = next((c for c in comp.fmu.clocks if c.name == var.name), None)
+    check_clock(link, declared.interval_decimal if declared else None, attrs, ctx)
+    return link
 
 
 def read_parameter_source(ssp: SSP, source: str | os.PathLike[str], component: str) -> ParameterSet:
