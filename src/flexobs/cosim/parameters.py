@@ -44,7 +44,8 @@ from typing import Any
 from lxml import etree
 
 from flexobs.cosim.description import FmuDescription, Variable
-from flexobs.cosim.xsd import NS, parse_xml, qname, validate
+from flexobs.cosim.ssp2 import validate_document
+from flexobs.cosim.xsd import NS, parse_xml, qname
 from flexobs.errors import SSPError, close_matches
 
 __all__ = [
@@ -266,14 +267,14 @@ def parse_parameter_mapping(root: etree._Element, origin: str) -> ParameterMappi
 def parse_ssv_bytes(data: bytes, origin: str) -> ParameterSet:
     """Parse and validate the bytes of an .ssv file."""
     root = parse_xml(data, origin)
-    validate(root, "ssv", origin)
+    validate_document(root, "ssv", origin)
     return parse_parameter_set(root, origin)
 
 
 def parse_ssm_bytes(data: bytes, origin: str) -> ParameterMapping:
     """Parse and validate the bytes of an .ssm file."""
     root = parse_xml(data, origin)
-    validate(root, "ssm", origin)
+    validate_document(root, "ssm", origin)
     return parse_parameter_mapping(root, origin)
 
 

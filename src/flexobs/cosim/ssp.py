@@ -76,6 +76,9 @@ __all__ = [
     "read_parameter_source",
 ]
 
+#: SSP 2.0 connector types that are the very FMI 2 types (IEEE double, 32-bit int)
+_SAME = {"Real": "Float64", "Integer": "Int32"}
+
 _FMU_MIME = "application/x-fmu-sharedlibrary"
 _SSV_MIME = "application/x-ssp-parameter-set"
 _SSM_MIME = "application/x-ssp-parameter-mapping"
@@ -472,7 +475,7 @@ def _component(
                 f"{where} has kind {con.kind!r} but the FMU variable has causality "
                 f"{var.causality!r}"
             )
-        if con.type is not None and con.type not in (var.ssp_type, var.type):
+        if con.type is not None and con.type not in (var.ssp_type, var.type, _SAME.get(var.type)):
             raise SSPError(
                 f"{where}: type mismatch: the connector is {con.type}, the FMU variable is "
                 f"{var.type}"

@@ -7,7 +7,8 @@ flavour (SystemStructure.ssd, the parameter sets of ssp/ and the FMUs under reso
 flexobs-me.ssp: the FMI 2 system with the FMI 2.0 ME Plant, for tools that integrate ME FMUs),
 and DIR/flexobs-two-axis-<flavour>.ssp for each Co-Simulation flavour: the same FMUs and
 parameter sets, its SystemStructure.ssd binding the two-axis scenario (issue 18; the ME Plant
-has no axis 3). Only what changed is rebuilt.
+has no axis 3), and DIR/flexobs-fmi3-ssp2.ssp: the FMI 3 system as an SSP 2.0 archive whose SSD
+states the clock connections (:mod:`flexobs.ssp.ssp2`). Only what changed is rebuilt.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from flexobs.data import shipped_folder
 from flexobs.fmu.build import build_fmus
 from flexobs.fmu.model_exchange import build_me_fmus
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
+from flexobs.ssp.ssp2 import package_ssp2
 from flexobs.ssp.system import package_ssp
 
 __all__ = ["build_all", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
@@ -45,7 +47,7 @@ def build_all(
     cross: bool | None = None,
 ) -> dict[str, Path]:
     """Build every FMU and package the SSPs; returns ``{flavour: .ssp path}`` (the two-axis
-    systems as ``two-axis-<flavour>``).
+    systems as ``two-axis-<flavour>``, the SSP 2.0 one as ``fmi3-ssp2``).
 
     ``cross``: None = binaries for Linux (glibc 2.17), Windows and macOS when ziglang is
     installed, True = require it, False = the host platform only, with the system compiler.
@@ -64,14 +66,21 @@ def build_all(
         for f in flavours
         if f != "me"
     ]
-    for name, flavour, ssd, key in jobs:
-        target = out / name
+
+    def newest_of(flavour: str, ssd: str = "SystemStructure.ssd") -> float:
         sources = [p for p in (out / flavour).glob("*.fmu")]
         sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
-        newest = max(p.stat().st_mtime for p in sources)
-        if force or not target.is_file() or target.stat().st_mtime < newest:
+        return max(p.stat().st_mtime for p in sources)
+
+    for name, flavour, ssd, key in jobs:
+        target = out / name
+        if force or not target.is_file() or target.stat().st_mtime < newest_of(flavour, ssd):
             package_ssp(target, out / flavour, ssp_folder(), ssd)
         result[key] = target
+    target = out / "flexobs-fmi3-ssp2.ssp"
+    if force or not target.is_file() or target.stat().st_mtime < newest_of("fmi3"):
+        package_ssp2(target, out / "fmi3", ssp_folder())
+    result["fmi3-ssp2"] = target
     return result
 
 
