@@ -160,24 +160,45 @@ def test_aliases_in_an_ssd_and_a_parameter_set(fixture_fmus, tmp_path):
         assert np.any(m.run(0.004)["B.y"] != 0)
 
 
-def test_lenient_turns_tolerable_defects_into_one_warning_each(fixture_fmus, tmp_path, cache):
-    """An undefined unit: fmpy's checks refuse it, other importers run the FMU; strict stays
-    the default, lenient warns once per defect and reads it (never cached)."""
-    bad = rewrite(
-        fixture_fmus.gain,
-        tmp_path / "G.fmu",
-        lambda t: (
-            t.replace('name="k"', 'name="k" unit="furlong"', 1)
-            if 'unit="' in t
-            else t.replace("<Real ", '<Real unit="furlong" ', 1)
-        ),
-    )
-    with pytest.raises(FMUError, match="furlong"):
+def _undefined_unit(t):
+    return t.replace("<Real ", '<Real unit="furlong" ', 1)
+
+
+def _continuous_integer(t):
+    i = t.index('name="ni"')
+    return t[:i] + t[i:].replace('variability="discrete"', 'variability="continuous"', 1)
+
+
+@pytest.mark.parametrize(
+    ("edit", "defect"),
+    [(_undefined_unit, "furlong"), (_continuous_integer, r'"ni" .* variability != "continuous"')],
+)
+def test_lenient_turns_tolerable_defects_into_one_warning_each(
+    fixture_fmus, tmp_path, cache, edit, defect
+):
+    """An undefined unit, an Integer with continuous variability: fmpy's checks refuse them,
+    other importers run the FMU; strict stays the default, lenient warns once per defect and
+    reads it (never cached), and the FMU runs."""
+    import re
+
+    from cosim_fixtures.support import Comp, ssd, write_ssp
+
+    from flexobs.cosim import Master, load_ssp
+
+    bad = rewrite(fixture_fmus.gain, tmp_path / "G.fmu", edit)
+    with pytest.raises(FMUError, match=defect):
         read_fmu_description(bad, "G.fmu")
     with pytest.warns(description.DescriptionWarning) as caught:
         d = read_fmu_description(bad, "G.fmu", lenient=True)
-    assert len(caught) == 1 and "furlong" in str(caught[0].message)
+    assert len(caught) == 1 and re.search(defect, str(caught[0].message))
     assert "\n" not in str(caught[0].message) and d.tolerated
     assert _entries(cache) == []  # a tolerated description is read, and warned about, each time
-    with pytest.raises(FMUError, match="furlong"):
+    with pytest.raises(FMUError, match=defect):
         read_fmu_description(bad, "G.fmu")  # strict again: refused
+    text = ssd([Comp("G", "resources/G.fmu", [("y", "output")])])
+    p = write_ssp(tmp_path / "g.ssp", text, {"resources/G.fmu": bad})
+    with pytest.raises(FMUError, match=defect):
+        load_ssp(p)
+    with pytest.warns(description.DescriptionWarning), load_ssp(p, lenient=True) as s:
+        with Master(s, record=["G.y"]) as m:
+            assert len(m.run(0.004)["G.y"]) == 10
