@@ -20,6 +20,9 @@ from flexobs.errors import SSPError
 
 __all__ = ["BaseUnit", "parse_units", "from_fmpy", "conversion", "EXPONENTS"]
 
+#: (factor, offset): y = factor * x + offset
+Affine = tuple[float, float]
+
 #: the SI exponents of a base unit, in the order of the standards' attribute lists
 EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -78,12 +81,7 @@ def from_fmpy(unit_definitions: object) -> dict[str, BaseUnit]:
     return out
 
 
-def conversion(
-    source: str,
-    target: str,
-    units: Mapping[str, BaseUnit],
-    ctx: str,
-) -> tuple[float, float]:
+def conversion(source: str, target: str, units: Mapping[str, BaseUnit], ctx: str) -> Affine:
     """(factor, offset) that convert a value in ``source`` to ``target``; (1, 0) for the same
     name.  SSPError naming both units when one is not defined or they are incompatible."""
     if source == target:
