@@ -261,3 +261,32 @@ def test_integer_parameter_type_check(tmp_path: Path, fmus: FmuSet) -> None:
         r"is Real",
     ):
         Master(p, extra_parameters={"F": {"fail_at": 2.5}})
+
+
+def test_a_value_in_another_unit_is_converted_before_the_mapping(
+    tmp_path: Path, fmus: FmuSet
+) -> None:
+    """Counter.tau is in s; a set gives it in ms, defined by its own ssv:Units: converted
+    (x 0.001), then the mapping's LinearTransformation (offset 0.5 s) applies, as SSP orders
+    them; an incompatible unit is refused naming both."""
+    if fmus.counter3 is None:
+        pytest.skip(fmus.counter_error)
+
+    def values(unit: str, base: str) -> str:
+        text = ssv({"tau": 2.0}).replace('value="2.0"/>', f'value="2.0" unit="{unit}"/>')
+        units = f'<ssv:Units><ssc:Unit name="{unit}">{base}</ssc:Unit></ssv:Units>'
+        return text.replace("</ssv:ParameterSet>", f"{units}</ssv:ParameterSet>")
+
+    def load(ssv_text: str, mapping: str = "") -> float:
+        bind = binding("resources/p.ssv", mapping=mapping)
+        text = ssd([Comp("A", "resources/C3.fmu", [], bind)])
+        files = {"resources/C3.fmu": fmus.counter3, "resources/p.ssv": ssv_text}
+        files["resources/m.ssm"] = ssm([("tau", "tau", linear(1.0, 0.5))])
+        with load_ssp(write_ssp(tmp_path / "u.ssp", text, files)) as s:  # type: ignore[arg-type]
+            return s.parameters["A"]["tau"].value
+
+    ms = values("ms", '<ssc:BaseUnit s="1" factor="0.001"/>')
+    assert load(ms) == 0.001 * 2.0
+    assert load(ms, '<ssd:ParameterMapping source="resources/m.ssm"/>') == 0.001 * 2.0 + 0.5
+    with pytest.raises(SSPError, match=r"incompatible units: 'mm' is m, 's' is s"):
+        load(values("mm", '<ssc:BaseUnit m="1" factor="0.001"/>'))

@@ -27,24 +27,29 @@ Precedence (lowest to highest), following SSP 1.0's ParameterBinding rules:
    SSP 1.0 Sec. 5.2.3);
 4. run-time overrides (:class:`flexobs.cosim.Master`'s ``extra_parameters``), in the order given.
 
+Units: a Real value given in another unit than its variable's is converted (SSP: before a
+mapping's LinearTransformation) through the ``ssv:Units`` of its parameter set and the FMU's
+UnitDefinitions (:mod:`flexobs.cosim.units`); incompatible or undefined units are refused.
+
 Deliberate strictness beyond SSP 1.0: the standard says names that match no variable "are
 ignored".  Here they are an :class:`SSPError` naming the file, the name and the component, because a
 silently ignored typo in a parameter set is the costliest kind of mistake.  Setting a variable that
 may not be set before initialisation (outputs, calculated parameters, constants, initial =
-"calculated") and type or unit mismatches are errors too; no unit conversion is done.
+"calculated") and type mismatches are errors too.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Container, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from lxml import etree
 
 from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.ssp2 import validate_document
+from flexobs.cosim.units import BaseUnit, conversion, parse_units
 from flexobs.cosim.xsd import NS, parse_xml, qname
 from flexobs.errors import SSPError, close_matches
 
@@ -94,6 +99,8 @@ class ParameterSet:
     name: str
     values: Mapping[str, ParameterValue]
     origin: str
+    #: the set's own ``ssv:Units`` definitions
+    units: Mapping[str, BaseUnit] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -182,7 +189,8 @@ def parse_parameter_set(root: etree._Element, origin: str) -> ParameterSet:
                 f"(SSP 2.0) are not supported; give the elements as scalars name[i]"
             )
         values[name] = _parameter_value(_SSV2_TYPES.get(kind, kind), el, origin, name)
-    return ParameterSet(name=root.get("name", ""), values=values, origin=origin)
+    units = parse_units(root, NS["ssc"], origin)
+    return ParameterSet(name=root.get("name", ""), values=values, origin=origin, units=units)
 
 
 def _parameter_value(kind: str, el: etree._Element, origin: str, name: str) -> ParameterValue:
@@ -325,12 +333,12 @@ def resolve_parameters(
         for b in bindings:
             for target, pv, entry in _mapped(b):
                 shown = _shown(target, entry, b)
-                _assign(out, fmus, comp, target, pv, entry, b.values.origin, b.where, shown)
+                _assign(out, fmus, comp, target, pv, entry, b, shown)
     for b in system_bindings:
         for target, pv, entry in _mapped(b):
             comp, var = _split_system_name(b.scope + target, fmus, b)
             shown = _shown(target, entry, b)
-            _assign(out, fmus, comp, var, pv, entry, b.values.origin, b.where, shown)
+            _assign(out, fmus, comp, var, pv, entry, b, shown)
     return apply_overrides(out, fmus, overrides or {})
 
 
@@ -361,7 +369,8 @@ def apply_overrides(
                 continue
             one: dict[str, dict[str, AppliedParameter]] = {comp: {}}
             for name, pv in ps.values.items():
-                _assign(one, fmus, comp, name, pv, None, ps.origin, f"component {comp}")
+                binding = ParameterBinding(ps, where=f"component {comp}")
+                _assign(one, fmus, comp, name, pv, None, binding)
             out[comp].update(one[comp])
             if memo is not None and id(ps) in lasting:
                 memo[(comp, id(ps))] = (ps, one[comp])
@@ -371,12 +380,16 @@ def apply_overrides(
 def _mapped(
     b: ParameterBinding,
 ) -> Iterable[tuple[str, ParameterValue, MappingEntry | None]]:
-    """(target name, value after transformation, mapping entry) for every value of a binding."""
+    """(target name, value, mapping entry) for every value of a binding; a mapping table is
+    applied here, a LinearTransformation by :func:`_assign`, after the unit conversion."""
     for name, pv in b.values.values.items():
         full = b.prefix + name  # SSP 1.0: the prefix applies before mapping and resolution
         entry = b.mapping.entries.get(full) if b.mapping is not None else None
         if entry is None:
             yield full, pv, None
+            continue
+        if isinstance(entry.transformation, LinearTransformation):
+            yield entry.target, pv, entry
             continue
         yield entry.target, _transform(pv, entry, b), entry
 
@@ -434,13 +447,12 @@ def _assign(
     name: str,
     pv: ParameterValue,
     entry: MappingEntry | None,
-    origin: str,
-    where: str,
+    b: ParameterBinding,
     shown: str | None = None,
 ) -> None:
     fmu = fmus[comp]
     var = fmu.resolve(name)  # a name or an FMI 3 alias
-    ctx = f"{origin} ({where})"
+    ctx = f"{b.values.origin} ({b.where})"
     if var is None:
         hint = close_matches(name, fmu.variables)
         also = f"; close matches: {', '.join(hint)}" if hint else ""
@@ -455,13 +467,16 @@ def _assign(
         )
     if not var.scalar:
         raise SSPError(f"{ctx}: {comp}.{name} is an array; SSP 1.0 parameters are scalars")
-    value = _convert(pv, var, ctx, f"{comp}.{name}")
     suppress = entry is not None and entry.suppress_unit_conversion
-    if pv.unit and var.unit and pv.unit != var.unit and not suppress:
-        raise SSPError(
-            f"{ctx}: {comp}.{name} has unit {var.unit!r} but the parameter is given in "
-            f"{pv.unit!r}; unit conversion is not supported"
+    if pv.unit and var.unit and pv.unit != var.unit and not suppress and pv.type == "Real":
+        where = (
+            f"{ctx}: {comp}.{name} has unit {var.unit!r} but the parameter is given in {pv.unit!r}"
         )
+        f, o = conversion(pv.unit, var.unit, {**fmu.units, **b.values.units}, where)
+        pv = ParameterValue("Real", f * float(pv.value) + o, var.unit)
+    if entry is not None and isinstance(entry.transformation, LinearTransformation):
+        pv = _transform(pv, entry, b)  # SSP: after the unit conversion
+    value = _convert(pv, var, ctx, f"{comp}.{name}")
     out[comp][var.name] = AppliedParameter(variable=var, value=value, origin=ctx)
 
 

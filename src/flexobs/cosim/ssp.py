@@ -461,7 +461,7 @@ def _component(
     connectors: dict[str, Connector] = {}
     for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
         con = read_connector(c)
-        where = f"{label}: component {flat_name}: connector {con.name!r}"
+        where = f"{label}: line {c.sourceline}: component {flat_name}: connector {con.name!r}"
         if con.name in connectors:
             raise SSPError(f"{where} is declared twice")
         var = fmu.resolve(con.name)  # a variable or an FMI 3 alias (SSP 2.0: either)

@@ -90,8 +90,8 @@ def conversion(source: str, target: str, units: Mapping[str, BaseUnit], ctx: str
     if missing:
         raise SSPError(
             f"{ctx}: units differ ({source!r} -> {target!r}) and {missing[0]!r} is not defined "
-            f"in the SSD's Units or the FMU's UnitDefinitions; define it or set "
-            f'suppressUnitConversion="true"'
+            f"(by the Units of the SSD or the .ssv, or the FMU's UnitDefinitions); define it "
+            f'or set suppressUnitConversion="true"'
         )
     a, b = units[source], units[target]
     if a.exponents != b.exponents:
