@@ -261,3 +261,52 @@ def test_our_fmi3_system_as_ssp_2_0_equals_flexobs_fmi3_bit_for_bit(
         assert a.signals.keys() == b.signals.keys()
         for key in a.signals:
             assert np.array_equal(a.signals[key], b.signals[key]), (variant, key)
+
+
+def test_2_0_parameter_sets_and_mappings_are_checked_by_their_structure(
+    tmp_path: Path, fmus: FmuSet
+) -> None:
+    comps = [
+        Comp("S", "resources/Source.fmu", [("y", "output")]),
+        Comp(
+            "A",
+            "resources/Gain.fmu",
+            [("u", "input")],
+            '<ssd:ParameterBinding source="resources/a.ssv"/>',
+        ),
+    ]
+    text = v2(ssd(comps, [("S.y", "A.u")]))
+    bad = v2(ssv({"k": 2.0})).replace("<ssv:Parameters>", "<ssv:Parameters><ssv:Junk/>")
+    with pytest.raises(
+        SSPError,
+        match=r"resources/a.ssv is not a valid SSP 2.0 document: line \d+: ssv:Junk is not "
+        r"allowed inside ssv:Parameters",
+    ):
+        load_ssp(package(tmp_path, fmus, text, {"resources/a.ssv": bad}))
+
+
+def test_structural_parameter_and_local_connectors_of_ssp_2_0(tmp_path: Path, fmus: FmuSet) -> None:
+    """SSP 2.0 connector kinds: a local drives a connection like an output; a
+    structuralParameter connector must stand for a structural parameter."""
+    if fmus.counter3 is None:
+        pytest.skip(fmus.counter_error)
+    comps = [
+        Comp("A", "resources/C3.fmu", [("acc", "local"), ("u", "input")]),
+        Comp("B", "resources/C3.fmu", [("u", "input"), ("gain", "structuralParameter")]),
+    ]
+    files = {"resources/C3.fmu": fmus.counter3}
+    text = v2(ssd(comps, [("A.acc", "B.u")]))
+    with pytest.raises(
+        SSPError, match=r"connector 'gain' has kind 'structuralParameter' but the FMU"
+    ):
+        load_ssp(write_ssp(tmp_path / "s.ssp", text, files))  # type: ignore[arg-type]
+    text = text.replace(
+        '<ssd:Connector name="gain" kind="structuralParameter"></ssd:Connector>', ""
+    )
+    with load_ssp(write_ssp(tmp_path / "l.ssp", text, files)) as s:  # type: ignore[arg-type]
+        (c,) = s.connections
+        assert (str(c.source), str(c.target)) == ("A.acc", "B.u")
+        with Master(s, record=["A.acc", "B.y"], input_override={"A.u": np.ones(5)}) as m:
+            r = m.run(0.002)
+    # A.acc counts the ticks' u = 1; B accumulates A.acc: y = acc + u
+    assert r["A.acc"].tolist() == [0, 1, 2, 3, 4] and r["B.y"].tolist() == [0, 1, 3, 6, 10]
