@@ -250,3 +250,55 @@ def test_several_ssds_in_one_archive(tmp_path: Path, fmus: FmuSet) -> None:
         load_ssp(q)
     with load_ssp(q, system="alpha.ssd") as s:
         assert s.name == "Alpha"
+
+
+def parameter_system(root_values: dict[str, float]) -> str:
+    """Top has a parameter connector ``gain`` feeding Sub's parameter ``p`` and B.k; inside
+    Sub, ``p`` feeds A.k; Sub binds p = 4, the root binds ``root_values``."""
+    bindings = inline(root_values) if root_values else ""
+    return (
+        f'<?xml version="1.0" encoding="UTF-8"?>\n'
+        f'<ssd:SystemStructureDescription {SSD_NS} version="1.0" name="Top">'
+        '<ssd:System name="Top"><ssd:Connectors>'
+        '<ssd:Connector name="gain" kind="parameter"><ssc:Real/></ssd:Connector>'
+        "</ssd:Connectors>"
+        f"<ssd:ParameterBindings>{bindings}</ssd:ParameterBindings>"
+        "<ssd:Elements>"
+        '<ssd:System name="Sub"><ssd:Connectors>'
+        '<ssd:Connector name="p" kind="parameter"><ssc:Real/></ssd:Connector>'
+        "</ssd:Connectors>"
+        f"<ssd:ParameterBindings>{inline({'p': 4.0})}</ssd:ParameterBindings>"
+        '<ssd:Elements><ssd:Component name="A" source="resources/Gain.fmu"><ssd:Connectors>'
+        '<ssd:Connector name="k" kind="parameter"/></ssd:Connectors></ssd:Component>'
+        "</ssd:Elements><ssd:Connections>"
+        '<ssd:Connection startConnector="p" endElement="A" endConnector="k"/>'
+        "</ssd:Connections></ssd:System>"
+        '<ssd:Component name="B" source="resources/Gain.fmu"><ssd:Connectors>'
+        '<ssd:Connector name="k" kind="parameter"/><ssd:Connector name="y" kind="output"/>'
+        "</ssd:Connectors></ssd:Component>"
+        "</ssd:Elements><ssd:Connections>"
+        '<ssd:Connection startConnector="gain" endElement="Sub" endConnector="p"/>'
+        '<ssd:Connection startConnector="gain" endElement="B" endConnector="k"/>'
+        "</ssd:Connections></ssd:System></ssd:SystemStructureDescription>"
+    ).replace("<ssd:ParameterBindings></ssd:ParameterBindings>", "")
+
+
+def test_parameter_connectors_of_systems_pass_their_bindings_on(
+    tmp_path: Path, fmus: FmuSet
+) -> None:
+    """SSP: a binding may parameterize a system connector; a parameter connection carries the
+    value to every FMU variable it reaches, with the usual precedence."""
+    with load_ssp(package(tmp_path, fmus, parameter_system({}))) as s:
+        assert s.connections == ()  # parameter connections set values, they exchange nothing
+        assert s.parameters["Sub.A"]["k"].value == 4.0  # Sub's binding of its p
+        assert "k" not in s.parameters["B"]  # nothing binds gain
+    with load_ssp(package(tmp_path, fmus, parameter_system({"gain": 7.0}))) as s:
+        assert (s.parameters["Sub.A"]["k"].value, s.parameters["B"]["k"].value) == (7.0, 7.0)
+    with load_ssp(package(tmp_path, fmus, parameter_system({"Sub.p": 5.0}))) as s:
+        assert (s.parameters["Sub.A"]["k"].value, "k" in s.parameters["B"]) == (5.0, False)
+    output = parameter_system({}).replace(
+        '<ssd:Connection startConnector="gain" endElement="B" endConnector="k"/>',
+        '<ssd:Connection startElement="B" startConnector="y" endElement="Sub" endConnector="p"/>',
+    )
+    with pytest.raises(SSPError, match=r"connects a output to a parameter; a parameter connection"):
+        load_ssp(package(tmp_path, fmus, output))

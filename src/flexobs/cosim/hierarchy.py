@@ -44,6 +44,24 @@ __all__ = ["Connector", "Flat", "Hop", "Node", "compose", "flatten", "read_conne
 #: Connections": output, and local/constant used like one)
 _FMU_SOURCE_KINDS = ("output", "local", "constant")
 _PARAMETER_KINDS = ("parameter", "calculatedParameter", "structuralParameter")
+#: a connector's role in a connection by its kind: seen from inside its own system, and as an
+#: element's (a component's or a nested system's, seen from outside)
+_OWN_ROLE = {
+    "input": "source",
+    "output": "target",
+    "parameter": "psource",
+    "structuralParameter": "psource",
+}
+_ELEMENT_ROLE = {
+    "input": "target",
+    "output": "source",
+    "parameter": "ptarget",
+    "structuralParameter": "ptarget",
+}
+#: (role of the source end, role of the target end) of the connections that are run (SSP
+#: "Allowed Connections": outputs feed inputs; a system's parameter feeds its elements'
+#: parameters and inputs)
+_FLOWS = {("source", "target"), ("psource", "ptarget"), ("psource", "target")}
 
 
 @dataclass(frozen=True)
@@ -101,6 +119,32 @@ class Flat:
         """Innermost first, the root's last; each system's in document order."""
         ordered = sorted(enumerate(self.bindings), key=lambda p: (-p[1][0], p[0]))
         return tuple(b for _, (_, b) in ordered)
+
+    def relays(self, target: Node) -> list[Node]:
+        """The system connectors on the chain that feeds ``target``, nearest first (also when
+        nothing feeds the chain's far end)."""
+        out: list[Node] = []
+        node = target
+        while (hop := self.fed_by.get(node)) is not None and hop.source.system:
+            node = hop.source
+            if node in out:
+                raise SSPError(f"{hop.ctx}: the system connectors form a loop through {node}")
+            out.append(node)
+        return out
+
+    def connector_names(self) -> dict[str, list[tuple[str, str]]]:
+        """Hierarchical system connector name (``p`` at the root, ``Sub.p`` nested) -> the FMU
+        variables it reaches: SSP lets a binding parameterize a system connector, "compatible
+        with the variable in the connected FMU"."""
+        names: dict[str, list[tuple[str, str]]] = {}
+        for target in self.fed_by:
+            if target.system:
+                continue
+            for node in self.relays(target):
+                names.setdefault(node.owner + node.connector, []).append(
+                    (target.owner, target.connector)
+                )
+        return names
 
     def trace(self, target: Node) -> list[Hop] | None:
         """The hops from the FMU connector (or root system connector) that feeds ``target``,
@@ -235,12 +279,20 @@ def _connection(
     b, rb = _end(ee, ec, path, elements, own, flat, ctx)
     ka, kb = flat.connectors[a].kind, flat.connectors[b].kind
     # SSP: start/end do not denote direction; the kinds (and the owner) do
-    if (ra, rb) == ("source", "target"):
+    if (ra, rb) in _FLOWS:
         src, dst = a, b
-    elif (ra, rb) == ("target", "source"):
+    elif (rb, ra) in _FLOWS:
         src, dst = b, a
+    elif "calculatedParameter" in (ka, kb):
+        raise SSPError(
+            f"{ctx}: connections from calculated parameters (computed at initialization) are "
+            f"not supported"
+        )
     elif ka in _PARAMETER_KINDS or kb in _PARAMETER_KINDS:
-        raise SSPError(f"{ctx}: parameter connections are not supported")
+        raise SSPError(
+            f"{ctx}: connects a {ka} to a {kb}; a parameter connection runs from a system's "
+            f"parameter connector to an element's parameter or input"
+        )
     else:
         raise SSPError(
             f"{ctx}: connects a {ka} to a {kb}; one end must be an output, the other an input"
@@ -267,7 +319,7 @@ def _end(
         info = own.get(connector)
         if info is None:
             raise SSPError(f"{ctx}: the system has no connector {connector!r}")
-        role = {"input": "source", "output": "target"}.get(info.kind, info.kind)
+        role = _OWN_ROLE.get(info.kind, info.kind)
         return Node(path, connector, True), role
     if element not in elements:
         names = ", ".join(elements)
@@ -277,7 +329,7 @@ def _end(
         info = flat.connectors.get(node)
         if info is None:
             raise SSPError(f"{ctx}: system {path}{element} has no connector {connector!r}")
-        role = {"input": "target", "output": "source"}.get(info.kind, info.kind)
+        role = _ELEMENT_ROLE.get(info.kind, info.kind)
         return node, role
     comp = flat.components[path + element]
     if connector not in comp.connectors:
@@ -286,7 +338,7 @@ def _end(
             extra = " (the FMU has such a variable: declare it in the component's ssd:Connectors)"
         raise SSPError(f"{ctx}: component {element} has no connector {connector!r}{extra}")
     kind = comp.connectors[connector].kind
-    role = "source" if kind in _FMU_SOURCE_KINDS else "target" if kind == "input" else kind
+    role = "source" if kind in _FMU_SOURCE_KINDS else _ELEMENT_ROLE.get(kind, kind)
     return Node(comp.name, connector, False), role
 
 

@@ -322,8 +322,12 @@ def resolve_parameters(
     component_bindings: Mapping[str, Sequence[ParameterBinding]],
     system_bindings: Sequence[ParameterBinding] = (),
     overrides: Mapping[str, Sequence[ParameterSet]] | None = None,
+    connector_names: Mapping[str, Sequence[tuple[str, str]]] | None = None,
 ) -> dict[str, dict[str, AppliedParameter]]:
     """Apply all bindings in SSP 1.0 precedence order (see the module docstring).
+
+    ``connector_names``: hierarchical names of system connectors -> the (component, variable)
+    pairs they are connected to; a system binding that names one sets all of them.
 
     Returns component -> variable name -> :class:`AppliedParameter`, every value checked
     against the FMU's variable (exists, may be set before initialisation, compatible type/unit).
@@ -336,9 +340,10 @@ def resolve_parameters(
                 _assign(out, fmus, comp, target, pv, entry, b, shown)
     for b in system_bindings:
         for target, pv, entry in _mapped(b):
-            comp, var = _split_system_name(b.scope + target, fmus, b)
             shown = _shown(target, entry, b)
-            _assign(out, fmus, comp, var, pv, entry, b, shown)
+            reached = (connector_names or {}).get(b.scope + target)
+            for comp, var in reached or [_split_system_name(b.scope + target, fmus, b)]:
+                _assign(out, fmus, comp, var, pv, entry, b, shown)
     return apply_overrides(out, fmus, overrides or {})
 
 

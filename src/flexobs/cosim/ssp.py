@@ -407,7 +407,10 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool, lenient: bool
     sys_bindings = flat.system_bindings()
     fmus = {c.name: c.fmu for c in components.values()}
     parameters = resolve_parameters(
-        fmus, {c.name: c.bindings for c in components.values()}, sys_bindings
+        fmus,
+        {c.name: c.bindings for c in components.values()},
+        sys_bindings,
+        connector_names=flat.connector_names(),
     )
 
     start, stop = 0.0, None
@@ -599,8 +602,10 @@ def _connections(
         if vd.type == "Clock":
             clocks.append(_clock_link(flat, first, target, vd, dst_comp, ctx))
             continue
+        if first.system and flat.connectors[first].type == "Clock":
+            raise SSPError(f"{ctx}: the clock {first} feeds {target}, which is no clock")
         if first.system:
-            continue  # a root system input nobody outside feeds: the input keeps its start
+            continue  # a root system input (or parameter) nobody feeds: bindings set it
         src_comp = components[first.owner]
         vs = src_comp.fmu.resolve(first.connector)
         src, dst = Endpoint(first.owner, vs.name), Endpoint(target.owner, vd.name)
