@@ -1,6 +1,6 @@
-"""Reading and validating an SSP 1.0 system: the .ssp archive, its .ssd, .ssv and .ssm files.
+"""Reading and validating an SSP 1.0 or 2.0 system: the .ssp archive, its .ssd, .ssv and .ssm.
 
-:func:`load_ssp` validates every XML file against the SSP 1.0 XSDs that fmpy ships, parses the
+:func:`load_ssp` validates every XML file (SSP 1.0: the XSDs that fmpy ships), parses the
 SSD with lxml and checks it against the FMUs it references, so that a run never starts on a
 system that cannot be right.  It reads the SSD itself rather than through
 ``fmpy.ssp.ssd.read_ssd``, which (fmpy 0.3.x) gets several things wrong or ignores them:
@@ -14,14 +14,16 @@ system that cannot be right.  It reads the SSD itself rather than through
 * it only opens ``SystemStructure.ssd`` inside a zip (no unpacked directories, no variant SSDs)
   and raises bare ``Exception`` on validation errors.
 
-What is supported (and what is refused with an :class:`SSPError` saying so): a flat
-``ssd:System`` of FMU components (FMI 2.0 / 3.0 Co-Simulation) connected output -> input; system
-connectors, nested systems, signal dictionaries, parameter connections and SSD/SSP components
-are refused.  Semantic checks (SSP 1.0, SSD "Connectors", "Connection", "ParameterBinding"):
+What is supported (and what is refused with an :class:`SSPError` saying so, docs/ssp.md): a
+system of FMU components (FMI 2.0 / 3.0 Co-Simulation), nested systems flattened at load
+(:mod:`flexobs.cosim.hierarchy`), SSP 2.0 documents checked by their structure
+(:mod:`flexobs.cosim.ssp2`), unit conversion (:mod:`flexobs.cosim.units`); signal
+dictionaries, SSD/SSP components and mapping transformations on connections are refused.
+Semantic checks (SSP 1.0, SSD "Connectors", "Connection", "ParameterBinding"):
 unknown components or connectors, connectors that are not variables of the FMU or have the
-wrong kind for the variable's causality or the wrong type, inputs connected twice, type or unit
-mismatches across a connection, transformations on non-Real connections, FMU files missing from
-the archive, and every parameter name (see :mod:`flexobs.cosim.parameters`).
+wrong kind for the variable's causality or the wrong type, inputs connected twice, type or
+incompatible unit mismatches across a connection, transformations on non-Real connections, FMU
+files missing from the archive, and every parameter name (see :mod:`flexobs.cosim.parameters`).
 """
 
 from __future__ import annotations
