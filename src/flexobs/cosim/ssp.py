@@ -65,6 +65,7 @@ from flexobs.cosim.parameters import (
 )
 from flexobs.cosim.ssp2 import ClockLink, check_clock, refuse_unrun, validate_document
 from flexobs.cosim.units import BaseUnit, parse_units
+from flexobs.cosim.variants import choose_ssd, default_ssd
 from flexobs.cosim.xsd import NS, parse_xml
 from flexobs.errors import SSPError, close_matches
 
@@ -257,9 +258,9 @@ def load_ssp(
         raise SSPError(f"SSP {path} does not exist")
     try:
         if system is not None:
-            ssd = _choose_ssd(path, directory, system)
+            ssd = choose_ssd(path, system)
         elif owned and ssd == "SystemStructure.ssd":
-            ssd = _default_ssd(path)
+            ssd = default_ssd(path)
         if owned:
             unpacker = _unpack_referenced(path, directory, ssd)
         ssp = _load(path, directory, ssd, owned, lenient)
@@ -269,59 +270,6 @@ def load_ssp(
         if owned:
             shutil.rmtree(directory, ignore_errors=True)
         raise
-
-
-def _ssd_names(path: Path) -> list[str]:
-    """The .ssd files at the top of a package (archive or directory)."""
-    if path.is_dir():
-        return sorted(p.name for p in path.glob("*.ssd"))
-    try:
-        with zipfile.ZipFile(path) as zf:
-            return sorted(n for n in zf.namelist() if n.endswith(".ssd") and "/" not in n)
-    except (zipfile.BadZipFile, OSError):
-        return []  # the unpacker says what is wrong with the archive
-
-
-def _default_ssd(path: Path) -> str:
-    """SystemStructure.ssd; an archive without one but with other .ssd files needs a choice."""
-    names = _ssd_names(path)
-    if names and "SystemStructure.ssd" not in names:
-        raise SSPError(
-            f"{path} has no SystemStructure.ssd; choose one of its systems with system= "
-            f"(--system): {', '.join(names)}"
-        )
-    return "SystemStructure.ssd"
-
-
-def _choose_ssd(path: Path, directory: Path, system: str) -> str:
-    """The .ssd that ``system`` names: a file name (with or without .ssd) or the name
-    attribute of a SystemStructureDescription."""
-    names = _ssd_names(path)
-    for candidate in (system, f"{system}.ssd"):
-        if candidate in names:
-            return candidate
-    by_name = []
-    for n in names:
-        data = (path / n).read_bytes() if path.is_dir() else _read_member(path, n)
-        try:
-            root = parse_xml(data, n)
-        except SSPError:
-            continue
-        if root.get("name") == system:
-            by_name.append(n)
-    if len(by_name) == 1:
-        return by_name[0]
-    if len(by_name) > 1:
-        raise SSPError(
-            f"{path}: system {system!r} is the name of {', '.join(by_name)}: give the file"
-        )
-    raise SSPError(f"{path}: no system {system!r}; its .ssd files: {', '.join(names) or 'none'}")
-
-
-def _read_member(archive: Path, name: str) -> bytes:
-    check_member(archive, name, f"SSP {archive.name}", MAX_DESCRIPTION_BYTES)
-    with zipfile.ZipFile(archive) as zf:
-        return zf.read(name)
 
 
 def _unpack_referenced(archive: Path, directory: Path, ssd: str) -> Unpacker:
