@@ -149,8 +149,10 @@ def test_nested_run_equals_its_flat_twin_bit_for_bit(tmp_path: Path, fmus: FmuSe
     for p in (package(tmp_path, fmus, nested(), "n.ssp"), package(tmp_path, fmus, flat, "f.ssp")):
         with Master(p, record=["B.y", "Sub.A.y"]) as m:
             runs.append(m.run(0.04))
-    for key in ("B.y", "Sub.A.y"):
-        assert np.array_equal(runs[0][key], runs[1][key]) and np.any(runs[0][key] != 0)
+            runs.append(m.run(0.04, engine="native"))
+    for run in runs[1:]:
+        for key in ("B.y", "Sub.A.y"):
+            assert np.array_equal(runs[0][key], run[key]) and np.any(run[key] != 0)
 
 
 def test_units_are_converted_along_the_hops(tmp_path: Path, fmus: FmuSet) -> None:

@@ -208,8 +208,10 @@ def test_clocked_connections_drive_the_input_clocks_bit_for_bit(
     for p in (one, two):
         with Master(p, record=["B.y", "B.count"], input_override={"A.u": u}) as m:
             out.append(m.run(0.2))
-    for key in ("B.y", "B.count"):
-        assert np.array_equal(out[0][key], out[1][key])
+            out.append(m.run(0.2, engine="native"))
+    for run in out[1:]:
+        for key in ("B.y", "B.count"):
+            assert np.array_equal(out[0][key], run[key])
 
 
 @pytest.mark.parametrize(
