@@ -156,8 +156,11 @@ def test_aliases_in_an_ssd_and_a_parameter_set(fixture_fmus, tmp_path):
         (c,) = s.connections
         assert (str(c.source), str(c.target)) == ("A.y", "B.u")  # the variable, not the alias
         assert s.parameters["A"]["gain"].value == 2.5
-    with Master(p, record=["B.y"], input_override={"A.u": np.ones(10)}) as m:
-        assert np.any(m.run(0.004)["B.y"] != 0)
+    with Master(p, record=["B.y", "B.u_alias"], input_override={"A.u": np.ones(10)}) as m:
+        r = m.run(0.004)
+        assert np.any(r["B.y"] != 0) and "B.u" in r  # recorded under the variable's name
+    with pytest.raises(description.SSPError, match=r"'A.M': M is an array \(2x3\) of Float64"):
+        Master(p, record=["A.M"])
 
 
 def _undefined_unit(t):

@@ -213,12 +213,15 @@ class Master:
                 f"{', '.join(self.fmus)})"
             )
         best, variable = parts
-        var = self.fmus[best].variables.get(variable)
+        var = self.fmus[best].resolve(variable)  # a name or an FMI 3 alias
         if var is None:
             raise SSPError(f"{what} {name!r}: component {best} has no such variable")
         if var.causality not in causalities:
             raise SSPError(f"{what} {name!r}: causality {var.causality} is not allowed here")
-        if var.ssp_type not in RECORD_DTYPES or not var.scalar:
+        if not var.scalar:
+            shape = "x".join(str(n) for n in var.shape)
+            raise SSPError(f"{what} {name!r}: {var.name} is an array ({shape}) of {var.type}")
+        if var.ssp_type not in RECORD_DTYPES:
             raise SSPError(f"{what} {name!r}: {var.type} variables are not supported here")
         return Endpoint(best, var.name)
 
