@@ -5,11 +5,12 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from cosim_fixtures.support import Comp, FmuSet, linear, session_fmus, ssd, ssv, write_ssp
 from fmpy.ssp.ssd import read_ssd
 
-from flexobs.cosim import load_ssp
+from flexobs.cosim import Master, load_ssp
 from flexobs.errors import FMUError, SSPError
 
 
@@ -180,7 +181,7 @@ def test_unsupported_structures_are_named(tmp_path: Path, fmus: FmuSet) -> None:
             )
         ]
     )
-    with pytest.raises(SSPError, match="BooleanMappingTransformation on connections"):
+    with pytest.raises(SSPError, match="a BooleanMappingTransformation cannot map Real values"):
         load_ssp(package(tmp_path, fmus, mapping))
 
 
@@ -196,3 +197,37 @@ def test_unreadable_fmu_is_an_fmu_error(tmp_path: Path, fmus: FmuSet) -> None:
     text = ssd([Comp("A", "resources/Empty.fmu")])
     with pytest.raises(FMUError, match="resources/Empty.fmu: cannot read modelDescription"):
         load_ssp(package(tmp_path, fmus, text, {"resources/Empty.fmu": tmp_path / "Empty.fmu"}))
+
+
+def test_mapping_transformations_on_connections(tmp_path: Path, fmus: FmuSet) -> None:
+    """SSC: a Boolean mapping negates S.even into A.bi (so A.bo = not bi = even again); an
+    Integer mapping sends n = 2 to 20 and passes the values its partial table lacks; the
+    Python engine runs them, the native one refuses in one line."""
+    negate = (
+        "<ssc:BooleanMappingTransformation>"
+        '<ssc:MapEntry source="true" target="false"/><ssc:MapEntry source="false" target="true"/>'
+        "</ssc:BooleanMappingTransformation>"
+    )
+    two = (
+        "<ssc:IntegerMappingTransformation>"
+        '<ssc:MapEntry source="2" target="20"/></ssc:IntegerMappingTransformation>'
+    )
+    comps = [
+        Comp("S", "resources/Source.fmu", [("n", "output"), ("even", "output")]),
+        Comp("A", "resources/Gain.fmu", [("ni", "input"), ("bi", "input")]),
+    ]
+    text = ssd(comps, [("S.even", "A.bi", negate), ("S.n", "A.ni", two)])
+    p = package(tmp_path, fmus, text)
+    with load_ssp(p) as s:
+        tables = {str(c.target): c.mapping for c in s.connections}
+        assert tables == {"A.bi": {True: False, False: True}, "A.ni": {2: 20}}
+    with Master(p, record=["S.n", "S.even", "A.bi", "A.bo", "A.ni"]) as m:
+        r = m.run(0.004)
+        n = r["S.n"]
+        assert np.array_equal(r["A.bi"], ~r["S.even"]) and np.array_equal(r["A.bo"], r["S.even"])
+        assert np.array_equal(r["A.ni"], np.where(n == 2, 20, n)) and 2 in n
+        with pytest.raises(FMUError, match=r"mapping transformation \(SSC\) is not run natively"):
+            m.run(0.004, engine="native")
+    identity = ssd(comps, [("S.n", "A.ni", two.replace('target="20"', 'target="2"'))])
+    with load_ssp(package(tmp_path, fmus, identity)) as s:
+        assert s.connections[0].transformation is None  # an identity table is no mapping

@@ -38,7 +38,7 @@ from flexobs.cosim.units import BaseUnit, conversion
 from flexobs.cosim.xsd import NS
 from flexobs.errors import SSPError
 
-__all__ = ["Connector", "Flat", "Hop", "Node", "compose", "flatten", "read_connector"]
+__all__ = ["Connector", "Flat", "MappedSource", "Node", "compose", "flatten", "read_connector"]
 
 #: connector kinds that deliver a value into a connection from an FMU (SSP 2.0 "Allowed
 #: Connections": output, and local/constant used like one)
@@ -380,6 +380,21 @@ def compose(
     if mapping is not None:
         return mapping, all_suppressed
     return (LinearTransformation(factor, offset) if touched else None), all_suppressed
+
+
+class MappedSource:
+    """The value a connection with a mapping transformation delivers: ``source[i]`` looked up
+    in the table (SSC: values a partial table does not list pass unchanged).  The Python tick
+    loop's copy ``dst[di] = src[si]`` reads through it, so the loop needs no other code."""
+
+    __slots__ = ("source", "table")
+
+    def __init__(self, source: Any, table: Mapping[Any, Any]) -> None:
+        self.source, self.table = source, dict(table)
+
+    def __getitem__(self, i: int) -> Any:
+        v = self.source[i]
+        return self.table.get(v, v)
 
 
 def _then(first: MappingTransformation, second: MappingTransformation, ctx: str) -> Any:

@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flexobs import toolchain
+from flexobs.cosim.hierarchy import MappedSource
 from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
 from flexobs.errors import FMUError
@@ -373,6 +374,11 @@ class _NativePlan:
         copies: list[_Copy] = []
 
         def source(src: Any, si: int) -> tuple[int, int, int]:
+            if isinstance(src, MappedSource):
+                raise FMUError(
+                    "native engine: a connection with a mapping transformation (SSC) is not "
+                    "run natively; use engine='python'"
+                )
             if id(src) in samples:
                 a = samples[id(src)]
                 return a.ctypes.data, _NUMPY_CODES[a.dtype], 1

@@ -28,6 +28,7 @@ import numpy as np
 
 from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.fmu import Fmi3Instance, FmuInstance, Transfer
+from flexobs.cosim.hierarchy import MappedSource
 from flexobs.cosim.schedule import Schedule
 from flexobs.cosim.ssp import Connection, Endpoint
 
@@ -139,7 +140,9 @@ class Plan:
                         continue
                     c = source_of[ep]
                     src = (feed[c.source], 0) if c.source in feed else where[c.source]
-                    if c.factor == 1.0 and c.offset == 0.0:
+                    if c.mapping is not None:  # SSC mapping transformation: a looked-up copy
+                        copies.append((tr.values, i, MappedSource(src[0], c.mapping), src[1]))
+                    elif c.factor == 1.0 and c.offset == 0.0:
                         copies.append((tr.values, i, *src))
                     else:
                         affine.append((tr.values, i, *src, c.factor, c.offset))

@@ -18,7 +18,7 @@ What is supported (and what is refused with an :class:`SSPError` saying so, docs
 system of FMU components (FMI 2.0 / 3.0 Co-Simulation), nested systems flattened at load
 (:mod:`flexobs.cosim.hierarchy`), SSP 2.0 documents checked by their structure
 (:mod:`flexobs.cosim.ssp2`), unit conversion (:mod:`flexobs.cosim.units`); signal
-dictionaries, SSD/SSP components and mapping transformations on connections are refused.
+dictionaries and SSD/SSP components are refused.
 Semantic checks (SSP 1.0, SSD "Connectors", "Connection", "ParameterBinding"):
 unknown components or connectors, connectors that are not variables of the FMU or have the
 wrong kind for the variable's causality or the wrong type, inputs connected twice, type or
@@ -130,16 +130,25 @@ class Connection:
 
     source: Endpoint
     target: Endpoint
-    transformation: LinearTransformation | None = None
+    transformation: LinearTransformation | MappingTransformation | None = None
     suppress_unit_conversion: bool = False
 
     @property
     def factor(self) -> float:
-        return 1.0 if self.transformation is None else self.transformation.factor
+        tr = self.transformation
+        return tr.factor if isinstance(tr, LinearTransformation) else 1.0
 
     @property
     def offset(self) -> float:
-        return 0.0 if self.transformation is None else self.transformation.offset
+        tr = self.transformation
+        return tr.offset if isinstance(tr, LinearTransformation) else 0.0
+
+    @property
+    def mapping(self) -> Mapping[int | bool, int | bool] | None:
+        """A Boolean/Integer/Enumeration mapping's table on the values the FMUs exchange
+        (enumeration items as their values), None for none."""
+        tr = self.transformation
+        return tr.table if isinstance(tr, MappingTransformation) else None
 
 
 class SSP:
@@ -581,14 +590,35 @@ def _connections(
                 raise SSPError(f"{exc} (not {vs.ssp_type})") from None
             raise
         if isinstance(tr, MappingTransformation):
-            if any(k != v for k, v in tr.table.items()):
-                raise SSPError(
-                    f"{ctx}: {tr.kind}MappingTransformation on connections is not run by this "
-                    f"master (parameter mappings apply them)"
-                )
-            tr = None  # an identity table
+            tr = _exchanged_table(tr, vs, vd, ctx)
         out.append(Connection(src, dst, tr, suppress))
     return tuple(out), tuple(clocks)
+
+
+def _exchanged_table(
+    tr: MappingTransformation, vs: Any, vd: Any, ctx: str
+) -> MappingTransformation | None:
+    """A connection's mapping table on the values the FMUs exchange (SSC: Boolean mappings for
+    Boolean, Integer mappings for integer and Enumeration connectors, Enumeration mappings by
+    item names); None for an identity table."""
+    want = {"Boolean": ("Boolean",), "Integer": ("Integer", "Enumeration")}
+    want["Enumeration"] = ("Enumeration",)
+    if vs.ssp_type not in want[tr.kind]:
+        raise SSPError(f"{ctx}: a {tr.kind}MappingTransformation cannot map {vs.type} values")
+    table = dict(tr.table)
+    if tr.kind == "Enumeration":
+        try:
+            table = {vs.enumeration_items[a]: vd.enumeration_items[b] for a, b in table.items()}
+        except KeyError as exc:
+            raise SSPError(f"{ctx}: enumeration item {exc} is not an item of its type") from None
+    if all(k == v for k, v in table.items()):
+        return None
+    rng = vd.value_range
+    if rng is not None and any(not rng[0] <= v <= rng[1] for v in table.values()):
+        raise SSPError(
+            f"{ctx}: a mapped value is out of the range of {vd.name} ({rng[0]}..{rng[1]})"
+        )
+    return MappingTransformation(tr.kind, table)
 
 
 def _clock_link(
