@@ -231,3 +231,51 @@ def test_mapping_transformations_on_connections(tmp_path: Path, fmus: FmuSet) ->
     identity = ssd(comps, [("S.n", "A.ni", two.replace('target="20"', 'target="2"'))])
     with load_ssp(package(tmp_path, fmus, identity)) as s:
         assert s.connections[0].transformation is None  # an identity table is no mapping
+
+
+def _as_enumeration(src: Path, dst: Path, names: tuple[str, ...]) -> Path:
+    """A copy of an FMI 2 test FMU whose Integer variables ``names`` are of the enumeration
+    type Mode (off = 0, on = 1, boost = 2): FMI 2 accesses both through fmi2Get/SetInteger."""
+    from lxml import etree
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                root = etree.fromstring(data)
+                types = etree.fromstring(
+                    '<TypeDefinitions><SimpleType name="Mode"><Enumeration>'
+                    '<Item name="off" value="0"/><Item name="on" value="1"/>'
+                    '<Item name="boost" value="2"/></Enumeration></SimpleType></TypeDefinitions>'
+                )
+                root.find("LogCategories").addprevious(types)
+                for sv in root.iterfind("ModelVariables/ScalarVariable"):
+                    if sv.get("name") in names:
+                        sv.find("Integer").tag = "Enumeration"
+                        sv.find("Enumeration").set("declaredType", "Mode")
+                data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+            zout.writestr(item, data)
+    return dst
+
+
+def test_enumeration_mapping_on_a_connection_maps_item_names(tmp_path: Path, fmus: FmuSet) -> None:
+    source = _as_enumeration(fmus.source, tmp_path / "ESource.fmu", ("n",))
+    gain = _as_enumeration(fmus.gain, tmp_path / "EGain.fmu", ("ni",))
+    on_to_boost = (
+        "<ssc:EnumerationMappingTransformation>"
+        '<ssc:MapEntry source="on" target="boost"/></ssc:EnumerationMappingTransformation>'
+    )
+    comps = [
+        Comp("S", "resources/ESource.fmu", [("n", "output")]),
+        Comp("A", "resources/EGain.fmu", [("ni", "input")]),
+    ]
+    files = {"resources/ESource.fmu": source, "resources/EGain.fmu": gain}
+    p = write_ssp(tmp_path / "e.ssp", ssd(comps, [("S.n", "A.ni", on_to_boost)]), files)
+    with load_ssp(p) as s:
+        assert s.connections[0].mapping == {1: 2}  # on -> boost, as the values exchanged
+    with Master(p, record=["S.n", "A.ni"]) as m:
+        r = m.run(0.002)
+    assert r["S.n"].tolist() == [0, 1, 2, 3, 4] and r["A.ni"].tolist() == [0, 2, 2, 3, 4]
+    bad = ssd(comps, [("S.n", "A.ni", on_to_boost.replace('"boost"', '"turbo"'))])
+    with pytest.raises(SSPError, match=r"enumeration item 'turbo' is not an item of its type"):
+        load_ssp(write_ssp(tmp_path / "bad.ssp", bad, files))
