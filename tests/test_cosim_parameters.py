@@ -199,7 +199,8 @@ def test_run_time_overrides(tmp_path: Path, fmus: FmuSet) -> None:
                 "a_bindings": binding("resources/a.ssv"),
                 "files": {"resources/a.ssv": ssv({"K": 1.0})},
             },
-            r"^resources/a.ssv \(component A\): parameter 'K' is not a variable of component A "
+            r"^resources/a.ssv \(component A\): line \d+: parameter 'K' is not a variable of "
+            r"component A "
             r"\(FMU resources/Gain.fmu\); close matches: k$",
         ),
         (
@@ -207,7 +208,7 @@ def test_run_time_overrides(tmp_path: Path, fmus: FmuSet) -> None:
                 "system_bindings": binding("resources/s.ssv"),
                 "files": {"resources/s.ssv": ssv({"A.gain": 1.0})},
             },
-            r"resources/s.ssv \(system Test\): parameter 'A.gain' is not a variable of "
+            r"resources/s.ssv \(system Test\): line \d+: parameter 'A.gain' is not a variable of "
             r"component A",
         ),
         (

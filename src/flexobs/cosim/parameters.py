@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Container, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from lxml import etree
@@ -90,6 +90,7 @@ class ParameterValue:
     type: str  # Real, Integer, Boolean, String, Enumeration
     value: Scalar
     unit: str | None = None
+    line: int | None = field(default=None, compare=False)  # of its ssv:Parameter, for messages
 
 
 @dataclass(frozen=True)
@@ -188,7 +189,8 @@ def parse_parameter_set(root: etree._Element, origin: str) -> ParameterSet:
                 f"{origin}: line {el.sourceline}: parameter {name!r}: array parameter values "
                 f"(SSP 2.0) are not supported; give the elements as scalars name[i]"
             )
-        values[name] = _parameter_value(_SSV2_TYPES.get(kind, kind), el, origin, name)
+        pv = _parameter_value(_SSV2_TYPES.get(kind, kind), el, origin, name)
+        values[name] = replace(pv, line=p.sourceline)
     units = parse_units(root, NS["ssc"], origin)
     return ParameterSet(name=root.get("name", ""), values=values, origin=origin, units=units)
 
@@ -414,12 +416,12 @@ def _transform(pv: ParameterValue, entry: MappingEntry, b: ParameterBinding) -> 
     if isinstance(tr, LinearTransformation):
         if pv.type not in ("Real", "Integer"):
             raise SSPError(f"{where}: a LinearTransformation needs a Real value, not {pv.type}")
-        return ParameterValue("Real", tr(float(pv.value)), pv.unit)
+        return replace(pv, type="Real", value=tr(float(pv.value)))
     if tr.kind != pv.type:
         raise SSPError(f"{where}: a {tr.kind}MappingTransformation cannot map a {pv.type} value")
     if pv.value not in tr.table:
         raise SSPError(f"{where}: value {pv.value!r} has no entry in the mapping table")
-    return ParameterValue(pv.type, tr.table[pv.value], pv.unit)
+    return replace(pv, value=tr.table[pv.value])
 
 
 def split_name(name: str, components: Iterable[str]) -> tuple[str, str] | None:
@@ -457,7 +459,7 @@ def _assign(
 ) -> None:
     fmu = fmus[comp]
     var = fmu.resolve(name)  # a name or an FMI 3 alias
-    ctx = f"{b.values.origin} ({b.where})"
+    ctx = f"{b.values.origin} ({b.where})" + (f": line {pv.line}" if pv.line else "")
     if var is None:
         hint = close_matches(name, fmu.variables)
         also = f"; close matches: {', '.join(hint)}" if hint else ""
@@ -478,7 +480,7 @@ def _assign(
             f"{ctx}: {comp}.{name} has unit {var.unit!r} but the parameter is given in {pv.unit!r}"
         )
         f, o = conversion(pv.unit, var.unit, {**fmu.units, **b.values.units}, where)
-        pv = ParameterValue("Real", f * float(pv.value) + o, var.unit)
+        pv = replace(pv, type="Real", value=f * float(pv.value) + o, unit=var.unit)
     if entry is not None and isinstance(entry.transformation, LinearTransformation):
         pv = _transform(pv, entry, b)  # SSP: after the unit conversion
     value = _convert(pv, var, ctx, f"{comp}.{name}")
