@@ -115,6 +115,18 @@ class Variable:
     #: FMI 3 arrays: the size of each dimension (its ``start`` or its structural parameter's
     #: start value; -1 when neither is known); () for a scalar
     shape: tuple[int, ...] = ()
+    #: FMI 3 arrays: the ``start`` attribute's values as written (row-major), () if none
+    array_start: tuple[str, ...] = ()
+
+    @property
+    def size(self) -> int:
+        """The number of values (1 for a scalar; -1 for an array of unknown size)."""
+        n = 1
+        for d in self.shape:
+            if d < 0:
+                return -1
+            n *= d
+        return n
 
     @property
     def ssp_type(self) -> str | None:
@@ -438,6 +450,7 @@ def _digest(
             enumeration_items=items,
             value_range=_value_range(v, version, label),
             shape=_shape(v, md),
+            array_start=tuple(str(v.start).split()) if v.dimensions and v.start else (),
         )
         if v.type == "Clock":
             a = clock_attrs.get(int(v.valueReference), {})

@@ -329,12 +329,33 @@ class FmuInstance:
         func = self.raw(call)
         return Transfer(self, call, func, args, values, tuple(variables))
 
+    def array_transfer(self, direction: str, var: Variable) -> Transfer:
+        """A prebuilt get or set of one FMI 3 array variable: one value reference, all its
+        values in row-major order (FMI 3.0: nValues counts the values, not the references)."""
+        if self.fmi_version != 3 or var.type not in self.TYPES or var.size < 1:
+            raise FMUError(f"FMU {self.name}: cannot transfer the array {var.name} ({var.type})")
+        ctype, suffix = self.TYPES[var.type]
+        vrs = (ctypes.c_uint32 * 1)(var.value_reference)
+        values = (ctype * var.size)()
+        call = f"fmi3{direction}{suffix}"
+        args = (self.handle, vrs, ctypes.c_size_t(1), values, ctypes.c_size_t(var.size))
+        return Transfer(self, call, self.raw(call), args, values, (var,))
+
     def set_start_values(self, applied: Iterable[AppliedParameter]) -> None:
         """Set parameter/start values before initialisation (SSP 1.0 ParameterBinding:
-        FMI 2.0 "before entering initialization mode"; FMI 3.0 in state Instantiated)."""
+        FMI 2.0 "before entering initialization mode"; FMI 3.0 in state Instantiated); an FMI 3
+        array is set whole (its elements as the bindings left them)."""
         groups: dict[str, list[AppliedParameter]] = {}
         types = self.TYPES
-        for a in applied:
+        applied = list(applied)
+        for a in [a for a in applied if not a.variable.scalar]:
+            t = self.array_transfer("Set", a.variable)
+            t.values[:] = list(a.value)  # type: ignore[arg-type]
+            status = t.func(*t.args)
+            if status > 1:
+                err = self.error(t.call, status)
+                raise FMUError(f"{err} while setting the array {a.variable.name}") from None
+        for a in [a for a in applied if a.variable.scalar]:
             if a.variable.type not in types:
                 raise FMUError(
                     f"FMU {self.name}: cannot set {a.variable.name} of type {a.variable.type}"

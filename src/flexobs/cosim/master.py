@@ -214,13 +214,21 @@ class Master:
             )
         best, variable = parts
         var = self.fmus[best].resolve(variable)  # a name or an FMI 3 alias
+        element = self.fmus[best].element(variable) if var is None else None  # name[i,j]
+        if element is not None and what == "record":
+            var, variable = element[0], f"{element[0].name}{variable[variable.index('[') :]}"
         if var is None:
             raise SSPError(f"{what} {name!r}: component {best} has no such variable")
         if var.causality not in causalities:
             raise SSPError(f"{what} {name!r}: causality {var.causality} is not allowed here")
+        if element is not None:
+            return Endpoint(best, variable)  # an FMI 3 array element, recorded element-wise
         if not var.scalar:
             shape = "x".join(str(n) for n in var.shape)
-            raise SSPError(f"{what} {name!r}: {var.name} is an array ({shape}) of {var.type}")
+            hint = f"record its elements {var.name}[i]" if what == "record" else "not here"
+            raise SSPError(
+                f"{what} {name!r}: {var.name} is an array ({shape}) of {var.type}; {hint}"
+            )
         if var.ssp_type not in RECORD_DTYPES:
             raise SSPError(f"{what} {name!r}: {var.type} variables are not supported here")
         return Endpoint(best, var.name)

@@ -410,6 +410,11 @@ class _NativePlan:
                     f"native engine: FMU {tr.instance.name}: {tr.call} ({names}) is not "
                     f"supported natively; use engine='python'"
                 )
+            if len(tr.values) != tr.args[2].value:  # nValues != nValueReferences: an array
+                raise FMUError(
+                    f"native engine: FMU {tr.instance.name}: the array {tr.variables[0].name} is "
+                    f"recorded by the Python engine only; use engine='python'"
+                )
             t = _Transfer(api=api, set=int(direction == "Set"), fmu=index[id(tr.instance)])
             t.fn = _address(tr.func)
             t.instance = tr.args[0].value

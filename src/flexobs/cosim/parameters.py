@@ -374,13 +374,16 @@ def apply_overrides(
             if hit is not None and hit[0] is ps:  # the very set (it is kept alive here)
                 out[comp].update(hit[1])
                 continue
-            one: dict[str, dict[str, AppliedParameter]] = {comp: {}}
+            # an array's elements change the array as the earlier bindings left it
+            arrays = {k: a for k, a in out[comp].items() if not a.variable.scalar}
+            one: dict[str, dict[str, AppliedParameter]] = {comp: dict(arrays)}
             for name, pv in ps.values.items():
                 binding = ParameterBinding(ps, where=f"component {comp}")
                 _assign(one, fmus, comp, name, pv, None, binding)
             out[comp].update(one[comp])
-            if memo is not None and id(ps) in lasting:
-                memo[(comp, id(ps))] = (ps, one[comp])
+            touched = any(not a.variable.scalar for a in one[comp].values())
+            if memo is not None and id(ps) in lasting and not touched:
+                memo[(comp, id(ps))] = (ps, one[comp])  # (a set with arrays depends on them)
     return out
 
 
@@ -460,6 +463,8 @@ def _assign(
     fmu = fmus[comp]
     var = fmu.resolve(name)  # a name or an FMI 3 alias
     ctx = f"{b.values.origin} ({b.where})" + (f": line {pv.line}" if pv.line else "")
+    element = fmu.element(name) if var is None else None  # an FMI 3 array's name[i,j]
+    var = element[0] if element else var
     if var is None:
         hint = close_matches(name, fmu.variables)
         also = f"; close matches: {', '.join(hint)}" if hint else ""
@@ -472,8 +477,10 @@ def _assign(
             f"{ctx}: {comp}.{name} (causality={var.causality}, variability={var.variability}, "
             f"initial={var.initial}) cannot be set by a parameter binding"
         )
-    if not var.scalar:
-        raise SSPError(f"{ctx}: {comp}.{name} is an array; SSP 1.0 parameters are scalars")
+    if not var.scalar and element is None:
+        raise SSPError(
+            f"{ctx}: {comp}.{name} is an array; set its elements {var.name}[i] one by one"
+        )
     suppress = entry is not None and entry.suppress_unit_conversion
     if pv.unit and var.unit and pv.unit != var.unit and not suppress and pv.type == "Real":
         where = (
@@ -484,7 +491,26 @@ def _assign(
     if entry is not None and isinstance(entry.transformation, LinearTransformation):
         pv = _transform(pv, entry, b)  # SSP: after the unit conversion
     value = _convert(pv, var, ctx, f"{comp}.{name}")
+    if element is not None:  # the whole array, this element changed
+        prev = out[comp].get(var.name)
+        values = list(prev.value) if prev is not None else _array_start(var, ctx)  # type: ignore[arg-type]
+        values[element[1]] = value
+        value = tuple(values)  # type: ignore[assignment]
     out[comp][var.name] = AppliedParameter(variable=var, value=value, origin=ctx)
+
+
+def _array_start(var: Variable, ctx: str) -> list[Scalar]:
+    """An FMI 3 array's start values (its other elements keep them when one is set)."""
+    if len(var.array_start) != var.size:
+        raise SSPError(
+            f"{ctx}: the array {var.name} states {len(var.array_start)} start values for "
+            f"{var.size} elements: its elements cannot be set one by one"
+        )
+    if var.ssp_type == "Real":
+        return [float(x) for x in var.array_start]
+    if var.ssp_type == "Boolean":
+        return [x in ("true", "1") for x in var.array_start]
+    return [int(x) for x in var.array_start]
 
 
 def _convert(pv: ParameterValue, var: Variable, ctx: str, full: str) -> Scalar:

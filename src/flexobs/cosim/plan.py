@@ -154,15 +154,20 @@ class Plan:
         self.recorders: list[tuple[np.ndarray, Any, int]] = []
         self._results: dict[str, np.ndarray] = {}
         extra: dict[str, list[Variable]] = {}
+        arrays: dict[tuple[str, str], tuple[Variable, list[tuple[np.ndarray, int]]]] = {}
         for ep in self.record:
-            var = fmus[ep.component].variables[ep.variable]
+            var = fmus[ep.component].variables.get(ep.variable)
+            element = fmus[ep.component].element(ep.variable) if var is None else None
+            var = element[0] if element else var
             key = str(ep)
             if ep in input_override:
                 self._results[key] = input_override[ep][:n].copy()
                 continue
             out = np.zeros(n, dtype=RECORD_DTYPES[var.ssp_type])
             self._results[key] = out
-            if ep in where:
+            if element:  # an FMI 3 array's element: one get of the whole array
+                arrays.setdefault((ep.component, var.name), (var, []))[1].append((out, element[1]))
+            elif ep in where:
                 self.recorders.append((out, *where[ep]))
             else:
                 extra.setdefault(ep.component, []).append(var)
@@ -173,6 +178,10 @@ class Plan:
                 self.record_gets.append(tr)
                 for i, var in enumerate(group):
                     self.recorders.append((self._results[f"{comp}.{var.name}"], tr.values, i))
+        for (comp, _), (var, outs) in arrays.items():
+            tr = instances[comp].array_transfer("Get", var)
+            self.record_gets.append(tr)
+            self.recorders += [(out, tr.values, offset) for out, offset in outs]
 
     @property
     def instances(self) -> list[FmuInstance]:
