@@ -97,6 +97,11 @@ def test_arrays_are_refused_whole_and_out_of_range(
         Master(system(tmp_path, arrays_fmu), record=record, extra_parameters={"A": params})
 
 
+def test_array_elements_are_not_overridden(tmp_path: Path, arrays_fmu: Path) -> None:
+    with pytest.raises(SSPError, match=r"'A.y\[1\]': elements of FMI 3 arrays are only recorded"):
+        Master(system(tmp_path, arrays_fmu), input_override={"A.y[1]": np.ones(3)})
+
+
 def test_the_native_engine_refuses_arrays_in_one_line(tmp_path: Path, arrays_fmu: Path) -> None:
     with Master(system(tmp_path, arrays_fmu), record=["A.y[1]"]) as m:
         assert np.all(m.run(0.002)["A.y[1]"] == 1.0)

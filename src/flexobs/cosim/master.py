@@ -215,7 +215,9 @@ class Master:
         best, variable = parts
         var = self.fmus[best].resolve(variable)  # a name or an FMI 3 alias
         element = self.fmus[best].element(variable) if var is None else None  # name[i,j]
-        if element is not None and what == "record":
+        if element is not None and what != "record":
+            raise SSPError(f"{what} {name!r}: elements of FMI 3 arrays are only recorded")
+        if element is not None:
             var, variable = element[0], f"{element[0].name}{variable[variable.index('[') :]}"
         if var is None:
             raise SSPError(f"{what} {name!r}: component {best} has no such variable")
