@@ -167,12 +167,10 @@ def test_stop_time_and_step_checks(tmp_path: Path, fmus: FmuSet) -> None:
     m.close()
     text = ssd([gain("A"), gain("B", "resources/GainSlow.fmu")], [("A.y", "B.u")])
     p = write_ssp(tmp_path / "slow.ssp", text, files(fmus))
-    with pytest.raises(
-        SSPError,
-        match=r"FMUs whose clocks disagree: A \(FMI 2 stepSize\) = "
-        r"0.0004 s; B \(FMI 2 stepSize\) = 0.001 s",
-    ):
-        Master(p)
+    # multi-rate (issue 24): steps of 0.4 and 1 ms run on their common base step of 0.2 ms
+    with Master(p) as m:
+        assert m.tick == pytest.approx(0.0002, rel=1e-12)
+        assert dict(m.time_base.steps) == {"A": 2, "B": 5}
     with pytest.raises(SSPError, match="the requested step size = 0.001 s"):
         Master(chain_ssp(tmp_path, fmus), step_size=0.001)
 

@@ -39,7 +39,15 @@ from flexobs.cosim.description import FmuDescription, Variable
 from flexobs.cosim.parameters import AppliedParameter
 from flexobs.errors import FMUError
 
-__all__ = ["FmuInstance", "Fmi2Instance", "Fmi3Instance", "Transfer", "LogMessage", "open_fmu"]
+__all__ = [
+    "FmuInstance",
+    "Fmi2Instance",
+    "Fmi3Instance",
+    "Transfer",
+    "LogMessage",
+    "Terminated",
+    "open_fmu",
+]
 
 log = logging.getLogger("flexobs.cosim")
 
@@ -70,6 +78,15 @@ _FMI3_TYPES: dict[str, tuple[Any, str]] = {
     "Enumeration": (ctypes.c_int64, "Int64"),  # FMI 3 enumerations are accessed as Int64
     "String": (ctypes.c_char_p, "String"),
 }
+
+
+class Terminated(FMUError):
+    """An FMU asked to end the simulation (FMI 3 ``terminateSimulation``, FMI 2 ``fmi2Discard``
+    with ``fmi2Terminated``) at ``tick``: the run ends there with the results so far."""
+
+    def __init__(self, text: str, component: str, call: str, tick: int, time: float) -> None:
+        super().__init__(text)
+        self.component, self.call, self.tick, self.time = component, call, tick, time
 
 
 @dataclass(frozen=True)
@@ -142,6 +159,8 @@ class FmuInstance:
         self.description = description
         #: Ts, to give the time of a failing tick in messages
         self.tick_length = tick_length
+        #: the run's start time t0 (t_k = t0 + k * Ts)
+        self.start_time = 0.0
         self.messages: deque[LogMessage] = deque(maxlen=keep_messages)
         self.debug_logging = debug_logging
         self.handle: ctypes.c_void_p | None = None
@@ -285,7 +304,7 @@ class FmuInstance:
             what = f"returned {label}"
         when = ""
         if tick is not None:
-            when = f" at tick {tick} (t = {tick * self.tick_length:.9g} s)"
+            when = f" at tick {tick} (t = {self.time_of(tick):.9g} s)"
         text = f"FMU {self.name} ({self.description.label}): {call} {what}{when}"
         recent = list(self.messages)[-10:]
         if recent:
@@ -293,6 +312,30 @@ class FmuInstance:
         else:
             text += " (the FMU logged nothing)"
         return FMUError(text)
+
+    def time_of(self, tick: int) -> float:
+        """t_k = t0 + k * Ts."""
+        return self.start_time + tick * self.tick_length
+
+    def terminated(self, call: str, tick: int) -> Terminated:
+        """The :class:`Terminated` for this FMU's request to end the run at ``tick``."""
+        t = self.time_of(tick)
+        return Terminated(
+            f"{self.name} ended the simulation ({call} at t = {t:.9g} s)", self.name, call, tick, t
+        )
+
+    def step_error(self, call: str, status: int, tick: int) -> FMUError:
+        """The error of a failed doStep: :class:`Terminated` when an FMI 2 FMU discards the
+        step because it terminated (FMI 2.0 Sec. 4.2.3, fmi2GetBooleanStatus(fmi2Terminated))
+        without having logged an error (pythonfmu reports every refused step as terminated),
+        else :meth:`error`."""
+        failed = any(m.status in ("Error", "Fatal") for m in self.messages)
+        if status == 2 and self.fmi_version == 2 and not failed:
+            flag = ctypes.c_int(0)
+            get = getattr(self.dll, "fmi2GetBooleanStatus", None)
+            if get is not None and get(self.handle, 3, ctypes.byref(flag)) <= 1 and flag.value:
+                return self.terminated(call, tick)
+        return self.error(call, status, tick)
 
     def _check(self, call: str, status: int, tick: int | None = None) -> None:
         if status > 1:
@@ -546,7 +589,7 @@ class Fmi3Instance(FmuInstance):
 
     def check_step_flags(self, tick: int | None) -> None:
         if self.terminate_requested.value:
-            raise self.error("fmi3DoStep", 0, tick, "requested to terminate")
+            raise self.terminated("fmi3DoStep", tick or 0)
         if self.early_return.value:
             raise self.error("fmi3DoStep", 0, tick, "returned early (earlyReturnAllowed = false)")
 

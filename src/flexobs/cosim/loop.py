@@ -9,7 +9,11 @@ Per tick k, t_k = k * Ts (an integer times Ts, never an accumulated sum):
   into a set's array, then the set; or a get), the extra gets for recording, the recorders;
 * FMI 3 with input clocks: ``fmi3UpdateDiscreteStates`` (repeated while the FMU asks, at
   most :data:`~.plan.MAX_EVENT_ITERATIONS` times) ``-> fmi3EnterStepMode``;
-* ``fmi3DoStep(t_k, Ts)`` for every FMI 3 FMU, then ``fmi2DoStep(t_k, Ts)`` for every FMI 2 one.
+* ``fmi3DoStep(t_k, h)`` for every FMI 3 FMU, then ``fmi2DoStep(t_k, h)`` for every FMI 2 one,
+  h = m * Ts for an FMU of period m (:mod:`.plan`): one whose period m > 1 steps, and is set
+  and read, only at the ticks k = j * m (its doStep while it ends by the stop time).
+
+A request to terminate raises :class:`~.fmu.Terminated` (the master keeps the ticks so far).
 
 The FMI functions are the raw ctypes ones (no argtypes), called with exactly typed ctypes
 arguments built before the first tick; a status worse than Warning, a request to terminate or
@@ -41,34 +45,38 @@ class PythonRun:
         self.overrides = [(feed.buffer, feed.samples.tolist()) for feed in plan.override_feeds]
         self.updates = [(f.update_discrete_states, f.instance) for f in clocked]
         self.enter_step = [(f.enter_step_mode, f.instance.handle, f.instance) for f in clocked]
+        # (.., h = period * Ts, period, last start): the same double as the native engine's
         self.steps3 = [
-            (f.do_step, f.instance.handle, f.instance, f.instance.step_flags)
+            (f.do_step, f.instance.handle, f.instance, f.instance.step_flags,
+             ctypes.c_double(f.period * plan.tick), f.period, f.last_start)
             for f in plan.fmus
             if f.instance.fmi_version == 3
-        ]
+        ]  # fmt: skip
         self.steps2 = [
-            (f.do_step, f.instance.handle, f.instance)
+            (f.do_step, f.instance.handle, f.instance, ctypes.c_double(f.period * plan.tick),
+             f.period, f.last_start)
             for f in plan.fmus
             if f.instance.fmi_version == 2
-        ]
+        ]  # fmt: skip
+        self.exchange = [(*x, m) for x, m in zip(plan.exchange, plan.exchange_periods, strict=True)]
+        self.record_gets = list(zip(plan.record_gets, plan.record_get_periods, strict=True))
 
     def run(self) -> None:
         plan = self.plan
-        n, ts = plan.n, plan.tick
+        n, ts, t0 = plan.n, plan.tick, plan.start_time
         # locals: the loop reads every list once per tick
         enter_event, set_clocks, overrides = self.enter_event, self.set_clocks, self.overrides
         slow_clocks = self.slow_clocks
-        exchange, record_gets, recorders = plan.exchange, plan.record_gets, plan.recorders
+        exchange, record_gets, recorders = self.exchange, self.record_gets, plan.recorders
         updates, enter_step = self.updates, self.enter_step
         steps3, steps2 = self.steps3, self.steps2
         c_double = ctypes.c_double
-        ts_c = c_double(ts)
         true3 = ctypes.c_bool(True)  # noSetFMUStatePriorToCurrentPoint
         true2 = ctypes.c_int(1)
         bar = Progress(n, self.progress)
         try:
             for k in range(n):
-                t = c_double(k * ts)  # t_k = k * Ts, never accumulated
+                t = c_double(t0 + k * ts)  # t_k = t0 + k * Ts, never accumulated
                 if k:
                     for f, h, inst in enter_event:
                         st = f(h)
@@ -85,7 +93,9 @@ class PythonRun:
                         raise tr.instance.error(tr.call, st, k)
                 for buf, samples in overrides:
                     buf[0] = samples[k]
-                for tr, copies, affine in exchange:
+                for tr, copies, affine, m in exchange:
+                    if m > 1 and k % m:
+                        continue  # a slower FMU: set and read at its steps only
                     for dst, di, src, si in copies:
                         dst[di] = src[si]
                     for dst, di, src, si, fa, of in affine:
@@ -93,7 +103,9 @@ class PythonRun:
                     st = tr.func(*tr.args)
                     if st > 1:
                         raise tr.instance.error(tr.call, st, k)
-                for tr in record_gets:
+                for tr, m in record_gets:
+                    if m > 1 and k % m:
+                        continue
                     st = tr.func(*tr.args)
                     if st > 1:
                         raise tr.instance.error(tr.call, st, k)
@@ -105,9 +117,7 @@ class PythonRun:
                         if st > 1:
                             raise inst.error("fmi3UpdateDiscreteStates", st, k)
                         if inst.terminate_requested.value:
-                            raise inst.error(
-                                "fmi3UpdateDiscreteStates", st, k, "requested to terminate"
-                            )
+                            raise inst.terminated("fmi3UpdateDiscreteStates", k)
                         if not inst.need_update.value:
                             break
                     else:
@@ -121,16 +131,20 @@ class PythonRun:
                     st = f(h)
                     if st > 1:
                         raise inst.error("fmi3EnterStepMode", st, k)
-                for f, h, inst, flags in steps3:
-                    st = f(h, t, ts_c, true3, *flags)
+                for f, h, inst, flags, hc, m, last in steps3:
+                    if m > 1 and (k % m or k > last):
+                        continue
+                    st = f(h, t, hc, true3, *flags)
                     if st > 1:
                         raise inst.error("fmi3DoStep", st, k)
                     if inst.terminate_requested.value or inst.early_return.value:
                         inst.check_step_flags(k)
-                for f, h, inst in steps2:
-                    st = f(h, t, ts_c, true2)
+                for f, h, inst, hc, m, last in steps2:
+                    if m > 1 and (k % m or k > last):
+                        continue
+                    st = f(h, t, hc, true2)
                     if st > 1:
-                        raise inst.error("fmi2DoStep", st, k)
+                        raise inst.step_error("fmi2DoStep", st, k)
                 if not k & 255:
                     bar.update(k)
         finally:

@@ -11,7 +11,11 @@ in Event Mode at t = 0):
     -> record -> fmi3UpdateDiscreteStates -> fmi3EnterStepMode -> fmi3DoStep(t_k, Ts)
 
 FMI 2.0 (FMI 2.0 Sec. 4.2, fmi2DoStep) and unclocked FMI 3.0: the same exchange at t_k, then
-``fmi2DoStep(t_k, Ts)`` / ``fmi3DoStep(t_k, Ts)``.
+``fmi2DoStep(t_k, h)`` / ``fmi3DoStep(t_k, h)``, h the FMU's own step m * Ts: multi-rate, an
+FMU of m > 1 base steps is set, read and stepped every m ticks (:mod:`.timebase`, ARCHITECTURE
+Sec. 5).  t_k = t0 + k * Ts from the start time t0.  An FMU that asks to terminate ends the run
+there: the results up to its last completed step are returned and :attr:`RunStats.terminated`
+says who stopped it and when.
 
 Clocked variables are read and written only while their clock is active, i.e. between
 ``fmi3SetClock`` and ``fmi3UpdateDiscreteStates``; recording happens there too.  The exchange
@@ -27,6 +31,7 @@ built once) and hands it to an engine, the Python loop or the same loop in C
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -36,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.cosim.engines import ENGINES, get_engine
-from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, open_fmu
+from flexobs.cosim.fmu import Fmi2Instance, Fmi3Instance, FmuInstance, Terminated, open_fmu
 from flexobs.cosim.parameters import (
     AppliedParameter,
     ParameterSet,
@@ -81,6 +86,8 @@ class RunStats:
     #: CPU time of the calling thread during the loop (the FMU calls run on it): unlike
     #: ``seconds``, not inflated by other processes competing for the core
     cpu_seconds: float = 0.0
+    #: the run ended early because an FMU asked to terminate: who and when, one line
+    terminated: str | None = None
 
     @property
     def us_per_tick(self) -> float:
@@ -106,7 +113,13 @@ class Master:
         stepped but its value is not used), or an *input* set from the samples instead of its
         connection.  Sample k is used at tick k.
     step_size:
-        the tick Ts if no FMU declares one; otherwise it must agree with them.
+        the base step Ts; default: the FMI 3 clocks' interval, else the greatest common
+        divisor of the FMUs' steps (:mod:`.timebase`).
+    component_steps:
+        ``{"Gain": 0.002}``: an unclocked component's communication step instead of its
+        DefaultExperiment stepSize (a whole multiple of the base step).
+    start_time:
+        t0 [s]; default: the SSD's DefaultExperiment startTime (else 0).
     progress:
         progress bar on stderr for runs longer than ~2 s: None = only on a terminal.
     debug_logging:
@@ -129,13 +142,20 @@ class Master:
         debug_logging: bool = False,
         ssd: str = "SystemStructure.ssd",
         pool: InstancePool | None = None,
+        component_steps: Mapping[str, float] | None = None,
+        start_time: float | None = None,
     ) -> None:
         self.pool = pool
         self._owns_ssp = not isinstance(ssp, SSP)
         self.ssp: SSP = load_ssp(ssp, ssd=ssd) if self._owns_ssp else ssp  # type: ignore[arg-type]
         try:
             self.fmus = {name: c.fmu for name, c in self.ssp.components.items()}
-            self.time_base: TimeBase = time_base(self.fmus, step_size)
+            self.time_base: TimeBase = time_base(self.fmus, step_size, component_steps)
+            if start_time is None:
+                start_time = getattr(self.ssp, "default_start_time", 0.0)
+            if not math.isfinite(start_time):
+                raise SSPError(f"start time {start_time!r} s must be finite")
+            self.start_time = float(start_time)
             # the SSD's own bindings were resolved (and checked) by load_ssp
             self.parameters: dict[str, dict[str, AppliedParameter]] = apply_overrides(
                 self.ssp.parameters,
@@ -250,10 +270,12 @@ class Master:
     def run(
         self, stop_time: float | None = None, *, engine: str = "python", profile: bool = False
     ) -> dict[str, np.ndarray]:
-        """Simulate [0, stop_time) and return ``{"time": t_k, "Comp.var": values, ...}``.
+        """Simulate [t0, stop_time) and return ``{"time": t_k, "Comp.var": values, ...}``.
 
-        ``stop_time`` defaults to the SSD's DefaultExperiment stopTime; it must be a multiple
-        of the tick.  The FMUs are instantiated afresh (or taken reset from the ``pool``) and
+        ``stop_time`` defaults to the SSD's DefaultExperiment stopTime; stop_time - t0 must be
+        a multiple of the tick.  An FMU's request to terminate ends the run with the ticks
+        recorded so far (``last_run.terminated`` says who and when).
+        The FMUs are instantiated afresh (or taken reset from the ``pool``) and
         always freed (or reset and returned to the pool), also on errors.
         ``engine="native"`` runs the same tick loop compiled to C (:mod:`.native`; same
         results bit for bit); fmpy still loads, instantiates and frees the FMUs (or the
@@ -268,7 +290,7 @@ class Master:
             stop_time = self.ssp.default_stop_time
             if stop_time is None:
                 raise SSPError("no stop time given and the SSD has no DefaultExperiment stopTime")
-        n = self.time_base.ticks(float(stop_time))
+        n = self.time_base.ticks(float(stop_time) - self.start_time)
         # the recording buffers and the time column, 8 bytes per value (before any FMU call)
         check_fits(
             8.0 * n * (len(self.record) + 1),
@@ -300,6 +322,7 @@ class Master:
                         debug_logging=self.debug_logging,
                         tick_length=self.tick,
                     )
+                inst.start_time = self.start_time
                 instances[name] = inst
                 if name not in reused:
                     self._instantiate(name, inst)
@@ -315,13 +338,19 @@ class Master:
                 record=self.record,
                 tick=self.tick,
                 n=n,
+                steps=self.time_base.steps,
+                start_time=self.start_time,
             )
             prepared = strategy.prepare(plan, progress=self.progress, profile=profile)
             t0, c0 = time.perf_counter(), time.thread_time()
-            prepared.run()
+            rows, stopped = n, None
+            try:
+                prepared.run()
+            except Terminated as e:  # the ticks up to e.tick are recorded (before its steps)
+                rows, stopped = e.tick + 1, str(e)
             seconds, cpu = time.perf_counter() - t0, time.thread_time() - c0
-            self.last_run = RunStats(n, seconds, strategy.name, prepared.profile, cpu)
-            return plan.results()
+            self.last_run = RunStats(rows, seconds, strategy.name, prepared.profile, cpu, stopped)
+            return plan.results(rows)
         finally:
             for name, inst in instances.items():
                 if pool is None:
@@ -343,10 +372,10 @@ class Master:
         for inst in instances.values():
             # no stop time: (n-1)*Ts + Ts may exceed n*Ts by an ulp, and FMUs may refuse that
             if isinstance(inst, Fmi3Instance):
-                inst.fmi3EnterInitializationMode(0.0, None)
+                inst.fmi3EnterInitializationMode(self.start_time, None)
             else:
                 assert isinstance(inst, Fmi2Instance)
-                inst.fmi2SetupExperiment(0.0, None)
+                inst.fmi2SetupExperiment(self.start_time, None)
                 inst.fmi2EnterInitializationMode()
         for inst in instances.values():
             if isinstance(inst, Fmi3Instance):

@@ -13,8 +13,9 @@ loop's order (:mod:`.loop`):
 * the exchange in schedule order (copies into an input buffer, then its ``fmi*Set*``; or an
   ``fmi*Get*``), the extra gets for recording, the recorders;
 * ``fmi3UpdateDiscreteStates`` (repeated while the FMU asks, at most 100 times)
-  ``-> fmi3EnterStepMode``; ``fmi3DoStep(t_k, Ts)`` for every FMI 3 FMU, then
-  ``fmi2DoStep(t_k, Ts)`` for every FMI 2 FMU; t_k = k * Ts.
+  ``-> fmi3EnterStepMode``; ``fmi3DoStep(t_k, h)`` for every FMI 3 FMU, then
+  ``fmi2DoStep(t_k, h)`` for every FMI 2 FMU; t_k = t0 + k * Ts, h = period * Ts, and an FMU
+  of period m > 1 is set, read and stepped at the ticks k = j * m only (:mod:`.plan`).
 
 Because the buffers, the order and the arithmetic (a copy is a copy; an affine connection is
 ``x * factor + offset`` in double, compiled without fused multiply-add) are the Python loop's,
@@ -153,6 +154,9 @@ class _Fmu(ctypes.Structure):
         ("n_slow", _i32),
         ("slow_periods", _p),
         ("slow_vrs", _p),
+        ("period", ctypes.c_int64),
+        ("last_start", ctypes.c_int64),
+        ("step", ctypes.c_double),
     ]
 
 
@@ -191,6 +195,7 @@ class _Record(ctypes.Structure):
 class _PlanStruct(ctypes.Structure):
     _fields_ = [
         ("ts", ctypes.c_double),
+        ("t0", ctypes.c_double),
         ("max_event_iterations", _i32),
         ("n_fmus", _i32),
         ("fmus", ctypes.POINTER(_Fmu)),
@@ -333,6 +338,8 @@ class _NativePlan:
             f.version = inst.fmi_version
             f.instance = inst.handle.value if inst.handle is not None else None
             f.do_step = _address(calls.do_step)
+            f.period, f.last_start = calls.period, calls.last_start
+            f.step = calls.period * plan.tick  # the Python loop's double
             if calls.clocked:
                 tr = calls.set_clock
                 f.clocked = 1
@@ -447,6 +454,7 @@ class _NativePlan:
         self.records = array(_Record, records)
         self.struct = _PlanStruct(
             ts=plan.tick,
+            t0=plan.start_time,
             max_event_iterations=MAX_EVENT_ITERATIONS,
             n_fmus=len(self.instances),
             fmus=self.fmus,
@@ -477,9 +485,13 @@ class _NativePlan:
             _DO_STEP2: "fmi2DoStep",
         }.get(call, f"call {call}")
         if e.reason == _STATUS:
-            return inst.error(name, status, k)
+            return (
+                inst.step_error(name, status, k)
+                if call == _DO_STEP2
+                else inst.error(name, status, k)
+            )
         if e.reason == _TERMINATE:
-            return inst.error(name, 0, k, "requested to terminate")
+            return inst.terminated(name, k)
         if e.reason == _EARLY_RETURN:
             return inst.error(name, 0, k, "returned early (earlyReturnAllowed = false)")
         if e.reason == _EVENT_ITERATIONS:

@@ -97,6 +97,11 @@ typedef struct {
     int32_t n_slow;
     const int64_t *slow_periods;
     const fmi3ValueReference *slow_vrs;
+    /* multi-rate: a doStep of `step` = period * Ts at the ticks k = j * period, k <= last_start;
+     * the FMU's transfers run at those ticks only */
+    int64_t period;
+    int64_t last_start;
+    double step;
 } NlFmu;
 
 typedef struct {
@@ -129,6 +134,7 @@ typedef struct {
 
 typedef struct {
     double ts;
+    double t0; /* start time: t_k = t0 + k * Ts */
     int32_t max_event_iterations;
     int32_t n_fmus;
     NlFmu *fmus;
@@ -354,7 +360,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
         start = now_ns();
     }
     for (k = k0; k < k1; k++) {
-        const double t = (double)k * ts; /* t_k = k * Ts, never accumulated */
+        const double t = p->t0 + (double)k * ts; /* t_k = t0 + k * Ts, never accumulated */
         if (k && enter_mode(p, k, NL_ENTER_EVENT_MODE, err)) return 1;
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
@@ -375,13 +381,17 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
         }
         for (j = 0; j < p->n_exchange; j++) {
             const NlTransfer *tr = &p->exchange[j];
+            const int64_t m = p->fmus[tr->fmu].period;
             int32_t c;
+            if (m > 1 && k % m) continue; /* a slower FMU: set and read at its steps only */
             for (c = 0; c < tr->n_copies; c++) run_copy(&p->copies[tr->first_copy + c], k);
             CALL(tr->fmu, transfer(tr));
             if (FAILED(st)) return fail(err, k, tr->fmu, NL_TRANSFER, j, st, STATUS_REASON(st));
         }
         for (j = 0; j < p->n_record_gets; j++) {
             const NlTransfer *tr = &p->record_gets[j];
+            const int64_t m = p->fmus[tr->fmu].period;
+            if (m > 1 && k % m) continue;
             CALL(tr->fmu, transfer(tr));
             if (FAILED(st))
                 return fail(err, k, tr->fmu, NL_RECORD_GET, j, st, STATUS_REASON(st));
@@ -414,7 +424,8 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (f->version != 3) continue;
-            CALL(i, ((fmi3DoStepTYPE *)f->do_step)(f->instance, t, ts, fmi3True,
+            if (f->period > 1 && (k % f->period || k > f->last_start)) continue;
+            CALL(i, ((fmi3DoStepTYPE *)f->do_step)(f->instance, t, f->step, fmi3True,
                                                     f->event_handling_needed,
                                                     f->terminate_requested, f->early_return,
                                                     f->last_successful_time));
@@ -426,7 +437,8 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (f->version != 2) continue;
-            CALL(i, ((fmi2DoStepTYPE *)f->do_step)(f->instance, t, ts, fmi2True));
+            if (f->period > 1 && (k % f->period || k > f->last_start)) continue;
+            CALL(i, ((fmi2DoStepTYPE *)f->do_step)(f->instance, t, f->step, fmi2True));
             if (FAILED(st)) return fail(err, k, i, NL_DO_STEP2, -1, st, NL_STATUS);
         }
     }

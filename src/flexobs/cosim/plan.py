@@ -12,7 +12,11 @@ and in which order, but not how the ticks are driven:
   (``x`` or ``x * factor + offset``), from the same tick's outputs (Gauss-Seidel);
 * the ``input_override`` samples, fed through one-element buffers;
 * the recording: extra batched gets after the exchange and one recorder per recorded variable
-  into a preallocated numpy array.
+  into a preallocated numpy array;
+* multi-rate (ARCHITECTURE Sec. 5): an FMU's step of ``period`` base steps; its doStep, its
+  sets (with the copies before them) and its gets run only at the ticks k = j * period (and
+  the doStep only while it ends by the stop time), so between its steps its outputs hold in
+  their buffers and its inputs keep the values of its step's start.
 
 Because the Python loop and the C loop run the same plan (the same buffers, calls and
 arithmetic in the same order), their results agree bit for bit.
@@ -64,6 +68,10 @@ class FmuCalls:
     slow_clocks: tuple[tuple[int, Transfer], ...] = ()
     update_discrete_states: Callable[..., int] | None = None
     enter_step_mode: Callable[..., int] | None = None
+    #: base steps per doStep (1: every tick); the doStep's communication step is period * Ts
+    period: int = 1
+    #: the last tick at which a doStep starts: n - period (a step never passes the stop time)
+    last_start: int = 0
 
 
 @dataclass(frozen=True)
@@ -103,13 +111,20 @@ class Plan:
         record: Sequence[Endpoint],
         tick: float,
         n: int,
+        steps: Mapping[str, int] | None = None,
+        start_time: float = 0.0,
     ) -> None:
-        self.tick, self.n = tick, n
+        self.tick, self.n, self.start_time = tick, n, start_time
         self.record = tuple(record)
+        period = {name: (steps or {}).get(name, 1) for name in instances}
         self.fmus: list[FmuCalls] = [
-            _calls(inst, clocks.get(name), (periods or {}).get(name))
+            _calls(inst, clocks.get(name), (periods or {}).get(name), period[name], n)
             for name, inst in instances.items()
         ]
+        #: base steps per call of each :attr:`exchange` entry and each :attr:`record_gets` one:
+        #: its component's period
+        self.exchange_periods: list[int] = []
+        self.record_get_periods: list[int] = []
 
         self.override_feeds: list[OverrideFeed] = []
         feed: dict[Endpoint, list[Any]] = {}
@@ -144,6 +159,7 @@ class Plan:
                     else:
                         affine.append((tr.values, i, *src, c.factor, c.offset))
                 self.exchange.append((tr, copies, affine))
+                self.exchange_periods.append(period[step.component])
 
         # recording: from the exchange buffers when the value passes through them, else one
         # extra get per component and type after the exchange (all inputs are set by then)
@@ -168,6 +184,7 @@ class Plan:
             for group in inst.by_call(variables):
                 tr = inst.transfer("Get", group)
                 self.record_gets.append(tr)
+                self.record_get_periods.append(period[comp])
                 for i, var in enumerate(group):
                     self.recorders.append((self._results[f"{comp}.{var.name}"], tr.values, i))
 
@@ -176,21 +193,28 @@ class Plan:
         """The FMU instances, in the order of :attr:`fmus`."""
         return [f.instance for f in self.fmus]
 
-    def results(self) -> dict[str, np.ndarray]:
-        """``{"time": t_k, "Comp.var": values, ...}`` (after the engine has run the ticks)."""
-        out: dict[str, np.ndarray] = {"time": np.arange(self.n) * self.tick}
+    def results(self, rows: int | None = None) -> dict[str, np.ndarray]:
+        """``{"time": t_k, "Comp.var": values, ...}`` (after the engine has run the ticks);
+        ``rows``: only the first ticks (a run that ended early)."""
+        n = self.n if rows is None else rows
+        out: dict[str, np.ndarray] = {"time": self.start_time + np.arange(n) * self.tick}
         for ep in self.record:
-            out[str(ep)] = self._results[str(ep)]
+            out[str(ep)] = self._results[str(ep)][:n]
         return out
 
 
 def _calls(
-    inst: FmuInstance, clocks: Sequence[int] | None, periods: Sequence[int] | None = None
+    inst: FmuInstance,
+    clocks: Sequence[int] | None,
+    periods: Sequence[int] | None,
+    period: int,
+    n: int,
 ) -> FmuCalls:
+    last = n - period
     if not isinstance(inst, Fmi3Instance):
-        return FmuCalls(inst, inst.raw("fmi2DoStep"))
+        return FmuCalls(inst, inst.raw("fmi2DoStep"), period=period, last_start=last)
     if not clocks:
-        return FmuCalls(inst, inst.raw("fmi3DoStep"))
+        return FmuCalls(inst, inst.raw("fmi3DoStep"), period=period, last_start=last)
     periods = tuple(periods or (1,) * len(clocks))
     every = [vr for vr, m in zip(clocks, periods, strict=True) if m == 1]
     slow = sorted(
@@ -205,4 +229,5 @@ def _calls(
         slow_clocks=tuple((m, inst.clock_activation([vr])) for m, vr in slow),
         update_discrete_states=inst.raw("fmi3UpdateDiscreteStates"),
         enter_step_mode=inst.raw("fmi3EnterStepMode"),
+        last_start=last,
     )

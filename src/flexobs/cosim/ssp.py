@@ -182,6 +182,14 @@ class SSP:
             else None
         )
 
+    #: the SSD's DefaultExperiment startTime (the master starts there)
+    default_start_time: float = 0.0
+
+    def with_start_time(self, start: float) -> SSP:
+        """This SSP, its DefaultExperiment startTime set."""
+        self.default_start_time = start
+        return self
+
     def resource(self, relative: str) -> Path | None:
         """The file for a package-relative reference (e.g. ``resources/x.ssv``), if it exists
         (unpacked from the archive on first use: :func:`load_ssp` unpacks only what the SSD
@@ -344,8 +352,6 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool) -> SSP:
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
         start = float(de.get("startTime", "0"))
-        if start != 0.0:
-            raise SSPError(f"{label}: DefaultExperiment startTime={start}: runs start at t = 0")
         if de.get("stopTime") is not None:
             stop = float(de.get("stopTime"))
     return SSP(
@@ -359,7 +365,7 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool) -> SSP:
         parameters=parameters,
         default_stop_time=stop,
         owned_dir=owned,
-    )
+    ).with_start_time(start if de is not None else 0.0)
 
 
 def _component(el: etree._Element, base: Path, label: str) -> Component:
