@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from flexobs.cli import types
@@ -75,16 +76,46 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
         raise InputError(f"cannot write the plot {path}: {exc}") from None
 
 
+#: the components of flexobs's own system, and the options that only it has
+OUR_COMPONENTS = frozenset({"Excitation", "Plant", "Observer", "DisturbanceObserver"})
+OUR_OPTIONS = {"variant": "--variant", "excitation": "--excitation", "input": "--input",
+               "seed": "--seed", "plot": "--plot"}  # fmt: skip
+#: the options of any system that flexobs's own runs do not take
+GENERIC_OPTIONS = {"start_time": "--start-time", "step_size": "--step-size", "record": "--record",
+                   "set": "--set", "lenient": "--lenient", "system": "--system",
+                   "timeout": "--timeout", "isolate": "--isolate"}  # fmt: skip
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from flexobs.cosim.system import component_names
+
+    names = component_names(args.ssp, None)
+    if OUR_COMPONENTS <= set(names):
+        return _simulate_ours(args)
+    return _simulate_any(args, names)
+
+
+def _given(args: argparse.Namespace, options: dict[str, str]) -> list[str]:
+    return [flag for dest, flag in options.items() if getattr(args, dest) not in (None, False, [])]
+
+
+def _simulate_ours(args: argparse.Namespace) -> int:
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
 
+    given = _given(args, GENERIC_OPTIONS)
+    if given:
+        raise InputError(
+            f"{given[0]}: not for flexobs's own system {Path(args.ssp).name} (its runs are "
+            f"fixed at Ts = 400 us from t = 0 and record its signals)"
+        )
     if args.input and args.seed is not None:
         raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
+    stop_time = 4.0 if args.stop_time is None else args.stop_time
     r = simulate_ssp(
         args.ssp,
-        variant=args.variant,
+        variant=args.variant or "6L+coulomb+do",
         params=args.params,
-        stop_time=args.stop_time,
+        stop_time=stop_time,
         excitation=args.excitation,
         seed=args.seed,
         input_csv=args.input,
@@ -93,7 +124,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     src = f"input {args.input}" if args.input else f"excitation {args.excitation or 'default'}"
     title = (
         f"{Path(args.ssp).name}: {r.variant}, plant {args.params or 'as bound'}, {src}, seed "
-        f"{args.seed if args.seed is not None else 'default'}, {args.stop_time:g} s"
+        f"{args.seed if args.seed is not None else 'default'}, {stop_time:g} s"
     )
     print(title)
     fit = "n/a (the run ends before 0.2 s)" if r.fit is None else f"{r.fit:.3f} %"
@@ -109,6 +140,62 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _step_sizes(items: list[str]) -> tuple[float | None, dict[str, float]]:
+    """``--step-size H`` (the base step) and ``--step-size COMP=H`` (one component's)."""
+    base, own = None, {}
+    for item in items:
+        comp, eq, text = item.rpartition("=")
+        try:
+            h = float(text)
+        except ValueError:
+            h = math.nan
+        if not (math.isfinite(h) and h > 0):
+            raise InputError(f"--step-size {item!r}: need a positive step [s] (H or COMP=H)")
+        if eq:
+            own[comp] = h
+        else:
+            base = h
+    return base, own
+
+
+def _simulate_any(args: argparse.Namespace, names: list[str]) -> int:
+    from flexobs.cosim.run import run_system
+
+    given = _given(args, OUR_OPTIONS)
+    if given:
+        listed = ", ".join(names) or "none found"
+        raise InputError(
+            f"{given[0]}: only for flexobs's own system (Excitation, Plant, Observer, "
+            f"DisturbanceObserver); {Path(args.ssp).name} has components {listed}"
+        )
+    base, own = _step_sizes(args.step_size or [])
+    r = run_system(
+        args.ssp,
+        ssd=args.ssd,
+        system=args.system,
+        lenient=args.lenient,
+        start_time=args.start_time,
+        stop_time=args.stop_time,
+        step_size=base,
+        component_steps=own,
+        record=args.record or (),
+        assignments=args.set or (),
+        params=args.params,
+        engine=args.engine,
+        out=args.out,
+        timeout=args.timeout,
+        isolate=args.isolate,
+    )
+    print(r.summary)
+    if r.stopped:
+        print(r.stopped)
+    if r.written is not None:
+        print(f"wrote {r.written}")
+    if r.failure:
+        raise FlexobsError(r.failure)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("build", help="build the FMUs (FMI 3, FMI 2, pythonfmu) and the .ssp files")
     p.add_argument("--out", default="build", help="output folder (default build/)")
@@ -120,19 +207,48 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.set_defaults(func=_cmd_build, outputs={"out": "folder"})
 
-    p = sub.add_parser("simulate", help="co-simulate an .ssp with our master on fmpy")
-    p.add_argument("ssp", help="e.g. build/flexobs-fmi3.ssp")
-    p.add_argument("--variant", default="6L+coulomb+do", help="observer variant, e.g. 6L+do")
+    p = sub.add_parser(
+        "simulate",
+        help="co-simulate any .ssp or a single .fmu with our master on fmpy (multi-rate)",
+    )
+    p.add_argument("ssp", metavar="SYSTEM", help="an .ssp (e.g. build/flexobs-fmi3.ssp) or a .fmu")
+    p.add_argument("--variant", default=None, help="flexobs's system: observer variant "
+                   "(default 6L+coulomb+do)")  # fmt: skip
     p.add_argument(
         "--params",
         default=None,
-        help="nominal | identified | two-axis | PLANT.ssv (default: the plant set the .ssp binds)",
+        help="flexobs's system: nominal | identified | two-axis | PLANT.ssv (default: the "
+        "plant set the .ssp binds); any other system: an .ssv of Component.variable values",
     )
-    p.add_argument("--stop-time", type=types.finite_float, default=4.0)
+    p.add_argument("--start-time", type=types.finite_float, default=None,
+                   help="t0 [s] (default: the SSD's or the FMU's DefaultExperiment)")  # fmt: skip
+    p.add_argument("--stop-time", type=types.finite_float, default=None,
+                   help="[s] (default: the DefaultExperiment's; flexobs's system: 4)")  # fmt: skip
+    p.add_argument("--step-size", action="append", metavar="H|COMP=H",
+                   help="the base step [s], or one component's communication step (repeat); "
+                   "default: the greatest common divisor of the FMUs' steps")  # fmt: skip
+    p.add_argument("--record", nargs="+", metavar="PATTERN",
+                   help="Component.variable patterns (fnmatch) to record; default: every "
+                   "output")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
+                   help="a parameter or start value (repeat)")  # fmt: skip
+    p.add_argument("--ssd", default=None, help="the SSD inside the .ssp (default "
+                   "SystemStructure.ssd)")  # fmt: skip
+    p.add_argument("--system", default=None, metavar="NAME", help="the system to run, where "
+                   "the .ssp has several")  # fmt: skip
+    p.add_argument("--lenient", action="store_true", help="modelDescription defects that do "
+                   "not prevent a correct run are one warning each, not an error")  # fmt: skip
+    p.add_argument("--timeout", type=types.finite_float, default=None, metavar="SECONDS",
+                   help="bound the run's wall-clock time (the run goes to a child)")  # fmt: skip
+    p.add_argument("--isolate", action="store_true", help="run the FMUs in a child process: an "
+                   "FMU that crashes or hangs is one line, with the results so far")  # fmt: skip
     source = p.add_mutually_exclusive_group()
-    source.add_argument("--input", help="CSV log whose Iref2 column replaces the Excitation")
-    source.add_argument("--excitation", choices=("multisine", "slow", "two-axis"))
-    p.add_argument("--seed", type=types.seed, help="excitation seed (not with --input)")
+    source.add_argument("--input", help="flexobs's system: CSV log whose Iref2 column replaces "
+                        "the Excitation")  # fmt: skip
+    source.add_argument("--excitation", choices=("multisine", "slow", "two-axis"),
+                        help="flexobs's system: the Excitation's parameter set")  # fmt: skip
+    p.add_argument("--seed", type=types.seed, help="flexobs's system: excitation seed (not with "
+                   "--input)")  # fmt: skip
     p.add_argument(
         "--engine",
         choices=ENGINES,
@@ -140,6 +256,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="tick loop: python (default) or native (the same loop compiled to C at first use; "
         "same results bit for bit)",
     )
-    p.add_argument("--out", help="write the signals to this CSV")
-    p.add_argument("--plot", help="write a PNG of dq2 vs dq2_hat, friction and current")
+    p.add_argument("--out", help="write the signals to this CSV (any other system: .csv or "
+                   ".parquet)")  # fmt: skip
+    p.add_argument("--plot", help="flexobs's system: a PNG of dq2 vs dq2_hat, friction and "
+                   "current")  # fmt: skip
     p.set_defaults(func=_cmd_simulate, outputs={"out": "file", "plot": "plot"})

@@ -23,7 +23,9 @@ an early return raises :meth:`~.fmu.FmuInstance.error` naming the call and the t
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from flexobs.cosim.plan import MAX_EVENT_ITERATIONS, Plan
 from flexobs.cosim.progress import Progress
@@ -38,6 +40,7 @@ class PythonRun:
 
     def __init__(self, plan: Plan, progress: bool | None) -> None:
         self.plan, self.progress = plan, progress
+        self.watch = plan.watch
         clocked = [f for f in plan.fmus if f.clocked]
         self.enter_event = [(f.enter_event_mode, f.instance.handle, f.instance) for f in clocked]
         self.set_clocks = [f.set_clock for f in clocked]
@@ -60,13 +63,46 @@ class PythonRun:
         ]  # fmt: skip
         self.exchange = [(*x, m) for x, m in zip(plan.exchange, plan.exchange_periods, strict=True)]
         self.record_gets = list(zip(plan.record_gets, plan.record_get_periods, strict=True))
+        if self.watch is not None:
+            self._watch_calls(self.watch)
+
+    def _watch_calls(self, watch: Any) -> None:
+        """Wrap every FMI call so that it first writes (component, call) into ``watch[1:3]``
+        (:mod:`.isolation`: the parent names the call a crashed or hung child was in)."""
+        from flexobs.cosim.isolation import call_code
+
+        index = {id(f.instance): i for i, f in enumerate(self.plan.fmus)}
+
+        def wrap(func: Callable[..., int], inst: Any, call: str) -> Callable[..., int]:
+            comp, code = index[id(inst)], call_code(call)
+
+            def watched(*args: Any) -> int:
+                watch[1], watch[2] = comp, code
+                return func(*args)
+
+            return watched
+
+        def tr(t: Any) -> Any:
+            return dataclasses.replace(t, func=wrap(t.func, t.instance, t.call))
+
+        self.enter_event = [
+            (wrap(f, i, "fmi3EnterEventMode"), h, i) for f, h, i in self.enter_event
+        ]
+        self.set_clocks = [tr(t) for t in self.set_clocks]
+        self.slow_clocks = [(m, tr(t)) for m, t in self.slow_clocks]
+        self.exchange = [(tr(t), *rest) for t, *rest in self.exchange]
+        self.record_gets = [(tr(t), m) for t, m in self.record_gets]
+        self.updates = [(wrap(f, i, "fmi3UpdateDiscreteStates"), i) for f, i in self.updates]
+        self.enter_step = [(wrap(f, i, "fmi3EnterStepMode"), h, i) for f, h, i in self.enter_step]
+        self.steps3 = [(wrap(f, i, "fmi3DoStep"), h, i, *r) for f, h, i, *r in self.steps3]
+        self.steps2 = [(wrap(f, i, "fmi2DoStep"), h, i, *r) for f, h, i, *r in self.steps2]
 
     def run(self) -> None:
         plan = self.plan
         n, ts, t0 = plan.n, plan.tick, plan.start_time
         # locals: the loop reads every list once per tick
         enter_event, set_clocks, overrides = self.enter_event, self.set_clocks, self.overrides
-        slow_clocks = self.slow_clocks
+        slow_clocks, watch = self.slow_clocks, self.watch
         exchange, record_gets, recorders = self.exchange, self.record_gets, plan.recorders
         updates, enter_step = self.updates, self.enter_step
         steps3, steps2 = self.steps3, self.steps2
@@ -77,6 +113,8 @@ class PythonRun:
         try:
             for k in range(n):
                 t = c_double(t0 + k * ts)  # t_k = t0 + k * Ts, never accumulated
+                if watch is not None:
+                    watch[0] = k
                 if k:
                     for f, h, inst in enter_event:
                         st = f(h)

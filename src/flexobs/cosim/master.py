@@ -268,7 +268,13 @@ class Master:
     # -------------------------------------------------------------------------------- run
 
     def run(
-        self, stop_time: float | None = None, *, engine: str = "python", profile: bool = False
+        self,
+        stop_time: float | None = None,
+        *,
+        engine: str = "python",
+        profile: bool = False,
+        buffers: Mapping[str, np.ndarray] | None = None,
+        watch: np.ndarray | None = None,
     ) -> dict[str, np.ndarray]:
         """Simulate [t0, stop_time) and return ``{"time": t_k, "Comp.var": values, ...}``.
 
@@ -340,7 +346,9 @@ class Master:
                 n=n,
                 steps=self.time_base.steps,
                 start_time=self.start_time,
+                buffers=buffers,
             )
+            plan.watch = watch
             prepared = strategy.prepare(plan, progress=self.progress, profile=profile)
             t0, c0 = time.perf_counter(), time.thread_time()
             rows, stopped = n, None

@@ -327,6 +327,8 @@ class _NativePlan:
     """The C mirror of one :class:`~.plan.Plan`; keeps every buffer it points to alive."""
 
     def __init__(self, plan: Plan):
+        if plan.watch is not None:
+            raise FMUError("native engine: a watched (isolated) run needs engine='python'")
         self.instances = plan.instances
         index = {id(inst): i for i, inst in enumerate(self.instances)}
         self.keep: list[Any] = []

@@ -113,8 +113,12 @@ class Plan:
         n: int,
         steps: Mapping[str, int] | None = None,
         start_time: float = 0.0,
+        buffers: Mapping[str, np.ndarray] | None = None,
     ) -> None:
         self.tick, self.n, self.start_time = tick, n, start_time
+        #: an int64 array [tick, component, call] the engine keeps current (isolated runs,
+        #: :mod:`.isolation`), or None
+        self.watch: Any = None
         self.record = tuple(record)
         period = {name: (steps or {}).get(name, 1) for name in instances}
         self.fmus: list[FmuCalls] = [
@@ -173,7 +177,10 @@ class Plan:
             if ep in input_override:
                 self._results[key] = input_override[ep][:n].copy()
                 continue
-            out = np.zeros(n, dtype=RECORD_DTYPES[var.ssp_type])
+            if buffers is not None and key in buffers:  # given (e.g. shared with a parent)
+                out = buffers[key][:n]
+            else:
+                out = np.zeros(n, dtype=RECORD_DTYPES[var.ssp_type])
             self._results[key] = out
             if ep in where:
                 self.recorders.append((out, *where[ep]))
