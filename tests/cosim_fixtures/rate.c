@@ -2,6 +2,7 @@
  * whatever communication step the importer gives, and a misbehaviour on demand.
  *
  *   doStep(t, h):  x := a * x + h * u + t;  y = x;  n := n + 1
+ *   (hold = 1:     x := u, a sample-and-hold: a unity gain at the FMU's step)
  *
  * so every output sample depends on the step's start time, its length and the input held over
  * it.  The FMU checks that each step starts where the last one ended (FMI 2.0 Sec. 4.2.2) and
@@ -9,7 +10,7 @@
  * fail_mode: 1 SIGSEGV, 2 hang (sleeps forever), 3 asks to terminate (fmi2Discard with
  * fmi2Terminated = true, no error logged), 4 fmi2Error.
  *
- * Value references: 0 a, 1 fail_at, 2 fail_mode, 3 u, 4 y, 5 n (Integer). */
+ * Value references: 0 a, 1 fail_at, 2 fail_mode, 3 u, 4 y, 5 n, 6 hold (Integers). */
 #include <math.h>
 #include <signal.h>
 #include <stdio.h>
@@ -23,7 +24,7 @@ typedef struct {
     fmi2CallbackFunctions cb;
     fmi2String name;
     double a, fail_at, u, x, next_t;
-    int fail_mode, n, started, terminated;
+    int fail_mode, n, hold, started, terminated;
 } Rate;
 
 static void say(Rate *r, fmi2Status st, const char *msg) {
@@ -88,6 +89,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (i = 0; i < n; i++) {
         if (vr[i] == 2) v[i] = r->fail_mode;
         else if (vr[i] == 5) v[i] = r->n;
+        else if (vr[i] == 6) v[i] = r->hold;
         else return fmi2Error;
     }
     return fmi2OK;
@@ -121,8 +123,9 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     Rate *r = c;
     size_t i;
     for (i = 0; i < n; i++) {
-        if (vr[i] != 2) return fmi2Error;
-        r->fail_mode = v[i];
+        if (vr[i] == 2) r->fail_mode = v[i];
+        else if (vr[i] == 6) r->hold = v[i];
+        else return fmi2Error;
     }
     return fmi2OK;
 }
@@ -156,7 +159,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_se
         default: break;
         }
     }
-    r->x = r->a * r->x + h * r->u + t;
+    r->x = r->hold ? r->u : r->a * r->x + h * r->u + t;
     r->n++;
     r->next_t = t + h;
     return fmi2OK;

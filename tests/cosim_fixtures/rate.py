@@ -25,6 +25,8 @@ _XML = """<?xml version="1.0" encoding="UTF-8"?>
         variability="fixed"><Real start="1e300"/></ScalarVariable>
     <ScalarVariable name="fail_mode" valueReference="2" causality="parameter"
         variability="fixed"><Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="hold" valueReference="6" causality="parameter"
+        variability="fixed"><Integer start="0"/></ScalarVariable>
     <ScalarVariable name="u" valueReference="3" causality="input"><Real start="0"/>
       </ScalarVariable>
     <ScalarVariable name="y" valueReference="4" causality="output" variability="discrete"
@@ -34,12 +36,12 @@ _XML = """<?xml version="1.0" encoding="UTF-8"?>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="5" dependencies=""/>
       <Unknown index="6" dependencies=""/>
+      <Unknown index="7" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5" dependencies=""/>
       <Unknown index="6" dependencies=""/>
+      <Unknown index="7" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -111,6 +111,7 @@ def _simulate_ours(args: argparse.Namespace) -> int:
     if args.input and args.seed is not None:
         raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
     stop_time = 4.0 if args.stop_time is None else args.stop_time
+    args.engine = args.engine or "python"
     r = simulate_ssp(
         args.ssp,
         variant=args.variant or "6L+coulomb+do",
@@ -169,6 +170,12 @@ def _simulate_any(args: argparse.Namespace, names: list[str]) -> int:
             f"DisturbanceObserver); {Path(args.ssp).name} has components {listed}"
         )
     base, own = _step_sizes(args.step_size or [])
+    engine = args.engine
+    if engine is None:
+        from flexobs.cosim.engines import default_engine
+
+        watched = args.isolate or args.timeout is not None
+        engine = "python" if watched else default_engine()
     r = run_system(
         args.ssp,
         ssd=args.ssd,
@@ -181,7 +188,7 @@ def _simulate_any(args: argparse.Namespace, names: list[str]) -> int:
         record=args.record or (),
         assignments=args.set or (),
         params=args.params,
-        engine=args.engine,
+        engine=engine,
         out=args.out,
         timeout=args.timeout,
         isolate=args.isolate,
@@ -252,9 +259,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--engine",
         choices=ENGINES,
-        default="python",
-        help="tick loop: python (default) or native (the same loop compiled to C at first use; "
-        "same results bit for bit)",
+        default=None,
+        help="tick loop: python or native (the same loop compiled to C at first use; same "
+        "results bit for bit); default: python for flexobs's system and isolated runs, else "
+        "native where a C compiler is found",
     )
     p.add_argument("--out", help="write the signals to this CSV (any other system: .csv or "
                    ".parquet)")  # fmt: skip
