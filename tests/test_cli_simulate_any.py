@@ -152,7 +152,6 @@ def test_vendor_system_record_set_params_and_step_sizes(vendor_ssp: Path, tmp_pa
         (["--step-size", "Fast=-1"], "--step-size 'Fast=-1': need a positive step"),
         (["--step-size", "0.0008"], "the requested step size = 0.0008 s; Fast"),
         (["--out", "x.txt"], "the suffix must be one of .csv, .parquet"),
-        (["--isolate", "--engine", "native"], "--isolate and --timeout run the python engine"),
     ],
 )
 def test_bad_options_are_one_line(vendor_ssp: Path, args: list[str], needle: str) -> None:
@@ -181,9 +180,10 @@ def test_an_fmu_that_terminates_ends_the_run_with_exit_0(rate: Path, tmp_path: P
 @pytest.mark.parametrize(
     "mode, options, what",
     [
-        (1, ["--isolate"], "crashed (SIGSEGV)"),
-        (2, ["--timeout", "2"], "had not returned when the --timeout of 2 s ran out"),
-        (2, ["--isolate", "--timeout", "2"], "had not returned"),
+        (1, ["--isolate", "--engine", "python"], "crashed (SIGSEGV)"),
+        (1, ["--isolate", "--engine", "native"], "crashed (SIGSEGV)"),
+        (2, ["--timeout", "2", "--engine", "python"], "had not returned when the --timeout"),
+        (2, ["--isolate", "--timeout", "2", "--engine", "native"], "had not returned"),
     ],
 )
 def test_a_crashing_or_hanging_vendor_fmu_is_one_line_with_the_results_so_far(
@@ -214,9 +214,11 @@ def test_a_crashing_or_hanging_vendor_fmu_is_one_line_with_the_results_so_far(
 def test_isolated_run_equals_the_in_process_run(vendor_ssp: Path, tmp_path: Path) -> None:
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert cli("simulate", vendor_ssp, "--out", a)[0] == 0
-    code, stdout, err, _ = cli("simulate", vendor_ssp, "--isolate", "--out", b)
-    assert code == 0, err
-    assert a.read_bytes() == b.read_bytes()
+    for engine in ("python", "native"):
+        code, stdout, err, _ = cli("simulate", vendor_ssp, "--isolate", "--engine", engine,
+                                   "--out", b)  # fmt: skip
+        assert code == 0, err
+        assert a.read_bytes() == b.read_bytes()
 
 
 def test_interrupting_the_parent_leaves_no_child(vendor_ssp: Path, tmp_path: Path) -> None:

@@ -174,8 +174,7 @@ def _simulate_any(args: argparse.Namespace, names: list[str]) -> int:
     if engine is None:
         from flexobs.cosim.engines import default_engine
 
-        watched = args.isolate or args.timeout is not None
-        engine = "python" if watched else default_engine()
+        engine = default_engine()
     r = run_system(
         args.ssp,
         ssd=args.ssd,
@@ -261,8 +260,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=ENGINES,
         default=None,
         help="tick loop: python or native (the same loop compiled to C at first use; same "
-        "results bit for bit); default: python for flexobs's system and isolated runs, else "
-        "native where a C compiler is found",
+        "results bit for bit); default: python for flexobs's system, else native where a C "
+        "compiler is found",
     )
     p.add_argument("--out", help="write the signals to this CSV (any other system: .csv or "
                    ".parquet)")  # fmt: skip

@@ -3,9 +3,10 @@ process, and the results up to the last completed step survive.
 
 The parent builds the :class:`~.master.Master` (the system loaded and checked, nothing
 instantiated), allocates the recording buffers and a small header in anonymous shared memory
-and forks; the child instantiates the FMUs and runs the ticks with the Python engine, its
+and forks; the child instantiates the FMUs and runs the ticks with either engine, its
 recorders writing straight into the shared buffers and every FMI call first writing (tick,
-component, call) into the header (:meth:`.loop.PythonRun._watch_calls`).  The parent waits,
+component, call) into the header (:meth:`.loop.PythonRun._watch_calls`; the native loop's
+``WATCH``).  The parent waits,
 for at most ``timeout`` seconds: a child killed by a signal (a segfault in an FMU) or still
 running at the deadline (then killed: nothing is left running) is reported in one line naming
 the component, the FMI call and the simulated time, and the rows recorded before that call
@@ -68,7 +69,9 @@ class IsolatedRun:
     seconds: float
 
 
-def run_isolated(master: Master, stop_time: float, *, timeout: float | None) -> IsolatedRun:
+def run_isolated(
+    master: Master, stop_time: float, *, timeout: float | None, engine: str = "python"
+) -> IsolatedRun:
     """Run ``master`` for [t0, stop_time) in a forked child (see the module docstring)."""
     if not hasattr(os, "fork"):
         raise InputError("--isolate and --timeout need os.fork (Linux, macOS)")
@@ -95,7 +98,7 @@ def run_isolated(master: Master, stop_time: float, *, timeout: float | None) -> 
     scratch = tempfile.mkdtemp(prefix="flexobs-isolated-")
     pid = os.fork()
     if pid == 0:  # the child: never returns
-        _child(master, stop_time, buffers, header, shared, scratch)
+        _child(master, stop_time, engine, buffers, header, shared, scratch)
     try:
         signalled, timed_out = _wait(pid, timeout)
         return _outcome(master, n, names, buffers, header, shared, signalled, timed_out, timeout)
@@ -108,14 +111,14 @@ def run_isolated(master: Master, stop_time: float, *, timeout: float | None) -> 
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _child(master, stop_time, buffers, header, shared, scratch) -> None:  # pragma: no cover
+def _child(master, stop_time, engine, buffers, header, shared, scratch) -> None:  # pragma: no cover
     state, text = _FAILED, ""
     try:
         tempfile.tempdir = scratch  # the FMUs unpack here; the parent removes it
         master.pool = None
         watch = header[:3]
         t0 = time.perf_counter()
-        results = master.run(stop_time, engine="python", buffers=buffers, watch=watch)
+        results = master.run(stop_time, engine=engine, buffers=buffers, watch=watch)
         header[5] = np.float64(time.perf_counter() - t0).view(np.int64)
         header[4] = len(results["time"])
         last = master.last_run

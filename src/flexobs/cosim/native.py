@@ -172,6 +172,7 @@ class _Transfer(ctypes.Structure):
         ("values", _p),
         ("first_copy", _i32),
         ("n_copies", _i32),
+        ("watch_code", _i32),
     ]
 
 
@@ -207,6 +208,8 @@ class _PlanStruct(ctypes.Structure):
         ("n_records", _i32),
         ("records", ctypes.POINTER(_Record)),
         ("profile", ctypes.POINTER(ctypes.c_double)),
+        ("watch", _p),
+        ("watch_codes", ctypes.c_int64 * 9),
     ]
 
 
@@ -327,8 +330,8 @@ class _NativePlan:
     """The C mirror of one :class:`~.plan.Plan`; keeps every buffer it points to alive."""
 
     def __init__(self, plan: Plan):
-        if plan.watch is not None:
-            raise FMUError("native engine: a watched (isolated) run needs engine='python'")
+        from flexobs.cosim.isolation import call_code
+
         self.instances = plan.instances
         index = {id(inst): i for i, inst in enumerate(self.instances)}
         self.keep: list[Any] = []
@@ -420,6 +423,7 @@ class _NativePlan:
             t.n = tr.args[2].value
             t.values = ctypes.addressof(tr.values)
             t.first_copy, t.n_copies = first, count
+            t.watch_code = call_code(tr.call)
             return t
 
         self.exchange_transfers: list[Transfer] = []
@@ -468,6 +472,16 @@ class _NativePlan:
             n_records=len(records),
             records=self.records,
         )
+        if plan.watch is not None:  # an isolated run (.isolation): [tick, fmu, call code]
+            if plan.watch.dtype != np.int64 or not plan.watch.flags.c_contiguous:
+                raise FMUError("native engine: the watch must be a contiguous int64 array")
+            self.keep.append(plan.watch)
+            self.struct.watch = plan.watch.ctypes.data
+            names = {_ENTER_EVENT_MODE: "fmi3EnterEventMode", _SET_CLOCK: "fmi3SetClock",
+                     _UPDATE: "fmi3UpdateDiscreteStates", _ENTER_STEP_MODE: "fmi3EnterStepMode",
+                     _DO_STEP3: "fmi3DoStep", _DO_STEP2: "fmi2DoStep"}  # fmt: skip
+            for call, name in names.items():
+                self.struct.watch_codes[call] = call_code(name)
 
     def error(self, e: _Error) -> FMUError:
         """The FMUError the Python loop raises for the same failure."""

@@ -115,6 +115,7 @@ typedef struct {
     void *values;
     int32_t first_copy; /* copies[first_copy : first_copy + n_copies] run before the call */
     int32_t n_copies;
+    int32_t watch_code; /* the call's code in isolation.CALLS */
 } NlTransfer;
 
 typedef struct {
@@ -148,6 +149,10 @@ typedef struct {
     double *profile; /* NULL, or 2 n_fmus + 2 accumulators: [0, n_fmus) ns inside each FMU's
                         calls, [n_fmus, 2 n_fmus) their number, [2 n_fmus] ns of the whole run,
                         [2 n_fmus + 1] ns of one empty timed call (the timer's own cost) */
+    /* NULL, or [tick, fmu, call code] kept current before every FMI call (an isolated run's
+     * shared memory: the parent reads it when the child crashed or hung) */
+    volatile int64_t *watch;
+    int64_t watch_codes[9]; /* code of each NL_ call (NL_ENTER_EVENT_MODE ... NL_DO_STEP2) */
 } NlPlan;
 
 typedef struct {
@@ -317,6 +322,15 @@ static double now_ns(void) {
         }                                                                                     \
     } while (0)
 
+/* note the call about to be made (isolated runs) */
+#define WATCH(fmu, code)                                                                      \
+    do {                                                                                      \
+        if (p->watch) {                                                                       \
+            p->watch[1] = (fmu);                                                              \
+            p->watch[2] = (code);                                                             \
+        }                                                                                     \
+    } while (0)
+
 #define FAILED(st) ((st) > (int)fmi3Warning || (st) < 0)
 #define STATUS_REASON(st) ((st) < 0 ? NL_BAD_PLAN : NL_STATUS)
 
@@ -329,6 +343,7 @@ static int enter_mode(const NlPlan *p, int64_t k, int32_t call, NlError *err) {
         const NlFmu *f = &p->fmus[i];
         const nl_fn fn = call == NL_ENTER_EVENT_MODE ? f->enter_event_mode : f->enter_step_mode;
         if (!f->clocked) continue;
+        WATCH(i, p->watch_codes[call]);
         CALL(i, ((fmi3EnterEventModeTYPE *)fn)(f->instance));
         if (FAILED(st)) return fail(err, k, i, call, -1, st, NL_STATUS);
     }
@@ -361,12 +376,14 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
     }
     for (k = k0; k < k1; k++) {
         const double t = p->t0 + (double)k * ts; /* t_k = t0 + k * Ts, never accumulated */
+        if (p->watch) p->watch[0] = k;
         if (k && enter_mode(p, k, NL_ENTER_EVENT_MODE, err)) return 1;
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             int32_t c;
             for (c = 0; c < f->n_slow; c++) {
                 if (k % f->slow_periods[c] != 0) continue;
+                WATCH(i, p->watch_codes[NL_SET_CLOCK]);
                 CALL(i, ((fmi3SetClockTYPE *)f->set_clock)(f->instance, &f->slow_vrs[c], 1,
                                                             f->clock_values));
                 if (FAILED(st)) return fail(err, k, i, NL_SET_CLOCK, -1, st, NL_STATUS);
@@ -375,6 +392,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
         for (i = 0; i < p->n_fmus; i++) {
             const NlFmu *f = &p->fmus[i];
             if (!f->clocked) continue;
+            WATCH(i, p->watch_codes[NL_SET_CLOCK]);
             CALL(i, ((fmi3SetClockTYPE *)f->set_clock)(f->instance, f->clock_vrs, f->n_clocks,
                                                         f->clock_values));
             if (FAILED(st)) return fail(err, k, i, NL_SET_CLOCK, -1, st, NL_STATUS);
@@ -385,6 +403,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
             int32_t c;
             if (m > 1 && k % m) continue; /* a slower FMU: set and read at its steps only */
             for (c = 0; c < tr->n_copies; c++) run_copy(&p->copies[tr->first_copy + c], k);
+            WATCH(tr->fmu, tr->watch_code);
             CALL(tr->fmu, transfer(tr));
             if (FAILED(st)) return fail(err, k, tr->fmu, NL_TRANSFER, j, st, STATUS_REASON(st));
         }
@@ -392,6 +411,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
             const NlTransfer *tr = &p->record_gets[j];
             const int64_t m = p->fmus[tr->fmu].period;
             if (m > 1 && k % m) continue;
+            WATCH(tr->fmu, tr->watch_code);
             CALL(tr->fmu, transfer(tr));
             if (FAILED(st))
                 return fail(err, k, tr->fmu, NL_RECORD_GET, j, st, STATUS_REASON(st));
@@ -409,6 +429,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
                 if (it == p->max_event_iterations)
                     return fail(err, k, i, NL_UPDATE_DISCRETE_STATES, -1, 0,
                                 NL_EVENT_ITERATIONS);
+                WATCH(i, p->watch_codes[NL_UPDATE_DISCRETE_STATES]);
                 CALL(i, ((fmi3UpdateDiscreteStatesTYPE *)f->update_discrete_states)(
                             f->instance, f->need_update, f->terminate_requested,
                             f->nominals_changed, f->values_changed, f->next_event_defined,
@@ -425,6 +446,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
             const NlFmu *f = &p->fmus[i];
             if (f->version != 3) continue;
             if (f->period > 1 && (k % f->period || k > f->last_start)) continue;
+            WATCH(i, p->watch_codes[NL_DO_STEP3]);
             CALL(i, ((fmi3DoStepTYPE *)f->do_step)(f->instance, t, f->step, fmi3True,
                                                     f->event_handling_needed,
                                                     f->terminate_requested, f->early_return,
@@ -438,6 +460,7 @@ NL_EXPORT int flexobs_native_run(const NlPlan *p, int64_t k0, int64_t k1, NlErro
             const NlFmu *f = &p->fmus[i];
             if (f->version != 2) continue;
             if (f->period > 1 && (k % f->period || k > f->last_start)) continue;
+            WATCH(i, p->watch_codes[NL_DO_STEP2]);
             CALL(i, ((fmi2DoStepTYPE *)f->do_step)(f->instance, t, f->step, fmi2True));
             if (FAILED(st)) return fail(err, k, i, NL_DO_STEP2, -1, st, NL_STATUS);
         }

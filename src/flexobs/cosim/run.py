@@ -58,14 +58,12 @@ def run_system(
 ) -> SystemRun:
     """Simulate an .ssp or a single .fmu (see :mod:`.system` for the names and files).
 
-    ``timeout`` or ``isolate`` run the ticks in a child process with the Python engine
-    (:mod:`.isolation`); a crash or hang there is :attr:`SystemRun.failure`, with the
-    results up to the last completed step kept (and written to ``out``)."""
+    ``timeout`` or ``isolate`` run the ticks in a child process (:mod:`.isolation`); a
+    crash or hang there is :attr:`SystemRun.failure`, with the results up to the last
+    completed step kept (and written to ``out``)."""
     if out is not None and Path(out).suffix.lower() not in OUTPUT_SUFFIXES:
         raise InputError(f"--out {out}: the suffix must be one of {', '.join(OUTPUT_SUFFIXES)}")
     watched = timeout is not None or isolate
-    if watched and engine != "python":
-        raise InputError("--isolate and --timeout run the python engine: leave out --engine")
     ssp = open_system(path, ssd=ssd, system=system, lenient=lenient)
     try:
         names = recorded(ssp, record)
@@ -87,7 +85,7 @@ def run_system(
             if watched:
                 from flexobs.cosim.isolation import run_isolated
 
-                iso = run_isolated(m, stop, timeout=timeout)
+                iso = run_isolated(m, stop, timeout=timeout, engine=engine)
                 results, stopped, failure, seconds = (
                     iso.results,
                     iso.terminated,
