@@ -159,12 +159,17 @@ def test_bad_options_are_one_line(vendor_ssp: Path, args: list[str], needle: str
     assert code == 2 and len(err) == 1 and needle in err[0], err
 
 
-def test_generic_options_on_flexobs_own_system_are_one_line(tmp_path: Path, rate: Path):
+def test_generic_and_own_options_on_flexobs_own_system(tmp_path: Path, rate: Path):
     names = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
     text = ssd([Comp(n, "resources/Rate.fmu", [("u", "input")]) for n in names])
     ours = write_ssp(tmp_path / "ours.ssp", text, {"resources/Rate.fmu": rate})
-    code, _, err, _ = cli("simulate", ours, "--record", "Plant.*")
-    assert code == 2 and len(err) == 1 and "--record: not for flexobs's own system" in err[0]
+    code, _, err, _ = cli("simulate", ours, "--record", "Plant.*", "--variant", "6L")
+    assert code == 2 and len(err) == 1, err
+    assert "--variant runs flexobs's own system with its designs, --record runs any" in err[0]
+    # the generic options alone run it as any system, as its SSD binds it (Plant.*: its 7
+    # variables, parameters too)
+    code, stdout, err, _ = cli("simulate", ours, "--record", "Plant.*", "--stop-time", "0.01")
+    assert code == 0 and "4 component(s)" in stdout[0] and "7 signals recorded" in stdout[0], err
 
 
 def test_an_fmu_that_terminates_ends_the_run_with_exit_0(rate: Path, tmp_path: Path) -> None:

@@ -80,7 +80,8 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
 OUR_COMPONENTS = frozenset({"Excitation", "Plant", "Observer", "DisturbanceObserver"})
 OUR_OPTIONS = {"variant": "--variant", "excitation": "--excitation", "input": "--input",
                "seed": "--seed", "plot": "--plot"}  # fmt: skip
-#: the options of any system that flexobs's own runs do not take
+#: the options of any system: given for flexobs's own, it runs as any system (as its SSD binds
+#: it, no designs, no fit)
 GENERIC_OPTIONS = {"start_time": "--start-time", "step_size": "--step-size", "record": "--record",
                    "set": "--set", "lenient": "--lenient", "system": "--system",
                    "timeout": "--timeout", "isolate": "--isolate"}  # fmt: skip
@@ -89,9 +90,17 @@ GENERIC_OPTIONS = {"start_time": "--start-time", "step_size": "--step-size", "re
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from flexobs.cosim.system import component_names
 
-    names = component_names(args.ssp, None)
+    names = component_names(args.ssp, args.ssd)
     if OUR_COMPONENTS <= set(names):
-        return _simulate_ours(args)
+        generic, ours = _given(args, GENERIC_OPTIONS), _given(args, OUR_OPTIONS)
+        if generic and ours:
+            raise InputError(
+                f"{ours[0]} runs flexobs's own system with its designs, {generic[0]} runs any "
+                f"system as its SSD binds it: give one or the other"
+            )
+        if not generic:
+            return _simulate_ours(args)
+        return _simulate_any(args, names, ours=True)
     return _simulate_any(args, names)
 
 
@@ -102,12 +111,6 @@ def _given(args: argparse.Namespace, options: dict[str, str]) -> list[str]:
 def _simulate_ours(args: argparse.Namespace) -> int:
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
 
-    given = _given(args, GENERIC_OPTIONS)
-    if given:
-        raise InputError(
-            f"{given[0]}: not for flexobs's own system {Path(args.ssp).name} (its runs are "
-            f"fixed at Ts = 400 us from t = 0 and record its signals)"
-        )
     if args.input and args.seed is not None:
         raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
     stop_time = 4.0 if args.stop_time is None else args.stop_time
@@ -159,11 +162,11 @@ def _step_sizes(items: list[str]) -> tuple[float | None, dict[str, float]]:
     return base, own
 
 
-def _simulate_any(args: argparse.Namespace, names: list[str]) -> int:
+def _simulate_any(args: argparse.Namespace, names: list[str], ours: bool = False) -> int:
     from flexobs.cosim.run import run_system
 
     given = _given(args, OUR_OPTIONS)
-    if given:
+    if given and not ours:
         listed = ", ".join(names) or "none found"
         raise InputError(
             f"{given[0]}: only for flexobs's own system (Excitation, Plant, Observer, "
