@@ -8,7 +8,9 @@
 (b) One third-party FMU (the same C FMU, 1 ms step) for 1e5 steps, as whole processes:
     ``flexobs simulate Rate.fmu`` (python and native engines, every output recorded, no file
     written) vs ``fmpy.simulate_fmu`` with the same step (it records every output too): wall
-    seconds of the process, median, and the ratio (goal <= 1).
+    seconds of the process, median, and the ratio (goal <= 1).  The processes may write
+    bytecode caches (PYTHONDONTWRITEBYTECODE unset), as an installed package has them: else
+    every run compiles flexobs's modules again while fmpy's come precompiled.
 (c) Memory: the peak resident memory (VmHWM: of the process's own image, which ru_maxrss of
     a child forked from this big process is not) of ``flexobs simulate`` processes of 1e3,
     1e5 and 1e6 steps recording 1 or all (2) outputs, beside the bytes of the recorded
@@ -41,31 +43,27 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 
 def with_hold(ssp: Path, fmu: Path, dest: Path) -> Path:
     """``ssp`` with component Hold (``fmu``, hold = 1) inserted on the Iref2 wire."""
+    from cosim_fixtures.support import write_ssp
     from lxml import etree
 
     q = f"{{{SSD_NS}}}"
-    with zipfile.ZipFile(ssp) as zin:
-        root = etree.fromstring(zin.read("SystemStructure.ssd"))
-        elements = root.find(f"{q}System/{q}Elements")
-        comp = etree.SubElement(elements, f"{q}Component", name="Hold", source="resources/Hold.fmu")
-        cons = etree.SubElement(comp, f"{q}Connectors")
-        for name, kind in (("u", "input"), ("y", "output")):
-            etree.SubElement(cons, f"{q}Connector", name=name, kind=kind)
-        connections = root.find(f"{q}System/{q}Connections")
-        for c in connections:
-            if c.get("startElement") == "Excitation" and c.get("startConnector") == "Iref2":
-                c.set("startElement", "Hold")
-                c.set("startConnector", "y")
-        etree.SubElement(connections, f"{q}Connection", startElement="Excitation",
-                         startConnector="Iref2", endElement="Hold", endConnector="u")  # fmt: skip
-        with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == "SystemStructure.ssd":
-                    data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
-                zout.writestr(item, data)
-            zout.write(fmu, "resources/Hold.fmu")
-    return dest
+    with zipfile.ZipFile(ssp) as z:
+        members = {i.filename: z.read(i.filename) for i in z.infolist() if not i.is_dir()}
+    root = etree.fromstring(members.pop("SystemStructure.ssd"))
+    elements = root.find(f"{q}System/{q}Elements")
+    comp = etree.SubElement(elements, f"{q}Component", name="Hold", source="resources/Hold.fmu")
+    cons = etree.SubElement(comp, f"{q}Connectors")
+    for name, kind in (("u", "input"), ("y", "output")):
+        etree.SubElement(cons, f"{q}Connector", name=name, kind=kind)
+    connections = root.find(f"{q}System/{q}Connections")
+    for c in connections:
+        if c.get("startElement") == "Excitation" and c.get("startConnector") == "Iref2":
+            c.set("startElement", "Hold")
+            c.set("startConnector", "y")
+    etree.SubElement(connections, f"{q}Connection", startElement="Excitation",
+                     startConnector="Iref2", endElement="Hold", endConnector="u")  # fmt: skip
+    text = etree.tostring(root, xml_declaration=True, encoding="UTF-8").decode()
+    return write_ssp(dest, text, {**members, "resources/Hold.fmu": fmu})
 
 
 def multirate(ssp: Path, held: Path, stop_time: float, reps: int) -> None:
@@ -100,16 +98,17 @@ def multirate(ssp: Path, held: Path, stop_time: float, reps: int) -> None:
         m.close()
 
 
-def process(cmd: list[str]) -> tuple[float, float]:
-    """(wall seconds, peak RSS in MB) of one process."""
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def process(cmd: list[str]) -> float:
+    """Wall seconds of one process."""
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
     wall = time.perf_counter() - t0
-    if status != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed: {p.stderr.read().decode()}")
-    p.stderr.close()
-    return wall, usage.ru_maxrss / 1024
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed: {p.stderr.decode()}")
+    return wall
 
 
 FMPY = "import fmpy, sys; fmpy.simulate_fmu(sys.argv[1], step_size=1e-3, stop_time=100.0)"
@@ -131,7 +130,7 @@ def single(fmu: Path, reps: int) -> None:
         process(cmd)  # warm: the native loop compiled, the files in the page cache
     for _ in range(reps):
         for name, cmd in runs.items():
-            times[name].append(process(cmd)[0])
+            times[name].append(process(cmd))
     print(f"(b) one C FMU, 1e5 steps of 1 ms, whole process, medians of {reps}")
     ref = statistics.median(times["fmpy.simulate_fmu"])
     for name in runs:
@@ -152,7 +151,8 @@ PEAK = (
 
 
 def peak_mb(args: list[str]) -> float:
-    p = subprocess.run([sys.executable, "-c", PEAK, *args], capture_output=True, text=True)
+    cmd = [sys.executable, "-c", PEAK, *args]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
     if p.returncode != 0:
         raise SystemExit(f"flexobs {' '.join(args)} failed: {p.stderr}")
     (line,) = [x for x in p.stderr.splitlines() if x.startswith("PEAK ")]

@@ -165,29 +165,26 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_se
     return fmi2OK;
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) {
-    (void)c; (void)s; (void)v;
-    return fmi2Discard;
-}
+/* the status kinds this FMU knows: fmi2LastSuccessfulTime and fmi2Terminated */
+#define NO_STATUS(Name, T)                                                                    \
+    fmi2Status fmi2Get##Name##Status(fmi2Component c, const fmi2StatusKind s, T *v) {        \
+        (void)c; (void)s; (void)v;                                                            \
+        return fmi2Discard;                                                                   \
+    }
+NO_STATUS(, fmi2Status)
+NO_STATUS(Integer, fmi2Integer)
+NO_STATUS(String, fmi2String)
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) {
     Rate *r = c;
     if (s != fmi2LastSuccessfulTime) return fmi2Discard;
     *v = r->next_t;
     return fmi2OK;
 }
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) {
-    (void)c; (void)s; (void)v;
-    return fmi2Discard;
-}
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) {
     Rate *r = c;
     if (s != fmi2Terminated) return fmi2Discard;
     *v = r->terminated ? fmi2True : fmi2False;
     return fmi2OK;
-}
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) {
-    (void)c; (void)s; (void)v;
-    return fmi2Discard;
 }
 
 /* not supported (canGetAndSetFMUstate etc. are false in the modelDescription) */

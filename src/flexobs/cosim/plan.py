@@ -204,7 +204,10 @@ class Plan:
         """``{"time": t_k, "Comp.var": values, ...}`` (after the engine has run the ticks);
         ``rows``: only the first ticks (a run that ended early)."""
         n = self.n if rows is None else rows
-        out: dict[str, np.ndarray] = {"time": self.start_time + np.arange(n) * self.tick}
+        t = np.arange(n, dtype=np.float64)  # t0 + k * Ts, in place: no temporaries of n
+        t *= self.tick
+        t += self.start_time
+        out: dict[str, np.ndarray] = {"time": t}
         for ep in self.record:
             out[str(ep)] = self._results[str(ep)][:n]
         return out
