@@ -172,3 +172,40 @@ def test_an_fmu_that_asks_to_terminate_ends_the_run_with_the_results_so_far(syst
         assert len(r["time"]) == 26 and r["time"][-1] == pytest.approx(0.01)
         for name in RECORD:  # up to its last completed step, the same as the full run
             np.testing.assert_array_equal(r[name], full[name][:26], err_msg=name)
+
+
+def test_clocked_fmi3_beside_a_slower_fmi2_fmu(tmp_path: Path, fmus: FmuSet) -> None:
+    """The clocked Counter (FMI 3, tick 0.4 ms) feeds a 2 ms C FMU, which feeds a second
+    Counter: the clocks set the base step, the 2 ms FMU steps every 5 ticks, and the Counters'
+    own outputs equal those of the same chain without it (A runs as before, bit for bit);
+    native = python."""
+    if fmus.counter3 is None:
+        pytest.skip(f"the C Counter could not be built: {fmus.counter_error}")
+    from cosim_fixtures.support import COUNTER_CONNECTORS, counter_input
+
+    rate = build_rate_fmu(tmp_path / "R.fmu", 0.002)
+    comps = [
+        Comp("A", "resources/C3.fmu", COUNTER_CONNECTORS),
+        Comp("R", "resources/R.fmu", [("u", "input"), ("y", "output"), ("n", "output")]),
+        Comp("B", "resources/C3.fmu", COUNTER_CONNECTORS),
+    ]
+    conns = [("A.y", "R.u"), ("R.y", "B.u")]
+    files = {"resources/C3.fmu": fmus.counter3, "resources/R.fmu": rate}
+    mixed = write_ssp(tmp_path / "mixed.ssp", ssd(comps, conns), files)
+    alone = write_ssp(tmp_path / "alone.ssp", ssd(comps[:1]), files)
+    n = 100
+    u = counter_input(n)
+    record = ["A.y", "A.acc", "R.y", "R.n", "B.y"]
+    with Master(mixed, record=record, input_override={"A.u": u}) as m:
+        assert m.tick == TS and dict(m.time_base.steps) == {"R": 5}
+        py = m.run(n * TS)
+        native = m.run(n * TS, engine="native")
+    with Master(alone, record=["A.y", "A.acc"], input_override={"A.u": u}) as m:
+        single = m.run(n * TS)
+    for name in record:
+        np.testing.assert_array_equal(native[name], py[name], err_msg=name)
+    for name in ("A.y", "A.acc"):
+        np.testing.assert_array_equal(py[name], single[name], err_msg=name)
+    assert py["R.n"][-1] == 19 and np.all(np.diff(py["R.y"][1:5]) == 0)
+    # B's input holds R's output between R's steps: constant over each 5-tick block
+    assert len(set(np.round(np.diff(py["B.y"][6:10]), 12))) == 1
