@@ -172,6 +172,10 @@ def _simulate_any(args: argparse.Namespace, names: list[str], ours: bool = False
             f"{given[0]}: only for flexobs's own system (Excitation, Plant, Observer, "
             f"DisturbanceObserver); {Path(args.ssp).name} has components {listed}"
         )
+    from flexobs.results import check_results_path, write_results
+
+    if args.out:
+        check_results_path(args.out)
     base, own = _step_sizes(args.step_size or [])
     engine = args.engine
     if engine is None:
@@ -191,15 +195,14 @@ def _simulate_any(args: argparse.Namespace, names: list[str], ours: bool = False
         assignments=args.set or (),
         params=args.params,
         engine=engine,
-        out=args.out,
         timeout=args.timeout,
         isolate=args.isolate,
     )
     print(r.summary)
     if r.stopped:
         print(r.stopped)
-    if r.written is not None:
-        print(f"wrote {r.written}")
+    if args.out:
+        print(f"wrote {write_results(args.out, r.results)}")
     if r.failure:
         raise FlexobsError(r.failure)
     return 0

@@ -77,7 +77,7 @@ def run_isolated(
         raise InputError("--isolate and --timeout need os.fork (Linux, macOS)")
     if timeout is not None and not timeout > 0:
         raise InputError(f"--timeout {timeout!r}: must be positive [s]")
-    n = master.time_base.ticks(float(stop_time) - master.start_time)
+    n = master.time_base.ticks(float(stop_time), master.start_time)
     names = [str(ep) for ep in master.record]
     check_fits(
         8.0 * n * (len(names) + 1),

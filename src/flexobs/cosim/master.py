@@ -296,7 +296,7 @@ class Master:
             stop_time = self.ssp.default_stop_time
             if stop_time is None:
                 raise SSPError("no stop time given and the SSD has no DefaultExperiment stopTime")
-        n = self.time_base.ticks(float(stop_time) - self.start_time)
+        n = self.time_base.ticks(float(stop_time), self.start_time)
         # the recording buffers and the time column, 8 bytes per value (before any FMU call)
         check_fits(
             8.0 * n * (len(self.record) + 1),

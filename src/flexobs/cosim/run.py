@@ -1,6 +1,6 @@
 """One run of any system (``flexobs simulate SYSTEM.ssp|MODEL.fmu``, issue 24): load or wrap
 it (:mod:`.system`), record, set, choose the steps, run in this process or in a child
-(:mod:`.isolation`), write the results."""
+(:mod:`.isolation`); the caller writes the results (:mod:`flexobs.results`)."""
 
 from __future__ import annotations
 
@@ -12,14 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from flexobs.cosim.master import Master
-from flexobs.cosim.system import (
-    OUTPUT_SUFFIXES,
-    open_system,
-    parameter_overrides,
-    recorded,
-    write_results,
-)
-from flexobs.errors import InputError, SSPError
+from flexobs.cosim.system import open_system, parameter_overrides, recorded
+from flexobs.errors import SSPError
 
 __all__ = ["SystemRun", "run_system"]
 
@@ -27,15 +21,14 @@ __all__ = ["SystemRun", "run_system"]
 @dataclass
 class SystemRun:
     """The outcome of :func:`run_system`: the results (the rows that were completed), a
-    one-line summary, who stopped the run early (an FMU's request: not an error), why it did
-    not finish (a crash or a hang in an isolated run: an error, after the results were
-    written) and the file written."""
+    one-line summary, who stopped the run early (an FMU's request: not an error) and why it
+    did not finish (a crash or a hang in an isolated run: an error, once the results so far
+    are written)."""
 
     results: dict[str, np.ndarray]
     summary: str
     stopped: str | None = None
     failure: str | None = None
-    written: Path | None = None
 
 
 def run_system(
@@ -52,7 +45,6 @@ def run_system(
     assignments: Sequence[str] = (),
     params: str | os.PathLike[str] | None = None,
     engine: str = "python",
-    out: str | os.PathLike[str] | None = None,
     timeout: float | None = None,
     isolate: bool = False,
 ) -> SystemRun:
@@ -60,9 +52,7 @@ def run_system(
 
     ``timeout`` or ``isolate`` run the ticks in a child process (:mod:`.isolation`); a
     crash or hang there is :attr:`SystemRun.failure`, with the results up to the last
-    completed step kept (and written to ``out``)."""
-    if out is not None and Path(out).suffix.lower() not in OUTPUT_SUFFIXES:
-        raise InputError(f"--out {out}: the suffix must be one of {', '.join(OUTPUT_SUFFIXES)}")
+    completed step kept."""
     watched = timeout is not None or isolate
     ssp = open_system(path, ssd=ssd, system=system, lenient=lenient)
     try:
@@ -111,5 +101,4 @@ def run_system(
             )
     finally:
         ssp.close()
-    written = write_results(out, results) if out is not None else None
-    return SystemRun(results, summary, stopped, failure, written)
+    return SystemRun(results, summary, stopped, failure)

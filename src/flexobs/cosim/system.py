@@ -1,12 +1,11 @@
-"""Any system a user brings (issue 24 part 1): an .ssp or a single .fmu, what to record, what
-to set, and the results file.
+"""Any system a user brings (issue 24 part 1): an .ssp or a single .fmu, what to record and
+what to set.
 
 A single FMU is wrapped in memory into a one-component :class:`~.ssp.SSP` (named after the
 file, no connections, its DefaultExperiment's start and stop time), so that it runs through
 the same master as a system.  Names are ``Component.variable`` everywhere: ``--record``
 patterns (:mod:`fnmatch`, default every output of every component), ``--set`` assignments
-and the parameters of a system-level ``.ssv``.  The results are one column per recorded
-signal, time first, as CSV or Parquet (by the suffix), written atomically.
+and the parameters of a system-level ``.ssv``.
 """
 
 from __future__ import annotations
@@ -16,11 +15,10 @@ import inspect
 import math
 import os
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from lxml import etree
 
 from flexobs.cosim.description import FmuDescription, read_fmu_description
@@ -28,20 +26,14 @@ from flexobs.cosim.parameters import Scalar, parse_ssv_bytes, resolve_parameters
 from flexobs.cosim.plan import RECORD_DTYPES
 from flexobs.cosim.ssp import SSP, Component, Connector, load_ssp
 from flexobs.errors import InputError, SSPError
-from flexobs.outputs import write_atomic
 
 __all__ = [
-    "OUTPUT_SUFFIXES",
     "component_names",
     "open_system",
     "parameter_overrides",
     "recorded",
     "single_fmu_ssp",
-    "write_results",
 ]
-
-#: the results formats, by the output file's suffix
-OUTPUT_SUFFIXES = (".csv", ".parquet")
 
 _SSD_NS = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
 
@@ -239,21 +231,3 @@ def _typed(fmu: FmuDescription, var: str, text: str, whole: str) -> Scalar:
     except ValueError:
         raise InputError(f"--set {whole!r}: {text!r} is not a {t} value") from None
     return text
-
-
-def write_results(path: str | os.PathLike[str], results: Mapping[str, np.ndarray]) -> Path:
-    """One column per signal, time first: CSV (every float64 exactly, :mod:`.csvlog`) or
-    Parquet (by the suffix), written atomically."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        table = pa.table({k: np.asarray(v) for k, v in results.items()})
-        return write_atomic(path, lambda tmp: pq.write_table(table, tmp), "the results")
-    if suffix == ".csv":
-        from flexobs.cosim.csvlog import write_csv_columns
-
-        return write_csv_columns(path, results)
-    raise InputError(f"--out {path}: the suffix must be one of {', '.join(OUTPUT_SUFFIXES)}")

@@ -51,16 +51,17 @@ class TimeBase:
         clocks = self.clocks.get(component, ())
         return self.periods.get(component, (1,) * len(clocks))
 
-    def ticks(self, stop_time: float) -> int:
-        """Number of ticks in [0, stop_time); SSPError unless stop_time is k * Ts, k >= 1 (to
-        1e-6 relative, at most 1e-3 ticks: a long run's stop time must still be a whole tick)."""
-        n = stop_time / self.tick if math.isfinite(stop_time) else math.nan
-        if not (
-            math.isfinite(n) and stop_time > 0 and abs(n - round(n)) <= min(1e-6 * max(1, n), 1e-3)
-        ):
+    def ticks(self, stop_time: float, start_time: float = 0.0) -> int:
+        """Number of ticks in [start_time, stop_time); SSPError unless the span is k * Ts,
+        k >= 1 (to 1e-6 relative, at most 1e-3 ticks: a long run's span must still be a whole
+        number of ticks)."""
+        span = stop_time - start_time
+        n = span / self.tick if math.isfinite(span) else math.nan
+        if not (math.isfinite(n) and span > 0 and abs(n - round(n)) <= min(1e-6 * max(1, n), 1e-3)):
+            after = f" after the start time {start_time!r} s" if start_time else ""
             raise SSPError(
                 f"stop time {stop_time!r} s is not a positive multiple of the tick "
-                f"Ts = {self.tick!r} s ({n:.6g} ticks)"
+                f"Ts = {self.tick!r} s{after} ({n:.6g} ticks)"
             )
         return int(round(n))
 
