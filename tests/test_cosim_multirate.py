@@ -209,3 +209,35 @@ def test_clocked_fmi3_beside_a_slower_fmi2_fmu(tmp_path: Path, fmus: FmuSet) -> 
     assert py["R.n"][-1] == 19 and np.all(np.diff(py["R.y"][1:5]) == 0)
     # B's input holds R's output between R's steps: constant over each 5-tick block
     assert len(set(np.round(np.diff(py["B.y"][6:10]), 12))) == 1
+
+
+def test_unclocked_fmi3_at_five_of_its_internal_steps(tmp_path: Path, fmus: FmuSet) -> None:
+    """The fixed-step FMI 3 Counter (fixedInternalStepSize 0.4 ms) told to step at 2 ms:
+    fmi3DoStep(t_k, 5 Ts) runs five internal ticks with the input held, so at its steps it
+    equals the same FMU at 0.4 ms fed the sample-and-held input; native = python."""
+    if fmus.counter3 is None:
+        pytest.skip(f"the C Counter could not be built: {fmus.counter_error}")
+    from cosim_fixtures.support import COUNTER_CONNECTORS, counter_input
+
+    fixed = fmus.counter3.parent.parent / "fmi3-fixed" / "Counter.fmu"
+    files = {"resources/C2.fmu": fmus.counter2, "resources/F.fmu": fixed}
+    comps = [Comp("A", "resources/C2.fmu", COUNTER_CONNECTORS),
+             Comp("F", "resources/F.fmu", COUNTER_CONNECTORS)]  # fmt: skip
+    chain = write_ssp(tmp_path / "chain.ssp", ssd(comps, [("A.y", "F.u")]), files)
+    alone = write_ssp(tmp_path / "alone.ssp", ssd(comps[1:]), files)
+    n = 100
+    u = counter_input(n)
+    record = ["A.y", "F.y", "F.count", "F.z_out"]
+    with Master(chain, record=record, input_override={"A.u": u},
+                component_steps={"F": 0.002}) as m:  # fmt: skip
+        assert dict(m.time_base.steps) == {"F": 5}
+        py = m.run(n * TS)
+        native = m.run(n * TS, engine="native")
+    for name in record:
+        np.testing.assert_array_equal(native[name], py[name], err_msg=name)
+    held = np.repeat(py["A.y"][::5], 5)
+    with Master(alone, record=record[1:], input_override={"F.u": held}) as m:
+        single = m.run(n * TS)
+    for name in record[1:]:
+        np.testing.assert_array_equal(py[name][::5], single[name][::5], err_msg=name)
+    assert list(py["F.count"][:11]) == [0] * 5 + [5] * 5 + [10]
