@@ -220,8 +220,8 @@ def test_isolated_run_equals_the_in_process_run(vendor_ssp: Path, tmp_path: Path
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert cli("simulate", vendor_ssp, "--out", a)[0] == 0
     for engine in ("python", "native"):
-        code, stdout, err, _ = cli("simulate", vendor_ssp, "--isolate", "--engine", engine,
-                                   "--out", b)  # fmt: skip
+        code, stdout, err, _ = cli("simulate", vendor_ssp, "--isolate", "--timeout", "60",
+                                   "--engine", engine, "--out", b)  # fmt: skip
         assert code == 0, err
         assert a.read_bytes() == b.read_bytes()
 
@@ -254,3 +254,14 @@ def test_system_option_before_the_nested_loader_is_one_line(vendor_ssp: Path) ->
     assert code in (0, 2) and "Traceback" not in "\n".join(err)
     if "system" not in inspect.signature(load_ssp).parameters:
         assert code == 2 and "does not support 'system' yet" in err[0]
+
+
+def test_an_fmu_error_in_an_isolated_run_is_the_in_process_message(vendor_ssp: Path) -> None:
+    args = ("simulate", vendor_ssp, "--set", "Slow.fail_mode=4", "--set", "Slow.fail_at=0.05")
+    code, _, err, pgid = cli(*args, "--isolate")
+    code_in, _, err_in, _ = cli(*args)
+    assert code == code_in == 2
+    assert err == err_in and err[0].startswith("flexobs: error: FMU Slow (resources/Slow.fmu): "
+                                               "fmi2DoStep returned Error at tick 125")  # fmt: skip
+    assert any("fail_mode 4: refused" in line for line in err)
+    assert nothing_left(pgid)

@@ -124,8 +124,8 @@ def _child(master, stop_time, engine, buffers, header, shared, scratch) -> None:
         last = master.last_run
         text = (last.terminated if last is not None else None) or ""
         state = _DONE
-    except FlexobsError as exc:
-        text = str(exc).splitlines()[0]
+    except FlexobsError as exc:  # the same message as in this process, the FMU's log too
+        text = str(exc)
     except BaseException as exc:
         text = f"{type(exc).__name__}: {exc}"
     data = text.encode("utf-8", "replace")[: _TEXT - 1]
