@@ -111,7 +111,15 @@ def run_isolated(
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _child(master, stop_time, engine, buffers, header, shared, scratch) -> None:  # pragma: no cover
+def _child(
+    master: Master,
+    stop_time: float,
+    engine: str,
+    buffers: dict[str, np.ndarray],
+    header: np.ndarray,
+    shared: mmap.mmap,
+    scratch: str,
+) -> None:  # pragma: no cover - runs in the forked child, which leaves by os._exit
     state, text = _FAILED, ""
     try:
         tempfile.tempdir = scratch  # the FMUs unpack here; the parent removes it
@@ -150,7 +158,18 @@ def _wait(pid: int, timeout: float | None) -> tuple[int | None, bool]:
         pause = min(2 * pause, 0.02)
 
 
-def _outcome(master, n, names, buffers, header, shared, signalled, timed_out, timeout):
+def _outcome(
+    master: Master,
+    n: int,
+    names: list[str],
+    buffers: dict[str, np.ndarray],
+    header: np.ndarray,
+    shared: mmap.mmap,
+    signalled: int | None,
+    timed_out: bool,
+    timeout: float | None,
+) -> IsolatedRun:
+    """The child's results and one-line outcome, read from the shared memory."""
     tick, comp, call = int(header[0]), int(header[1]), CALLS[int(header[2])]
     text = bytes(shared[8 * _HEADER : 8 * _HEADER + _TEXT]).split(b"\0", 1)[0].decode()
     state = int(header[3])
