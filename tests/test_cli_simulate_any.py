@@ -265,3 +265,17 @@ def test_an_fmu_error_in_an_isolated_run_is_the_in_process_message(vendor_ssp: P
                                                "fmi2DoStep returned Error at tick 125")  # fmt: skip
     assert any("fail_mode 4: refused" in line for line in err)
     assert nothing_left(pgid)
+
+
+def test_run_isolated_equals_run_with_an_input_override(vendor_ssp: Path) -> None:
+    from flexobs.cosim.isolation import run_isolated
+
+    u = np.cos(0.1 * np.arange(250))
+    record = ["Fast.u", "Fast.y", "Slow.n"]
+    with Master(vendor_ssp, record=record, input_override={"Fast.u": u}) as m:
+        want = m.run(0.1)
+        for engine in ("python", "native"):
+            got = run_isolated(m, 0.1, timeout=60, engine=engine)
+            assert got.failure is None and got.terminated is None
+            for name in ("time", *record):
+                np.testing.assert_array_equal(got.results[name], want[name], err_msg=name)

@@ -174,13 +174,14 @@ class Plan:
         for ep in self.record:
             var = fmus[ep.component].variables[ep.variable]
             key = str(ep)
-            if ep in input_override:
-                self._results[key] = input_override[ep][:n].copy()
-                continue
             if buffers is not None and key in buffers:  # given (e.g. shared with a parent)
                 out = buffers[key][:n]
             else:
                 out = np.zeros(n, dtype=RECORD_DTYPES[var.ssp_type])
+            if ep in input_override:
+                out[:] = input_override[ep][:n]
+                self._results[key] = out
+                continue
             self._results[key] = out
             if ep in where:
                 self.recorders.append((out, *where[ep]))
