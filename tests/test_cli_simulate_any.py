@@ -279,3 +279,20 @@ def test_run_isolated_equals_run_with_an_input_override(vendor_ssp: Path) -> Non
             assert got.failure is None and got.terminated is None
             for name in ("time", *record):
                 np.testing.assert_array_equal(got.results[name], want[name], err_msg=name)
+
+
+def test_one_fmu_alone_equals_fmpy_simulate_fmu(rate: Path, tmp_path: Path) -> None:
+    """The same FMU, the same step: flexobs simulate's CSV equals fmpy.simulate_fmu's samples
+    bit for bit (fmpy adds a last row at the stop time; the input u stays 0, so fmpy's step
+    (n+1)h - nh, which may differ from h by an ulp, does not enter y = a x + h u + t)."""
+    import fmpy
+
+    out = tmp_path / "alone.csv"
+    code, _, err, _ = cli("simulate", rate, "--set", "a=0.5", "--out", out)
+    assert code == 0, err
+    got = read_csv_columns(out, ["Rate.y", "Rate.n"])
+    theirs = fmpy.simulate_fmu(str(rate), start_values={"a": 0.5}, step_size=0.002,
+                               stop_time=0.1, output=["y", "n"])  # fmt: skip
+    assert len(theirs) == len(got["time"]) + 1
+    for ours, name in (("time", "time"), ("Rate.y", "y"), ("Rate.n", "n")):
+        np.testing.assert_array_equal(got[ours], theirs[name][:-1], err_msg=name)
