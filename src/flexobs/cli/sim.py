@@ -83,7 +83,7 @@ OUR_OPTIONS = {"variant": "--variant", "excitation": "--excitation", "input": "-
 #: the options of any system: given for flexobs's own, it runs as any system (as its SSD binds
 #: it, no designs, no fit)
 GENERIC_OPTIONS = {"start_time": "--start-time", "step_size": "--step-size", "record": "--record",
-                   "set": "--set", "lenient": "--lenient", "system": "--system",
+                   "set": "--set", "lenient": "--lenient", "system": "--system", "ssd": "--ssd",
                    "timeout": "--timeout", "isolate": "--isolate"}  # fmt: skip
 
 
