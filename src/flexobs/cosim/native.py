@@ -13,8 +13,9 @@ loop's order (:mod:`.loop`):
 * the exchange in schedule order (copies into an input buffer, then its ``fmi*Set*``; or an
   ``fmi*Get*``), the extra gets for recording, the recorders;
 * ``fmi3UpdateDiscreteStates`` (repeated while the FMU asks, at most 100 times)
-  ``-> fmi3EnterStepMode``; ``fmi3DoStep(t_k, Ts)`` for every FMI 3 FMU, then
-  ``fmi2DoStep(t_k, Ts)`` for every FMI 2 FMU; t_k = k * Ts.
+  ``-> fmi3EnterStepMode``; ``fmi3DoStep(t_k, h)`` for every FMI 3 FMU, then
+  ``fmi2DoStep(t_k, h)`` for every FMI 2 FMU; t_k = t0 + k * Ts, h = period * Ts, and an FMU
+  of period m > 1 is set, read and stepped at the ticks k = j * m only (:mod:`.plan`).
 
 Because the buffers, the order and the arithmetic (a copy is a copy; an affine connection is
 ``x * factor + offset`` in double, compiled without fused multiply-add) are the Python loop's,
@@ -154,6 +155,9 @@ class _Fmu(ctypes.Structure):
         ("n_slow", _i32),
         ("slow_periods", _p),
         ("slow_vrs", _p),
+        ("period", ctypes.c_int64),
+        ("last_start", ctypes.c_int64),
+        ("step", ctypes.c_double),
     ]
 
 
@@ -169,6 +173,7 @@ class _Transfer(ctypes.Structure):
         ("values", _p),
         ("first_copy", _i32),
         ("n_copies", _i32),
+        ("watch_code", _i32),
     ]
 
 
@@ -192,6 +197,7 @@ class _Record(ctypes.Structure):
 class _PlanStruct(ctypes.Structure):
     _fields_ = [
         ("ts", ctypes.c_double),
+        ("t0", ctypes.c_double),
         ("max_event_iterations", _i32),
         ("n_fmus", _i32),
         ("fmus", ctypes.POINTER(_Fmu)),
@@ -203,6 +209,8 @@ class _PlanStruct(ctypes.Structure):
         ("n_records", _i32),
         ("records", ctypes.POINTER(_Record)),
         ("profile", ctypes.POINTER(ctypes.c_double)),
+        ("watch", _p),
+        ("watch_codes", ctypes.c_int64 * 9),
     ]
 
 
@@ -323,6 +331,8 @@ class _NativePlan:
     """The C mirror of one :class:`~.plan.Plan`; keeps every buffer it points to alive."""
 
     def __init__(self, plan: Plan):
+        from flexobs.cosim.isolation import call_code
+
         self.instances = plan.instances
         index = {id(inst): i for i, inst in enumerate(self.instances)}
         self.keep: list[Any] = []
@@ -334,6 +344,8 @@ class _NativePlan:
             f.version = inst.fmi_version
             f.instance = inst.handle.value if inst.handle is not None else None
             f.do_step = _address(calls.do_step)
+            f.period, f.last_start = calls.period, calls.last_start
+            f.step = calls.period * plan.tick  # the Python loop's double
             if calls.clocked:
                 tr = calls.set_clock
                 f.clocked = 1
@@ -422,6 +434,7 @@ class _NativePlan:
             t.n = tr.args[2].value
             t.values = ctypes.addressof(tr.values)
             t.first_copy, t.n_copies = first, count
+            t.watch_code = call_code(tr.call)
             return t
 
         self.exchange_transfers: list[Transfer] = []
@@ -458,6 +471,7 @@ class _NativePlan:
         self.records = array(_Record, records)
         self.struct = _PlanStruct(
             ts=plan.tick,
+            t0=plan.start_time,
             max_event_iterations=MAX_EVENT_ITERATIONS,
             n_fmus=len(self.instances),
             fmus=self.fmus,
@@ -469,6 +483,16 @@ class _NativePlan:
             n_records=len(records),
             records=self.records,
         )
+        if plan.watch is not None:  # an isolated run (.isolation): [tick, fmu, call code]
+            if plan.watch.dtype != np.int64 or not plan.watch.flags.c_contiguous:
+                raise FMUError("native engine: the watch must be a contiguous int64 array")
+            self.keep.append(plan.watch)
+            self.struct.watch = plan.watch.ctypes.data
+            names = {_ENTER_EVENT_MODE: "fmi3EnterEventMode", _SET_CLOCK: "fmi3SetClock",
+                     _UPDATE: "fmi3UpdateDiscreteStates", _ENTER_STEP_MODE: "fmi3EnterStepMode",
+                     _DO_STEP3: "fmi3DoStep", _DO_STEP2: "fmi2DoStep"}  # fmt: skip
+            for call, name in names.items():
+                self.struct.watch_codes[call] = call_code(name)
 
     def error(self, e: _Error) -> FMUError:
         """The FMUError the Python loop raises for the same failure."""
@@ -488,9 +512,13 @@ class _NativePlan:
             _DO_STEP2: "fmi2DoStep",
         }.get(call, f"call {call}")
         if e.reason == _STATUS:
-            return inst.error(name, status, k)
+            return (
+                inst.step_error(name, status, k)
+                if call == _DO_STEP2
+                else inst.error(name, status, k)
+            )
         if e.reason == _TERMINATE:
-            return inst.error(name, 0, k, "requested to terminate")
+            return inst.terminated(name, k)
         if e.reason == _EARLY_RETURN:
             return inst.error(name, 0, k, "returned early (earlyReturnAllowed = false)")
         if e.reason == _EVENT_ITERATIONS:

@@ -181,7 +181,7 @@ class SSP:
         #: component -> variable -> value from the SSD's bindings (SSP precedence applied)
         self.parameters = parameters
         self.default_stop_time = default_stop_time
-        #: DefaultExperiment startTime (0 when not given)
+        #: DefaultExperiment startTime (0 when not given; the master starts there)
         self.default_start_time = 0.0
         #: the SSD's version attribute ("1.0", "2.0", ...)
         self.version = "1.0"
@@ -203,6 +203,11 @@ class SSP:
             if owned_dir
             else None
         )
+
+    def with_start_time(self, start: float) -> SSP:
+        """This SSP, its DefaultExperiment startTime set."""
+        self.default_start_time = start
+        return self
 
     def resource(self, relative: str) -> Path | None:
         """The file for a package-relative reference (e.g. ``resources/x.ssv``), if it exists
@@ -376,8 +381,6 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool, lenient: bool
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
         start = float(de.get("startTime", "0"))
-        if start != 0.0:  # until the master honours it (issue 24, part 5: the run side)
-            raise SSPError(f"{label}: DefaultExperiment startTime={start}: runs start at t = 0")
         if de.get("stopTime") is not None:
             stop = float(de.get("stopTime"))
     ssp = SSP(
@@ -391,8 +394,7 @@ def _load(path: Path, directory: Path, ssd_name: str, owned: bool, lenient: bool
         parameters=parameters,
         default_stop_time=stop,
         owned_dir=owned,
-    )
-    ssp.default_start_time = start
+    ).with_start_time(start)
     ssp.version = root.get("version")
     ssp.clock_links = clocks
     ssp.nested_systems = tuple(flat.systems)
