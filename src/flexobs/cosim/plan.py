@@ -206,6 +206,7 @@ class Plan:
         for (comp, _), (var, outs) in arrays.items():
             tr = instances[comp].array_transfer("Get", var)
             self.record_gets.append(tr)
+            self.record_get_periods.append(period[comp])
             self.recorders += [(out, tr.values, offset) for out, offset in outs]
 
     @property

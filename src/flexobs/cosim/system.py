@@ -97,7 +97,7 @@ def single_fmu_ssp(path: str | os.PathLike[str]) -> SSP:
     name = path.stem
     fmu = read_fmu_description(path, path.name)
     connectors = {
-        v.name: Connector(v.name, v.causality)
+        v.name: Connector(v.name, v.causality, type=None, unit=None)
         for v in fmu.variables.values()
         if v.causality in ("input", "output")
     }
