@@ -281,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(func=func)
 
     from flexobs.cli import batch as cli_batch
+    from flexobs.cli import check as cli_check
     from flexobs.cli import identify as cli_identify
     from flexobs.cli import sim as cli_sim
     from flexobs.cli import tune as cli_tune
@@ -289,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_tune.register(sub)
     cli_sim.register(sub)
     cli_batch.register(sub)
+    cli_check.register(sub)
     return parser
 
 

@@ -1,0 +1,193 @@
+"""A scenario's run: the one place that turns a :class:`~flexobs.check.scenario.Scenario` into a
+co-simulation (:func:`run_scenario_system`), and the check of its names before any run.
+
+An .ssp runs through our master (:class:`flexobs.cosim.Master`), loaded once per thread and
+its FMU instances kept between runs and reset, as sweeps do
+(:func:`flexobs.batch.worker.loaded_system`).  The parameter sources of a run are applied in
+this order, each after the SSD's own bindings: our system's options (``params``, ``variant``,
+``excitation``, ``seed``: the same .ssv files and designs as ``flexobs simulate``), the
+scenario's ``parameters`` files, then its ``set`` values.  A single .fmu needs the
+one-component wrapper of the generic ``flexobs simulate`` (issue 24), which this flexobs does
+not have yet: it is refused with one line.  ``step_sizes`` are passed to the master only if it
+takes them; today's master has one tick, so they must then all be equal (the tick).
+"""
+
+from __future__ import annotations
+
+import csv
+import inspect
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexobs.check.scenario import Scenario
+from flexobs.errors import InputError, SSPError, unknown_name
+
+__all__ = ["check_names", "run_scenario_system", "system_digest"]
+
+#: our product's components (a scenario with variant/params/excitation/seed needs them)
+_OURS = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
+
+
+def system_digest(path: Path) -> str:
+    """SHA-256 of the system file (the golden files' header)."""
+    from flexobs.toolchain import sha256_file
+
+    return sha256_file(path)
+
+
+def _single_fmu(s: Scenario) -> InputError:
+    return InputError(
+        f"{s.where}: scenario {s.name!r}: running a single FMU needs the one-component wrapper "
+        "of the generic `flexobs simulate` (issue 24), not in this flexobs: wrap "
+        f"{s.system.name} in an .ssp"
+    )
+
+
+def check_names(s: Scenario, variables: Mapping[str, set[str]]) -> None:
+    """Every component and signal ``s`` names exists in the system (``variables``: component
+    -> variable names); else a one-line error at the line that names it."""
+    from flexobs.cosim.parameters import split_name
+
+    def check(name: str, where: str, what: str) -> None:
+        parts = split_name(name, variables)
+        if parts is None:
+            comp = name.split(".", 1)[0]
+            known = unknown_name("component", comp, variables)
+            raise InputError(f"{where}: {what} {name!r}: {known}")
+        comp, var = parts
+        if var not in variables[comp]:
+            known = unknown_name(f"variable of {comp}", var, variables[comp])
+            raise InputError(f"{where}: {what} {name!r}: {known}")
+
+    for c in s.criteria:
+        for n in c.signal_names():
+            check(n, c.where, "signal")
+    for n in s.record:
+        check(n, s.where, "recorded signal")
+    for n in s.set:
+        check(n, s.where, "set")
+    for comp in (*s.parameters, *s.step_sizes):
+        if comp not in variables:
+            raise InputError(f"{s.where}: {unknown_name('component', comp, variables)}")
+    if s.our_system:
+        missing = [c for c in _OURS if c not in variables]
+        if missing:
+            raise InputError(
+                f"{s.where}: variant/params/excitation/seed are options of flexobs's own system;"
+                f" this one lacks {', '.join(missing)}"
+            )
+
+
+def system_variables(s: Scenario) -> dict[str, set[str]]:
+    """Component -> variable names of the scenario's system (read, not run)."""
+    if s.system.suffix.lower() == ".fmu":
+        raise _single_fmu(s)
+    from flexobs.cosim.ssp import load_ssp
+
+    with load_ssp(s.system) as ssp:
+        return {n: set(c.fmu.variables) for n, c in ssp.components.items()}
+
+
+def _our_parameters(s: Scenario, members: set[str]) -> dict[str, list[Any]]:
+    """Our system's options as parameter sources (``flexobs simulate``'s choices)."""
+    from flexobs.ssp.simulation import variant_parameters
+    from flexobs.ssp.system import DEFAULT_VARIANT
+
+    out: dict[str, list[Any]] = {}
+    design_on = "nominal"
+    if s.params in ("nominal", "identified", "two-axis"):
+        out["Plant"] = [f"resources/{s.params}.ssv"]
+        design_on = "identified" if s.params == "identified" else "nominal"
+    elif s.params is not None:
+        plant = (s.file.parent / s.params).resolve()
+        if not plant.is_file():
+            raise InputError(f"{s.where}: params {s.params!r}: no such .ssv file")
+        out["Plant"] = [str(plant)]
+    designed = variant_parameters(s.variant or DEFAULT_VARIANT, members, design_on)
+    for comp, src in designed.items():
+        out[comp] = [src]
+    if s.excitation is not None:
+        out["Excitation"] = [f"resources/{s.excitation}.Excitation.ssv"]
+    if s.seed is not None:
+        out.setdefault("Excitation", []).append({"seed": s.seed, "seed3": s.seed})
+    return out
+
+
+def _input_samples(s: Scenario, tick: float) -> dict[str, np.ndarray]:
+    """The input CSV's ``Component.variable`` columns, on the tick grid."""
+    from flexobs.cosim.csvlog import read_csv_columns
+
+    assert s.input is not None
+    try:
+        with s.input.open(newline="", encoding="utf-8-sig") as f:
+            header = [h.strip() for h in next(csv.reader(f), [])]
+    except OSError as exc:
+        raise InputError(f"cannot read {s.input}: {exc.strerror or exc}") from None
+    columns = [h for h in header if h != "time"]
+    if not columns:
+        raise InputError(f"{s.input}: no column besides time to drive the run")
+    return read_csv_columns(s.input, columns, time_column="time", tick=tick)
+
+
+def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    """Run ``s``'s system and return ``{"time": t_k, name: samples}`` for :meth:`Scenario.signals`
+    and ``also``, from ``start_time`` on (the run starts at 0: the master has no other start)."""
+    if s.system.suffix.lower() == ".fmu":
+        raise _single_fmu(s)
+    from flexobs.batch.worker import loaded_system
+    from flexobs.cosim import Master
+    from flexobs.cosim.timebase import time_base
+
+    system = loaded_system(str(s.system))
+    extra: dict[str, list[Any]] = _our_parameters(s, system.members) if s.our_system else {}
+    for comp, files in s.parameters.items():
+        extra.setdefault(comp, []).extend(files)
+    by_comp: dict[str, dict[str, Any]] = {}
+    from flexobs.cosim.parameters import split_name
+
+    for name, value in s.set.items():
+        parts = split_name(name, system.ssp.components)
+        if parts is None:
+            raise InputError(f"{s.where}: set {name!r}: no such component")
+        by_comp.setdefault(parts[0], {})[parts[1]] = value
+    for comp, values in by_comp.items():
+        extra.setdefault(comp, []).append(values)
+    kwargs: dict[str, Any] = {}
+    if s.step_sizes:
+        if "step_sizes" in inspect.signature(Master).parameters:
+            kwargs["step_sizes"] = dict(s.step_sizes)
+        elif len(set(s.step_sizes.values())) == 1:
+            kwargs["step_size"] = next(iter(s.step_sizes.values()))
+        else:
+            raise InputError(
+                f"{s.where}: step_sizes differ per component, which needs the multi-rate "
+                "master (issue 24); this one runs every FMU on one tick"
+            )
+    override = None
+    if s.input is not None:
+        fmus = {n: c.fmu for n, c in system.ssp.components.items()}
+        tick = time_base(fmus, kwargs.get("step_size")).tick
+        cols = _input_samples(s, tick)
+        cols.pop("time")
+        override = cols
+    names = tuple(dict.fromkeys((*s.signals(), *also)))
+    try:
+        master = Master(
+            system.ssp,
+            extra_parameters=extra,
+            record=names,
+            input_override=override,
+            progress=False,
+            pool=system.pool,
+            **kwargs,
+        )
+    except SSPError as exc:
+        raise SSPError(f"{s.where}: scenario {s.name!r}: {exc}") from None
+    with master as m:
+        raw = m.run(s.stop_time, engine=s.engine)
+    t = raw["time"]
+    keep = t >= s.start_time - 1e-9 * max(1.0, s.stop_time)
+    return {"time": t[keep], **{n: raw[n][keep] for n in names}}

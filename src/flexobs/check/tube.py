@@ -1,0 +1,179 @@
+"""The tube around a golden curve: pyfunnel, the csv-compare algorithm of the Modelica
+libraries' regression tests (LBNL's funnel, a small C library).
+
+Our tolerances map one to one onto pyfunnel's (``compareAndReport``): ``x_tol`` -> ``atolx``
+and ``y_tol`` -> ``atoly`` (absolute, in s and in the signal's unit), ``x_rtol`` -> ``rtolx``
+and ``y_rtol`` -> ``rtoly`` (relative to the range of the reference's time and values).  The
+funnel builds a tube around the reference curve: around each reference point a rectangle of
+half-widths x and y tolerance, their union's lower and upper envelope the bounds, so that an
+edge shifted by less than the x tolerance stays inside even where the values jump; a test
+point's error is its distance outside the tube (0 inside), on the test's own time grid (no
+resampling: a 400 us edge is not lost).  docs/check.md has the picture.
+
+pyfunnel needs the same first and last x on both curves: both are cut to their common time
+span (and the window), the ends interpolated onto it.  Where pyfunnel has no binary for the
+platform, a tube is one clear error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from flexobs.errors import InputError
+
+if TYPE_CHECKING:
+    from flexobs.check.criteria import Criterion, Outcome
+    from flexobs.check.golden import Golden
+
+__all__ = ["Tube", "funnel", "tube_outcome"]
+
+
+@dataclass(frozen=True)
+class Tube:
+    """A comparison: the test curve's points, their errors and the tube's bounds."""
+
+    x: np.ndarray
+    y: np.ndarray
+    errors: np.ndarray  # distance outside the tube at each (x, y), 0 inside
+    lower: tuple[np.ndarray, np.ndarray]  # (x, y) of the lower bound
+    upper: tuple[np.ndarray, np.ndarray]
+    reference: tuple[np.ndarray, np.ndarray]
+
+    @property
+    def outside(self) -> int:
+        return int(np.count_nonzero(self.errors > 0))
+
+    @property
+    def worst(self) -> int:
+        return int(np.argmax(self.errors))
+
+
+def _cut(x: np.ndarray, y: np.ndarray, a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """The curve on [a, b], its ends interpolated onto a and b."""
+    inside = (x > a) & (x < b)
+    xs = np.concatenate(([a], x[inside], [b]))
+    return xs, np.concatenate(([np.interp(a, x, y)], y[inside], [np.interp(b, x, y)]))
+
+
+def funnel(
+    x_ref: np.ndarray,
+    y_ref: np.ndarray,
+    x_test: np.ndarray,
+    y_test: np.ndarray,
+    *,
+    x_tol: float = 0.0,
+    y_tol: float = 0.0,
+    x_rtol: float = 0.0,
+    y_rtol: float = 0.0,
+    window: tuple[float, float] = (-math.inf, math.inf),
+) -> Tube:
+    """Compare a test curve with the tube around a reference curve (pyfunnel)."""
+    try:
+        import pyfunnel
+    except ImportError:
+        msg = "a tube criterion needs the pyfunnel package (pip install pyfunnel)"
+        raise InputError(msg) from None
+    x_ref, y_ref = np.asarray(x_ref, dtype=float), np.asarray(y_ref, dtype=float)
+    x_test, y_test = np.asarray(x_test, dtype=float), np.asarray(y_test, dtype=float)
+    a = max(x_ref[0], x_test[0], window[0])
+    b = min(x_ref[-1], x_test[-1], window[1])
+    if not a < b:
+        raise InputError(f"tube: the curves share no time span (window [{a:g}, {b:g}] s)")
+    (xr, yr), (xt, yt) = _cut(x_ref, y_ref, a, b), _cut(x_test, y_test, a, b)
+    with tempfile.TemporaryDirectory(prefix="flexobs-tube-") as out:
+        log = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(log):  # pyfunnel prints its warnings
+                status = pyfunnel.compareAndReport(
+                    xr.tolist(),
+                    yr.tolist(),
+                    xt.tolist(),
+                    yt.tolist(),
+                    outputDirectory=out,
+                    atolx=x_tol,
+                    atoly=y_tol,
+                    rtolx=x_rtol,
+                    rtoly=y_rtol,
+                )
+        except RuntimeError as exc:  # no binary for this platform, or it failed to load
+            raise InputError(f"tube: pyfunnel cannot run here: {exc}") from None
+        if status != 0:
+            detail = " ".join(log.getvalue().split())
+            raise InputError(f"tube: pyfunnel failed (status {status}): {detail}")
+        read = {n: _read(Path(out) / f"{n}.csv") for n in ("errors", "lowerBound", "upperBound")}
+    errors = read["errors"]
+    return Tube(xt, yt, np.abs(errors[1]), read["lowerBound"], read["upperBound"], (xr, yr))
+
+
+def _read(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return data[:, 0].copy(), data[:, 1].copy()
+
+
+def tube_outcome(
+    c: Criterion,
+    signals: Mapping[str, np.ndarray],
+    golden: Golden,
+    window: tuple[float, float],
+) -> Outcome:
+    """A ``tube`` criterion: every signal inside the tube around its golden curve."""
+    from flexobs.check.criteria import Outcome, label, signal_value
+
+    ref = golden.signals
+    tol = {k: c.options.get(k, 0.0) for k in ("x_tol", "y_tol", "x_rtol", "y_rtol")}
+    worst: tuple[float, str, float] | None = None  # (error, signal, time)
+    outside = total = 0
+    for s in c.signals:
+        names = [n for _, n in s]
+        missing = [n for n in names if n not in ref]
+        if missing:
+            raise InputError(
+                f"{c.where}: tube: the golden file {golden.path} has no {', '.join(missing)}"
+            )
+        span = _span_problem(ref["time"], signals["time"], window, tol["x_tol"])
+        if span:
+            return Outcome(False, math.inf, 0.0, f"{label(s)}: {span}")
+        tube = funnel(
+            ref["time"],
+            signal_value(s, ref),
+            signals["time"],
+            signal_value(s, signals),
+            window=window,
+            **tol,
+        )
+        outside += tube.outside
+        total += tube.x.size
+        k = tube.worst
+        if worst is None or tube.errors[k] > worst[0]:
+            worst = (float(tube.errors[k]), label(s), float(tube.x[k]))
+    assert worst is not None
+    if outside == 0:
+        return Outcome(True, 0.0, 0.0, f"all {total} samples inside the tube")
+    msg = (
+        f"{outside} of {total} samples outside the tube, the worst {worst[0]:.4g} outside "
+        f"({worst[1]} at t = {worst[2]:.6g} s)"
+    )
+    return Outcome(False, worst[0], 0.0, msg, worst[2])
+
+
+def _span_problem(
+    t_ref: np.ndarray, t: np.ndarray, window: tuple[float, float], x_tol: float
+) -> str | None:
+    """Does the run cover the golden's time span in the window (to x_tol or a sample)?"""
+    a, b = max(t_ref[0], window[0]), min(t_ref[-1], window[1])
+    slack = max(x_tol, float(np.max(np.diff(t_ref))) if t_ref.size > 1 else 0.0)
+    if t[0] > a + slack or t[-1] < b - slack:
+        return (
+            f"the run covers [{t[0]:g}, {t[-1]:g}] s, the golden [{a:g}, {b:g}] s: "
+            "rerun with the golden's stop time or update the golden"
+        )
+    return None
