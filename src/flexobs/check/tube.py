@@ -17,10 +17,9 @@ platform, a tube is one clear error.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import tempfile
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,10 @@ if TYPE_CHECKING:
     from flexobs.check.golden import Golden
 
 __all__ = ["Tube", "funnel", "tube_outcome"]
+
+#: one funnel at a time per process: the C library is not thread-safe (two threads comparing at
+#: once corrupted the heap: "double free or corruption", measured with --workers 2)
+_FUNNEL_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -90,9 +93,8 @@ def funnel(
         raise InputError(f"tube: the curves share no time span (window [{a:g}, {b:g}] s)")
     (xr, yr), (xt, yt) = _cut(x_ref, y_ref, a, b), _cut(x_test, y_test, a, b)
     with tempfile.TemporaryDirectory(prefix="flexobs-tube-") as out:
-        log = io.StringIO()
         try:
-            with contextlib.redirect_stdout(log):  # pyfunnel prints its warnings
+            with _FUNNEL_LOCK:
                 status = pyfunnel.compareAndReport(
                     xr.tolist(),
                     yr.tolist(),
@@ -106,9 +108,9 @@ def funnel(
                 )
         except RuntimeError as exc:  # no binary for this platform, or it failed to load
             raise InputError(f"tube: pyfunnel cannot run here: {exc}") from None
-        if status != 0:
-            detail = " ".join(log.getvalue().split())
-            raise InputError(f"tube: pyfunnel failed (status {status}): {detail}")
+        if status != 0:  # pyfunnel has printed the C library's log (stdout is not redirected:
+            # that would swallow what other threads print meanwhile)
+            raise InputError(f"tube: pyfunnel failed (status {status}; its log is above)")
         read = {n: _read(Path(out) / f"{n}.csv") for n in ("errors", "lowerBound", "upperBound")}
     errors = read["errors"]
     return Tube(xt, yt, np.abs(errors[1]), read["lowerBound"], read["upperBound"], (xr, yr))

@@ -51,10 +51,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     widths = [max(len(x[i]) for x in (head, *rows)) for i in range(len(head))]
     for row in (head, *rows):
         print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
-    failed = sum(o.passed is False for r in results for _, o in r.outcomes)
+    passed = sum(o.passed for r in results for _, o in r.outcomes)
+    failed = sum(not o.passed for r in results for _, o in r.outcomes)
     errors = sum(r.error is not None for r in results)
     total = sum(len(r.scenario.criteria) for r in results)
-    print(f"{total - failed} of {total} criteria passed, {errors} scenario(s) could not run")
+    print(f"{passed} of {total} criteria passed, {errors} scenario(s) could not run")
     if args.junit:
         from flexobs.check.junit import write_junit
 
