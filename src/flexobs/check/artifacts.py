@@ -20,7 +20,7 @@ from flexobs.check.criteria import Criterion, Outcome, label, signal_value
 from flexobs.check.session import ScenarioResult
 from flexobs.cosim.csvlog import write_csv_columns
 
-__all__ = ["write_artifacts", "slug"]
+__all__ = ["slug", "write_artifacts", "write_criterion_artifacts"]
 
 
 def slug(text: str) -> str:
@@ -31,18 +31,25 @@ def slug(text: str) -> str:
 
 def write_artifacts(folder: str | Path, r: ScenarioResult) -> list[Path]:
     """The PNG and CSV of every failed criterion of ``r``; the files written."""
+    out: list[Path] = []
+    for i, (_, o) in enumerate(r.outcomes):
+        if not o.passed:
+            out.extend(write_criterion_artifacts(folder, r, i))
+    return out
+
+
+def write_criterion_artifacts(folder: str | Path, r: ScenarioResult, index: int) -> list[Path]:
+    """The PNG and CSV of ``r``'s criterion number ``index`` (a failed one)."""
     if r.signals is None:
         return []
-    out: list[Path] = []
-    base = Path(folder) / r.scenario.name
-    for c, o in r.outcomes:
-        if o.passed:
-            continue
-        columns, curves = _difference(c, o, r)
-        stem = base / slug(c.name)
-        out.append(write_csv_columns(stem.with_suffix(".csv"), columns))
-        out.append(_plot(stem.with_suffix(".png"), c, o, curves, f"{r.scenario.name}: {c.name}"))
-    return out
+    c, o = r.outcomes[index]
+    columns, curves = _difference(c, o, r)
+    base, name = Path(folder) / r.scenario.name, slug(c.name)  # (the name has dots)
+    title = f"{r.scenario.name}: {c.name}"
+    return [
+        write_csv_columns(base / f"{name}.csv", columns),
+        _plot(base / f"{name}.png", c, o, curves, title),
+    ]
 
 
 def _difference(

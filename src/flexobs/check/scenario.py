@@ -30,7 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Scenario", "SCENARIO_KEYS", "load_scenarios"]
+__all__ = ["Scenario", "SCENARIO_KEYS", "load_scenarios", "scenario_from_mapping"]
 
 #: key -> what its value must be (the message of a wrong one)
 SCENARIO_KEYS: dict[str, str] = {
@@ -172,10 +172,25 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
     return out
 
 
+def scenario_from_mapping(table: Mapping[str, Any], *, where: str, base: Path) -> Scenario:
+    """A scenario from keywords (the ``cosim.run`` fixture): the same checks as in a file, its
+    paths relative to ``base``, criteria optional; errors name ``where``."""
+    table = {"name": "run", **table}
+    return _scenario(Path(where), _Lines(""), 0, {}, table, base=base, criteria_needed=False)
+
+
 def _scenario(
-    path: Path, lines: _Lines, i: int, defaults: dict[str, Any], table: dict[str, Any]
+    path: Path,
+    lines: _Lines,
+    i: int,
+    defaults: dict[str, Any],
+    table: dict[str, Any],
+    *,
+    base: Path | None = None,
+    criteria_needed: bool = True,
 ) -> Scenario:
     header = lines.tables.get(("scenario", i), 1)
+    base = path.parent if base is None else base
 
     def where(key: str) -> str:
         if key in table:
@@ -213,7 +228,7 @@ def _scenario(
     system = string("system")
     if system is None:
         raise InputError(f"{path}:{header}: scenario {name!r} names no system")
-    system_path = (path.parent / system).resolve()
+    system_path = (base / system).resolve()
     if system_path.suffix.lower() not in (".ssp", ".fmu"):
         raise InputError(f"{where('system')}: system {system!r} is neither an .ssp nor an .fmu")
     if not system_path.exists():
@@ -238,7 +253,7 @@ def _scenario(
         files = [files] if isinstance(files, str) else files
         if not isinstance(files, list) or not all(isinstance(f, str) and f for f in files):
             raise bad("parameters")
-        parameters[comp] = tuple(_ssv(path.parent, f) for f in files)
+        parameters[comp] = tuple(_ssv(base, f) for f in files)
     values = _table(merged, "set", where, bad)
     for key, v in values.items():
         if not isinstance(v, bool | int | float | str) or (
@@ -250,7 +265,7 @@ def _scenario(
     input_csv = string("input")
     input_path = None
     if input_csv is not None:
-        input_path = (path.parent / input_csv).resolve()
+        input_path = (base / input_csv).resolve()
         if not input_path.is_file():
             raise InputError(f"{where('input')}: input {input_csv!r}: no such file")
     record = merged.get("record", [])
@@ -262,13 +277,13 @@ def _scenario(
     texts = merged.get("criteria", [])
     if not isinstance(texts, list) or not all(isinstance(c, str) for c in texts):
         raise bad("criteria")
-    if not texts:
+    if not texts and criteria_needed:
         raise InputError(f"{path}:{header}: scenario {name!r} has no criteria: it checks nothing")
     start_line = lines.key("scenario" if "criteria" in table else "defaults", i, "criteria")
     criteria = []
     for text in texts:
         no = lines.string(text, start_line)
-        criteria.append(parse_criterion(text, f"{path}:{no}", base=path.parent, line=no))
+        criteria.append(parse_criterion(text, f"{path}:{no}", base=base, line=no))
     if len({c.name for c in criteria}) < len(criteria):
         raise InputError(f"{where('criteria')}: scenario {name!r} lists a criterion twice")
     return Scenario(
