@@ -2,7 +2,8 @@
 without Python, and fixtures for those written in Python.
 
 * Scenario files named ``test_*.cosim.toml`` are collected: one collector per scenario, one
-  test item per criterion, named as the criterion is written.  A scenario runs once per
+  test item per criterion, named as the criterion is written (lists in parentheses:
+  :func:`item_name`).  A scenario runs once per
   process, at its first item; a file that is wrong is one collection error naming file and
   line, before any run.
 * The ``cosim`` fixture: ``cosim.run(system, stop_time=..., record=[...], ...)`` returns the
@@ -55,6 +56,12 @@ def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Col
     return None
 
 
+def item_name(criterion: str) -> str:
+    """A criterion as a test's name: its lists in parentheses, since pytest reads a name's
+    ``[`` as the start of parameters (and its JUnit XML then adds a ``]``)."""
+    return criterion.replace("[", "(").replace("]", ")")
+
+
 def _one_line(exc: BaseException) -> str:
     return " | ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())
 
@@ -87,7 +94,7 @@ class CosimScenario(pytest.Collector):
 
     def collect(self) -> Iterator[pytest.Item]:
         for i, c in enumerate(self.scenario.criteria):
-            yield CosimItem.from_parent(self, name=c.name, index=i)
+            yield CosimItem.from_parent(self, name=item_name(c.name), index=i)
 
     def result(self) -> Any:
         if self._result is None:
