@@ -84,7 +84,8 @@ def main() -> None:
         check_s, sweep_s = [], []
         for rep in range(args.reps):
             table = tmp / f"sweep{rep}.parquet"
-            sweep_s.append(timed([flexobs, "sweep", str(spec), "--workers", w, "--out", str(table)]))
+            sweep_cmd = [flexobs, "sweep", str(spec), "--workers", w, "--out", str(table)]
+            sweep_s.append(timed(sweep_cmd))
             check_s.append(timed(check_cmd))
             shutil.rmtree(tmp / "dask-scratch-space", ignore_errors=True)
         c, s = statistics.median(check_s), statistics.median(sweep_s)
