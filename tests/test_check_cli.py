@@ -11,6 +11,7 @@ import pytest
 
 from flexobs.check.golden import read_golden
 from flexobs.cli import main
+from flexobs.errors import InputError
 
 SCENARIOS = """\
 [defaults]
@@ -134,3 +135,79 @@ def test_a_single_fmu_is_refused_until_the_wrapper_of_issue_24(tmp_path, built_f
     )
     assert main(["check", str(f)]) == 2
     assert "running a single FMU needs the one-component wrapper" in capsys.readouterr().err
+
+
+def _one(tmp_path: Path, ssp: Path, body: str, name: str = "x") -> Path:
+    f = tmp_path / f"{name}.cosim.toml"
+    f.write_text(f'[[scenario]]\nname = "{name}"\nsystem = "{ssp}"\nstop_time = 0.2\n{body}')
+    return f
+
+
+def test_input_parameters_step_sizes_and_start_time_do_what_they_say(tmp_path, ssps, capsys):
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.system import run_scenario_system
+    from flexobs.cosim.csvlog import write_csv_columns
+
+    ssp = ssps["fmi2"]
+    # a logged current of 0 A replaces the Excitation: the arm stays at rest, to the bit
+    t = np.arange(500) * 4e-4
+    write_csv_columns(tmp_path / "log.csv", {"time": t, "Excitation.Iref2": np.zeros_like(t)})
+    f = _one(tmp_path, ssp, 'input = "log.csv"\ncriteria = ["max_abs(Plant.dq2) <= 0"]\n')
+    assert main(["check", str(f)]) == 0
+    # a parameter file inside the .ssp is the same as our option that names it
+    a = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                'excitation = "slow"\nrecord = ["Plant.q2m"]\n'
+                'criteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "a",
+            )
+        )[0]
+    )
+    b = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                'parameters = {Excitation = "resources/slow.'
+                'Excitation.ssv"}\ncriteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "b",
+            )
+        )[0]
+    )
+    c = run_scenario_system(
+        load_scenarios(_one(tmp_path, ssp, 'criteria = ["max_abs(Plant.q2m) <= 100"]\n', "c"))[0]
+    )
+    assert np.array_equal(a["Plant.q2m"], b["Plant.q2m"])
+    assert not np.array_equal(a["Plant.q2m"], c["Plant.q2m"])  # the multisine bound by default
+    # equal step sizes are the one tick; start_time drops what comes before it
+    d = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                "step_sizes = {Plant = 4e-4, Observer = 4e-4}\n"
+                'start_time = 0.1\ncriteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "d",
+            )
+        )[0]
+    )
+    assert d["time"][0] == pytest.approx(0.1) and d["time"].size == 250
+    assert np.array_equal(d["Plant.q2m"], c["Plant.q2m"][250:])
+    # a step size the FMUs do not have is refused before the run
+    f = _one(tmp_path, ssp, 'step_sizes = {Plant = 1e-3}\ncriteria = ["max_abs(Plant.q2m) <= 1"]\n')
+    assert main(["check", str(f)]) == 2
+    assert "disagree" in capsys.readouterr().err
+
+
+def test_a_platform_without_pyfunnel_s_binary_makes_a_tube_one_line(monkeypatch):
+    import pyfunnel.core
+
+    from flexobs.check.tube import funnel
+
+    monkeypatch.setattr(pyfunnel.core, "_get_lib_path", lambda name: "/nonexistent/libfunnel.so")
+    t = np.arange(10.0)
+    with pytest.raises(InputError, match="tube: pyfunnel cannot run here: No funnel library"):
+        funnel(t, t, t, t, y_tol=1.0)
