@@ -83,7 +83,7 @@ def test_the_template_commands_on_the_example_project(tmp_path, ssps):
         assert case.get("classname").endswith("test_must_fail.cosim.toml.slow-filter")
         props = {p.get("name"): float(p.get("value")) for p in case.iter("property")}
         assert props["value"] > props["bound"]
-    art = project / "reports/artifacts/slow-filter"
+    art = project / "reports/artifacts/test_must_fail/slow-filter"
     names = sorted(p.name for p in art.iterdir())
     assert len(names) == 4 and sum(n.endswith(".png") for n in names) == 2
     tube_csv = next(art.glob("tube_*.csv")).read_text().splitlines()

@@ -79,9 +79,9 @@ def test_goldens_written_then_passed_then_a_drift_fails_with_junit_and_artefacts
     assert props["value"] > 1e-3 and props["bound"] == 0.0 and 0 <= props["worst_time"] < 0.5
     msg = case.find("failure").get("message")
     assert "samples outside the tube" in msg and f"t = {props['worst_time']:.6g} s" in msg
-    files = sorted(p.name for p in (art / "other-seed").iterdir())
+    files = sorted(p.name for p in (art / "test_ours" / "other-seed").iterdir())
     assert [Path(f).suffix for f in files] == [".csv", ".png"]
-    csv = (art / "other-seed" / files[0]).read_text().splitlines()
+    csv = (art / "test_ours" / "other-seed" / files[0]).read_text().splitlines()
     assert csv[0].split(",") == [
         "time",
         "Observer.dq2_hat",
@@ -91,7 +91,7 @@ def test_goldens_written_then_passed_then_a_drift_fails_with_junit_and_artefacts
     ]
     outside = np.array([float(r.split(",")[-1]) for r in csv[1:]])
     assert outside.max() == pytest.approx(props["value"]) and np.count_nonzero(outside) > 0
-    assert (art / "other-seed" / files[1]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (art / "test_ours" / "other-seed" / files[1]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_update_golden_only_for_the_scenarios_asked_for(project, tmp_path, capsys):

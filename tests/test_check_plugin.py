@@ -83,7 +83,7 @@ def test_failures_say_value_bound_and_where_and_junit_has_the_values(project):
     props = {p.get("name"): p.get("value") for p in failed.iter("property")}
     assert float(props["value"]) > 1e-6 and float(props["bound"]) == 1e-6
     assert failed.find("failure") is not None
-    art = sorted(p.name for p in (project.path / "art" / "nominal").iterdir())
+    art = sorted(p.name for p in (project.path / "art" / "test_ours" / "nominal").iterdir())
     assert art == ["max_abs_Observer.e_1e-6.csv", "max_abs_Observer.e_1e-6.png"]
 
 

@@ -1,7 +1,8 @@
 """What a failed criterion leaves for the person who reads the CI log: a PNG of the signal with
 its tube or bound and the violations marked, and a CSV of the difference.
 
-Files go to ``DIR/<scenario>/<criterion>.png`` and ``.csv`` (the criterion's name made a file
+Files go to ``DIR/<file>/<scenario>/<criterion>.png`` and ``.csv`` (``<file>``: the scenario
+file's name without ``.cosim.toml``) (the criterion's name made a file
 name), written atomically.  The CSV has ``time`` and, per criterion kind: the signal and the
 tube's bounds on the run's time grid and the distance outside (tube); the golden and the
 difference (bit_equal); the reference, the estimate and their difference (fit); the signal and
@@ -44,7 +45,9 @@ def write_criterion_artifacts(folder: str | Path, r: ScenarioResult, index: int)
         return []
     c, o = r.outcomes[index]
     columns, curves = _difference(c, o, r)
-    base, name = Path(folder) / r.scenario.name, slug(c.name)  # (the name has dots)
+    s = r.scenario
+    stem = s.file.name.removesuffix(".toml").removesuffix(".cosim")
+    base, name = Path(folder) / stem / s.name, slug(c.name)  # (the name has dots)
     title = f"{r.scenario.name}: {c.name}"
     return [
         write_csv_columns(base / f"{name}.csv", columns),

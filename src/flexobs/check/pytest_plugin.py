@@ -151,6 +151,7 @@ class Cosim:
         self.artifacts: str | None = config.getoption("cosim_artifacts")
         self.node = node
         self.base = Path(str(node.path)).parent
+        self._system: Path | None = None  # of the last run, for a golden's header
 
     def run(
         self,
@@ -172,6 +173,7 @@ class Cosim:
             base=self.base,
         )
         check_names(s, system_variables(s))
+        self._system = s.system
         return run_scenario_system(s)
 
     def _check(self, text: str, signals: Mapping[str, Any], golden: Any = None) -> Any:
@@ -218,8 +220,12 @@ class Cosim:
 
         path = (self.base / golden).resolve()
         if self.update_golden:
+            from flexobs.check.system import system_digest
+
             keep = {"time": signals["time"], **{n: signals[n] for n in names}}
-            write_golden(path, keep, system=path, system_sha256="", scenario=self.node.nodeid)
+            system = self._system or Path("(not run by cosim.run)")
+            digest = system_digest(system) if self._system else ""
+            write_golden(path, keep, system=system, system_sha256=digest, scenario=self.node.nodeid)
         tol = f"x_tol={x_tol!r}, y_tol={y_tol!r}, x_rtol={x_rtol!r}, y_rtol={y_rtol!r}"
         text = f"tube({str(path)!r}, [{', '.join(map(repr, names))}], {tol})"
         self._check(text, signals, read_golden(path))

@@ -62,7 +62,12 @@ def load_checked(
         if s.system not in systems:
             systems[s.system] = system_variables(s)
         check_names(s, systems[s.system])
-        if not update_golden:
+        if update_golden:
+            from flexobs.outputs import check_output
+
+            for g in s.goldens():  # writable, before any run
+                check_output(g, "golden file")
+        else:
             for c in s.criteria:
                 if c.golden is not None:
                     _check_golden(c, read_golden(c.golden), systems[s.system])
