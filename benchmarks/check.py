@@ -81,18 +81,24 @@ def main() -> None:
         w = str(args.workers)
         check_cmd = [flexobs, "check", str(scen), "--workers", w]
         timed(check_cmd)  # warm: the native loop compiled, the designs' .ssv read once
-        check_s, sweep_s = [], []
+        one_cmd = [flexobs, "check", str(scen), "--workers", "1"]
+        check_s, sweep_s, one_s = [], [], []
         for rep in range(args.reps):
             table = tmp / f"sweep{rep}.parquet"
             sweep_cmd = [flexobs, "sweep", str(spec), "--workers", w, "--out", str(table)]
             sweep_s.append(timed(sweep_cmd))
             check_s.append(timed(check_cmd))
+            one_s.append(timed(one_cmd))
             shutil.rmtree(tmp / "dask-scratch-space", ignore_errors=True)
         c, s = statistics.median(check_s), statistics.median(sweep_s)
         print(f"{args.runs} runs of 2 s, {args.workers} workers, {args.reps} repeats (medians)")
-        print(f"{'':24}{'wall s':>8}  repeats")
-        print(f"{'flexobs check':24}{c:8.2f}  {' '.join(f'{x:.2f}' for x in check_s)}")
-        print(f"{'flexobs sweep':24}{s:8.2f}  {' '.join(f'{x:.2f}' for x in sweep_s)}")
+        print(f"{'':28}{'wall s':>8}  repeats")
+        for label, xs in (
+            (f"flexobs check --workers {w}", check_s),
+            (f"flexobs sweep --workers {w}", sweep_s),
+            ("flexobs check --workers 1", one_s),
+        ):
+            print(f"{label:28}{statistics.median(xs):8.2f}  {' '.join(f'{x:.2f}' for x in xs)}")
         verdict = "met" if c <= s + 1.0 else "missed"
         print(f"check - sweep = {c - s:+.2f} s (goal <= +1 s: {verdict})")
 
