@@ -156,3 +156,22 @@ def test_a_criterion_is_named_as_written_with_blanks_normalised(tmp_path):
     assert (c.op, c.bound, c.options) == ("<=", 2.0, {"after": 1.0})
     c = parse_criterion('settles("A.b", to=-1, band=0.1, within=2)', "f:1", base=tmp_path)
     assert c.options["to"] == -1.0 and c.signal_names() == ("A.b",)
+
+
+def test_criteria_in_defaults_are_every_scenario_s_and_name_their_own_line(tmp_path):
+    text = """\
+    [defaults]
+    system = "sys.ssp"
+    stop_time = 1
+    criteria = [
+      "max_abs(A.x) <= 1",
+    ]
+
+    [[scenario]]
+    name = "a"
+
+    [[scenario]]
+    name = "b"
+    """
+    a, b = load_scenarios(write(tmp_path, text))
+    assert a.criteria[0].where.endswith(":5") and b.criteria[0].where.endswith(":5")

@@ -279,7 +279,10 @@ def _scenario(
         raise bad("criteria")
     if not texts and criteria_needed:
         raise InputError(f"{path}:{header}: scenario {name!r} has no criteria: it checks nothing")
-    start_line = lines.key("scenario" if "criteria" in table else "defaults", i, "criteria")
+    if "criteria" in table:
+        start_line = lines.key("scenario", i, "criteria")
+    else:
+        start_line = lines.key("defaults", 0, "criteria")
     criteria = []
     for text in texts:
         no = lines.string(text, start_line)
