@@ -121,10 +121,18 @@ def test_update_golden_only_for_the_scenarios_asked_for(project, tmp_path, capsy
 )
 def test_a_bad_name_or_a_run_that_cannot_run_is_exit_2(project, capsys, old, new, message):
     project.write_text(project.read_text().replace(old, new, 1))
-    assert main(["check", str(project), "--update-golden", "--only", "nominal"]) == 2
+    junit = project.with_name("j.xml")
+    argv = ["check", str(project), "--update-golden", "--only", "nominal", "--junit", str(junit)]
+    assert main(argv) == 2
     captured = capsys.readouterr()
     assert message in captured.err, captured.err
     assert all(ln.startswith(("flexobs", "nominal")) for ln in captured.err.splitlines())
+    if captured.err.startswith("nominal: error"):  # it ran: each criterion is an <error>
+        root = ET.parse(junit).getroot()
+        assert (root.get("tests"), root.get("errors"), root.get("failures")) == ("4", "4", "0")
+        assert "0 of 4 criteria passed, 1 scenario(s) could not run" in captured.out
+    else:  # refused before any run: no report
+        assert not junit.exists()
 
 
 def test_a_single_fmu_is_refused_until_the_wrapper_of_issue_24(tmp_path, built_fmus, capsys):
@@ -154,6 +162,11 @@ def test_input_parameters_step_sizes_and_start_time_do_what_they_say(tmp_path, s
     write_csv_columns(tmp_path / "log.csv", {"time": t, "Excitation.Iref2": np.zeros_like(t)})
     f = _one(tmp_path, ssp, 'input = "log.csv"\ncriteria = ["max_abs(Plant.dq2) <= 0"]\n')
     assert main(["check", str(f)]) == 0
+    # a column that names no endpoint is one line before any run
+    write_csv_columns(tmp_path / "log.csv", {"time": t, "Excitation.Iref": np.zeros_like(t)})
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "input column of log.csv 'Excitation.Iref': unknown variable of Excitation" in err
     # a parameter file inside the .ssp is the same as our option that names it
     a = run_scenario_system(
         load_scenarios(

@@ -69,6 +69,9 @@ def check_names(s: Scenario, variables: Mapping[str, set[str]]) -> None:
         check(n, s.where, "recorded signal")
     for n in s.set:
         check(n, s.where, "set")
+    if s.input is not None:
+        for n in _input_columns(s):
+            check(n, s.where, f"input column of {s.input.name}")
     for comp in (*s.parameters, *s.step_sizes):
         if comp not in variables:
             raise InputError(f"{s.where}: {unknown_name('component', comp, variables)}")
@@ -121,15 +124,23 @@ def _input_samples(s: Scenario, tick: float) -> dict[str, np.ndarray]:
     from flexobs.cosim.csvlog import read_csv_columns
 
     assert s.input is not None
+    return read_csv_columns(s.input, _input_columns(s), time_column="time", tick=tick)
+
+
+def _input_columns(s: Scenario) -> list[str]:
+    """The input CSV's columns besides ``time``: the endpoints it drives."""
+    assert s.input is not None
     try:
         with s.input.open(newline="", encoding="utf-8-sig") as f:
             header = [h.strip() for h in next(csv.reader(f), [])]
     except OSError as exc:
         raise InputError(f"cannot read {s.input}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{s.input} is not a UTF-8 text file") from None
     columns = [h for h in header if h != "time"]
     if not columns:
-        raise InputError(f"{s.input}: no column besides time to drive the run")
-    return read_csv_columns(s.input, columns, time_column="time", tick=tick)
+        raise InputError(f"{s.where}: input {s.input.name}: no column besides time")
+    return columns
 
 
 def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.ndarray]:
