@@ -1,0 +1,226 @@
+"""``flexobs check`` on our system (the session's FMI 2.0 .ssp): golden files, exit statuses,
+the table, JUnit XML, artefacts, workers, and the one-line errors before any run."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexobs.check.golden import read_golden
+from flexobs.cli import main
+from flexobs.errors import InputError
+
+SCENARIOS = """\
+[defaults]
+system = "{ssp}"
+stop_time = 0.5
+engine = "native"
+variant = "6L+coulomb+do"
+
+[[scenario]]
+name = "nominal"
+seed = 1
+record = ["Plant.dq2"]
+criteria = [
+  "fit(Plant.dq2, Observer.dq2_hat, after=0.2) >= 90",
+  "max_abs(Observer.e) <= 1e-3",
+  "tube('golden/nominal.csv.gz', [Observer.dq2_hat], x_tol=8e-4, y_tol=1e-3)",
+  "bit_equal('golden/nominal.csv.gz')",
+]
+
+[[scenario]]
+name = "other-seed"
+seed = 2
+criteria = [
+  "rms(Plant.dq2 - Observer.dq2_hat, after=0.2) <= 0.05",
+  "tube('golden/other.csv.gz', [Observer.dq2_hat], x_tol=8e-4, y_tol=1e-3)",
+]
+"""
+
+
+@pytest.fixture
+def project(tmp_path, ssps):
+    f = tmp_path / "test_ours.cosim.toml"
+    f.write_text(SCENARIOS.format(ssp=ssps["fmi2"]))
+    return f
+
+
+def test_goldens_written_then_passed_then_a_drift_fails_with_junit_and_artefacts(
+    project, tmp_path, capsys
+):
+    assert main(["check", str(project), "--update-golden"]) == 0
+    out = capsys.readouterr().out
+    assert "wrote golden" in out and "6 of 6 criteria passed" in out
+    g = read_golden(tmp_path / "golden/nominal.csv.gz")
+    assert {"time", "Plant.dq2", "Observer.dq2_hat", "Observer.e"} <= set(g.signals)
+    assert g.signals["time"].size == 1250 and g.meta["system"] == "flexobs-fmi2.ssp"
+
+    junit, art = tmp_path / "report.xml", tmp_path / "art"
+    argv = ["check", str(project), "--junit", str(junit), "--artifacts", str(art), "--workers", "2"]
+    assert main(argv) == 0
+    assert not art.exists() or not any(art.iterdir())  # nothing failed: no artefacts
+    # another seed's run is not in the tube of nominal's golden
+    golden = tmp_path / "golden"
+    (golden / "other.csv.gz").write_bytes((golden / "nominal.csv.gz").read_bytes())
+    capsys.readouterr()
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if ln.startswith("other-seed") and "tube(" in ln)
+    assert " FAIL " in row
+    assert "5 of 6 criteria passed" in out
+    root = ET.parse(junit).getroot()
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("6", "1", "0")
+    case = next(c for c in root.iter("testcase") if c.find("failure") is not None)
+    assert case.get("classname") == "test_ours.other-seed" and case.get("name").startswith("tube(")
+    props = {p.get("name"): float(p.get("value")) for p in case.iter("property")}
+    assert props["value"] > 1e-3 and props["bound"] == 0.0 and 0 <= props["worst_time"] < 0.5
+    msg = case.find("failure").get("message")
+    assert "samples outside the tube" in msg and f"t = {props['worst_time']:.6g} s" in msg
+    files = sorted(p.name for p in (art / "test_ours" / "other-seed").iterdir())
+    assert [Path(f).suffix for f in files] == [".csv", ".png"]
+    csv = (art / "test_ours" / "other-seed" / files[0]).read_text().splitlines()
+    assert csv[0].split(",") == [
+        "time",
+        "Observer.dq2_hat",
+        "Observer.dq2_hat lower",
+        "Observer.dq2_hat upper",
+        "Observer.dq2_hat outside",
+    ]
+    outside = np.array([float(r.split(",")[-1]) for r in csv[1:]])
+    assert outside.max() == pytest.approx(props["value"]) and np.count_nonzero(outside) > 0
+    assert (art / "test_ours" / "other-seed" / files[1]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_update_golden_only_for_the_scenarios_asked_for(project, tmp_path, capsys):
+    assert main(["check", str(project), "--update-golden", "--only", "other-seed"]) == 0
+    assert (tmp_path / "golden/other.csv.gz").is_file()
+    assert not (tmp_path / "golden/nominal.csv.gz").exists()
+    # nominal's golden is missing: one line, exit 2, before any run
+    assert main(["check", str(project)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "nominal.csv.gz does not exist" in err
+    assert main(["check", str(project), "--only", "nope"]) == 2
+    assert "unknown scenario 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("Observer.e)", "Observer.ee)", ":13: signal 'Observer.ee': unknown variable of Observer"),
+        ('["Plant.dq2"]', '["Plan.dq2"]', "recorded signal 'Plan.dq2': unknown component 'Plan'"),
+        (
+            "seed = 1",
+            'seed = 1\nset = {"Plant.Jm2" = -1.0}',
+            "nominal: error: FMU Plant (resources/Plant.fmu): fmi2SetReal",
+        ),
+        ("seed = 1", "seed = 1\nstep_sizes = {Plant = 4e-4, Observer = 8e-4}", "multi-rate"),
+    ],
+)
+def test_a_bad_name_or_a_run_that_cannot_run_is_exit_2(project, capsys, old, new, message):
+    project.write_text(project.read_text().replace(old, new, 1))
+    junit = project.with_name("j.xml")
+    argv = ["check", str(project), "--update-golden", "--only", "nominal", "--junit", str(junit)]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert message in captured.err, captured.err
+    assert all(ln.startswith(("flexobs", "nominal")) for ln in captured.err.splitlines())
+    if captured.err.startswith("nominal: error"):  # it ran: each criterion is an <error>
+        root = ET.parse(junit).getroot()
+        assert (root.get("tests"), root.get("errors"), root.get("failures")) == ("4", "4", "0")
+        assert "0 of 4 criteria passed, 1 scenario(s) could not run" in captured.out
+    else:  # refused before any run: no report
+        assert not junit.exists()
+
+
+def test_a_single_fmu_is_refused_until_the_wrapper_of_issue_24(tmp_path, built_fmus, capsys):
+    f = tmp_path / "fmu.cosim.toml"
+    f.write_text(
+        f'[[scenario]]\nsystem = "{built_fmus["Plant"][2]}"\nstop_time = 0.1\n'
+        'criteria = ["max_abs(q2m) <= 1"]\n'
+    )
+    assert main(["check", str(f)]) == 2
+    assert "running a single FMU needs the one-component wrapper" in capsys.readouterr().err
+
+
+def _one(tmp_path: Path, ssp: Path, body: str, name: str = "x") -> Path:
+    f = tmp_path / f"{name}.cosim.toml"
+    f.write_text(f'[[scenario]]\nname = "{name}"\nsystem = "{ssp}"\nstop_time = 0.2\n{body}')
+    return f
+
+
+def test_input_parameters_step_sizes_and_start_time_do_what_they_say(tmp_path, ssps, capsys):
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.system import run_scenario_system
+    from flexobs.cosim.csvlog import write_csv_columns
+
+    ssp = ssps["fmi2"]
+    # a logged current of 0 A replaces the Excitation: the arm stays at rest, to the bit
+    t = np.arange(500) * 4e-4
+    write_csv_columns(tmp_path / "log.csv", {"time": t, "Excitation.Iref2": np.zeros_like(t)})
+    f = _one(tmp_path, ssp, 'input = "log.csv"\ncriteria = ["max_abs(Plant.dq2) <= 0"]\n')
+    assert main(["check", str(f)]) == 0
+    # a column that names no endpoint is one line before any run
+    write_csv_columns(tmp_path / "log.csv", {"time": t, "Excitation.Iref": np.zeros_like(t)})
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "input column of log.csv 'Excitation.Iref': unknown variable of Excitation" in err
+    # a parameter file inside the .ssp is the same as our option that names it
+    a = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                'excitation = "slow"\nrecord = ["Plant.q2m"]\n'
+                'criteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "a",
+            )
+        )[0]
+    )
+    b = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                'parameters = {Excitation = "resources/slow.'
+                'Excitation.ssv"}\ncriteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "b",
+            )
+        )[0]
+    )
+    c = run_scenario_system(
+        load_scenarios(_one(tmp_path, ssp, 'criteria = ["max_abs(Plant.q2m) <= 100"]\n', "c"))[0]
+    )
+    assert np.array_equal(a["Plant.q2m"], b["Plant.q2m"])
+    assert not np.array_equal(a["Plant.q2m"], c["Plant.q2m"])  # the multisine bound by default
+    # equal step sizes are the one tick; start_time drops what comes before it
+    d = run_scenario_system(
+        load_scenarios(
+            _one(
+                tmp_path,
+                ssp,
+                "step_sizes = {Plant = 4e-4, Observer = 4e-4}\n"
+                'start_time = 0.1\ncriteria = ["max_abs(Plant.q2m) <= 100"]\n',
+                "d",
+            )
+        )[0]
+    )
+    assert d["time"][0] == pytest.approx(0.1) and d["time"].size == 250
+    assert np.array_equal(d["Plant.q2m"], c["Plant.q2m"][250:])
+    # a step size the FMUs do not have is refused before the run
+    f = _one(tmp_path, ssp, 'step_sizes = {Plant = 1e-3}\ncriteria = ["max_abs(Plant.q2m) <= 1"]\n')
+    assert main(["check", str(f)]) == 2
+    assert "disagree" in capsys.readouterr().err
+
+
+def test_a_platform_without_pyfunnel_s_binary_makes_a_tube_one_line(monkeypatch):
+    import pyfunnel.core
+
+    from flexobs.check.tube import funnel
+
+    monkeypatch.setattr(pyfunnel.core, "_get_lib_path", lambda name: "/nonexistent/libfunnel.so")
+    t = np.arange(10.0)
+    with pytest.raises(InputError, match="tube: pyfunnel cannot run here: No funnel library"):
+        funnel(t, t, t, t, y_tol=1.0)
