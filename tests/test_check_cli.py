@@ -3,6 +3,7 @@ the table, JUnit XML, artefacts, workers, and the one-line errors before any run
 
 from __future__ import annotations
 
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -116,7 +117,11 @@ def test_update_golden_only_for_the_scenarios_asked_for(project, tmp_path, capsy
             'seed = 1\nset = {"Plant.Jm2" = -1.0}',
             "nominal: error: FMU Plant (resources/Plant.fmu): fmi2SetReal",
         ),
-        ("seed = 1", "seed = 1\nstep_sizes = {Plant = 4e-4, Observer = 8e-4}", "multi-rate"),
+        (
+            "seed = 1",
+            "seed = 1\nstep_sizes = {Plant = 4e-4, Observer = 8e-4}",
+            "differs from the fixed communication step",
+        ),
     ],
 )
 def test_a_bad_name_or_a_run_that_cannot_run_is_exit_2(project, capsys, old, new, message):
@@ -135,14 +140,33 @@ def test_a_bad_name_or_a_run_that_cannot_run_is_exit_2(project, capsys, old, new
         assert not junit.exists()
 
 
-def test_a_single_fmu_is_refused_until_the_wrapper_of_issue_24(tmp_path, built_fmus, capsys):
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+def test_a_single_fmu_is_a_scenario_of_its_own(tmp_path, capsys):
+    """A vendor's .fmu alone: wrapped as the one-component system ``Rate`` (its
+    DefaultExperiment step of 2 ms), judged on its outputs, equal to fmpy.simulate_fmu."""
+    import fmpy
+    from cosim_fixtures.rate import build_rate_fmu
+
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.system import run_scenario_system
+
+    fmu = build_rate_fmu(tmp_path / "Rate.fmu", 0.002, stop_time=0.1)
     f = tmp_path / "fmu.cosim.toml"
     f.write_text(
-        f'[[scenario]]\nsystem = "{built_fmus["Plant"][2]}"\nstop_time = 0.1\n'
-        'criteria = ["max_abs(q2m) <= 1"]\n'
+        f'[[scenario]]\nsystem = "{fmu}"\nstop_time = 0.1\nset = {{"Rate.a" = 0.5}}\n'
+        'criteria = ["max_abs(Rate.y) <= 1e6", "max_abs(Rate.n) <= 49"]\n'
     )
-    assert main(["check", str(f)]) == 2
-    assert "running a single FMU needs the one-component wrapper" in capsys.readouterr().err
+    got = run_scenario_system(load_scenarios(f)[0])
+    theirs = fmpy.simulate_fmu(str(fmu), start_values={"a": 0.5}, step_size=0.002,
+                               stop_time=0.1, output=["y", "n"])  # fmt: skip
+    assert got["time"].size == 50
+    np.testing.assert_array_equal(got["Rate.y"], theirs["y"][:50])
+    np.testing.assert_array_equal(got["Rate.n"], theirs["n"][:50])
+    # n counts the steps: 0 .. 49 before the stop time, so a bound of 48 fails
+    assert main(["check", str(f)]) == 0
+    f.write_text(f.read_text().replace("<= 49", "<= 48"))
+    assert main(["check", str(f)]) == 1
+    capsys.readouterr()
 
 
 def _one(tmp_path: Path, ssp: Path, body: str, name: str = "x") -> Path:
@@ -154,6 +178,7 @@ def _one(tmp_path: Path, ssp: Path, body: str, name: str = "x") -> Path:
 def test_input_parameters_step_sizes_and_start_time_do_what_they_say(tmp_path, ssps, capsys):
     from flexobs.check.scenario import load_scenarios
     from flexobs.check.system import run_scenario_system
+    from flexobs.cosim import Master
     from flexobs.cosim.csvlog import write_csv_columns
 
     ssp = ssps["fmi2"]
@@ -207,12 +232,29 @@ def test_input_parameters_step_sizes_and_start_time_do_what_they_say(tmp_path, s
             )
         )[0]
     )
+    # the run starts at start_time (the master's t0), not at 0 with the first rows dropped
     assert d["time"][0] == pytest.approx(0.1) and d["time"].size == 250
-    assert np.array_equal(d["Plant.q2m"], c["Plant.q2m"][250:])
-    # a step size the FMUs do not have is refused before the run
-    f = _one(tmp_path, ssp, 'step_sizes = {Plant = 1e-3}\ncriteria = ["max_abs(Plant.q2m) <= 1"]\n')
+    with Master(ssp, record=["Plant.q2m"], start_time=0.1) as m:
+        want = m.run(0.2)
+    assert np.array_equal(d["time"], want["time"])
+    assert np.array_equal(d["Plant.q2m"], want["Plant.q2m"])
+    # an input CSV counts its rows from t = 0: with a later start it is refused, before any run
+    f = _one(
+        tmp_path,
+        ssp,
+        'input = "log.csv"\nstart_time = 0.1\ncriteria = ["max_abs(Plant.q2m) <= 1"]\n',
+    )
     assert main(["check", str(f)]) == 2
-    assert "disagree" in capsys.readouterr().err
+    assert "rows are the ticks from t = 0" in capsys.readouterr().err
+    # a step size that is no whole number of base steps is refused before the run
+    f = _one(
+        tmp_path,
+        ssp,
+        'step_size = 4e-4\nstep_sizes = {Plant = 1e-3}\ncriteria = ["max_abs(Plant.q2m) <= 1"]\n',
+    )
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "Plant" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_platform_without_pyfunnel_s_binary_makes_a_tube_one_line(monkeypatch):

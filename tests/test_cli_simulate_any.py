@@ -249,11 +249,9 @@ def test_system_and_lenient_are_passed_to_the_loader(vendor_ssp: Path) -> None:
     assert code == 0, err
 
 
-def test_system_option_before_the_nested_loader_is_one_line(vendor_ssp: Path) -> None:
-    code, _, err, _ = cli("simulate", vendor_ssp, "--system", "Test")
-    assert code in (0, 2) and "Traceback" not in "\n".join(err)
-    if "system" not in inspect.signature(load_ssp).parameters:
-        assert code == 2 and "does not support 'system' yet" in err[0]
+def test_an_unknown_system_is_one_line(vendor_ssp: Path) -> None:
+    code, _, err, _ = cli("simulate", vendor_ssp, "--system", "NoSuchSystem")
+    assert code == 2 and len(err) == 1 and "NoSuchSystem" in err[0], err
 
 
 def test_an_fmu_error_in_an_isolated_run_is_the_in_process_message(vendor_ssp: Path) -> None:

@@ -38,6 +38,7 @@ SCENARIO_KEYS: dict[str, str] = {
     "system": "the path of an .ssp or .fmu (relative to the scenario file)",
     "start_time": "a number of seconds >= 0",
     "stop_time": "a number of seconds > 0",
+    "step_size": "the base step in seconds (> 0; default: the clocks' or the FMUs' steps)",
     "step_sizes": "a table component -> step size in seconds",
     "variant": "an observer variant, e.g. '6L+coulomb+do' (our system only)",
     "params": "nominal, identified, two-axis or a plant .ssv (our system only)",
@@ -64,6 +65,7 @@ class Scenario:
     system: Path
     stop_time: float
     start_time: float = 0.0
+    step_size: float | None = None
     step_sizes: Mapping[str, float] = field(default_factory=dict)
     variant: str | None = None
     params: str | None = None
@@ -239,6 +241,7 @@ def _scenario(
     start = number("start_time", 0.0, strict=False) if "start_time" in merged else 0.0
     if start >= stop:
         raise InputError(f"{where('start_time')}: start_time {start:g} s >= stop_time {stop:g} s")
+    step_size = number("step_size", 0.0, strict=True) if "step_size" in merged else None
     step_sizes = _table(merged, "step_sizes", where, bad)
     for comp, h in step_sizes.items():
         if isinstance(h, bool) or not isinstance(h, int | float) or not (h > 0 and h < math.inf):
@@ -268,6 +271,11 @@ def _scenario(
         input_path = (base / input_csv).resolve()
         if not input_path.is_file():
             raise InputError(f"{where('input')}: input {input_csv!r}: no such file")
+        if start > 0:  # the master takes sample k at tick k, counted from the run's start
+            raise InputError(
+                f"{where('input')}: input {input_csv!r} with start_time {start:g} s: an input "
+                "CSV's rows are the ticks from t = 0; start at 0 and judge from 'after'"
+            )
     record = merged.get("record", [])
     if not isinstance(record, list) or not all(isinstance(r, str) and r for r in record):
         raise bad("record")
@@ -296,6 +304,7 @@ def _scenario(
         system=system_path,
         stop_time=stop,
         start_time=start,
+        step_size=step_size,
         step_sizes={k: float(v) for k, v in step_sizes.items()},
         variant=string("variant"),
         params=string("params"),

@@ -15,7 +15,6 @@ takes them; today's master has one tick, so they must then all be equal (the tic
 from __future__ import annotations
 
 import csv
-import inspect
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,14 +35,6 @@ def system_digest(path: Path) -> str:
     from flexobs.toolchain import sha256_file
 
     return sha256_file(path)
-
-
-def _single_fmu(s: Scenario) -> InputError:
-    return InputError(
-        f"{s.where}: scenario {s.name!r}: running a single FMU needs the one-component wrapper "
-        "of the generic `flexobs simulate` (issue 24), not in this flexobs: wrap "
-        f"{s.system.name} in an .ssp"
-    )
 
 
 def check_names(s: Scenario, variables: Mapping[str, set[str]]) -> None:
@@ -86,11 +77,9 @@ def check_names(s: Scenario, variables: Mapping[str, set[str]]) -> None:
 
 def system_variables(s: Scenario) -> dict[str, set[str]]:
     """Component -> variable names of the scenario's system (read, not run)."""
-    if s.system.suffix.lower() == ".fmu":
-        raise _single_fmu(s)
-    from flexobs.cosim.ssp import load_ssp
+    from flexobs.cosim.system import open_system
 
-    with load_ssp(s.system) as ssp:
+    with open_system(s.system) as ssp:
         return {n: set(c.fmu.variables) for n, c in ssp.components.items()}
 
 
@@ -144,10 +133,9 @@ def _input_columns(s: Scenario) -> list[str]:
 
 
 def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.ndarray]:
-    """Run ``s``'s system and return ``{"time": t_k, name: samples}`` for :meth:`Scenario.signals`
-    and ``also``, from ``start_time`` on (the run starts at 0: the master has no other start)."""
-    if s.system.suffix.lower() == ".fmu":
-        raise _single_fmu(s)
+    """Run ``s``'s system from ``start_time`` to ``stop_time`` and return ``{"time": t_k, name:
+    samples}`` for :meth:`Scenario.signals` and ``also`` (an .fmu runs as a one-component
+    system, :func:`flexobs.cosim.system.single_fmu_ssp`)."""
     from flexobs.batch.worker import loaded_system
     from flexobs.cosim import Master
     from flexobs.cosim.timebase import time_base
@@ -166,21 +154,15 @@ def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.n
         by_comp.setdefault(parts[0], {})[parts[1]] = value
     for comp, values in by_comp.items():
         extra.setdefault(comp, []).append(values)
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = {"start_time": s.start_time}
+    if s.step_size is not None:
+        kwargs["step_size"] = s.step_size
     if s.step_sizes:
-        if "step_sizes" in inspect.signature(Master).parameters:
-            kwargs["step_sizes"] = dict(s.step_sizes)
-        elif len(set(s.step_sizes.values())) == 1:
-            kwargs["step_size"] = next(iter(s.step_sizes.values()))
-        else:
-            raise InputError(
-                f"{s.where}: step_sizes differ per component, which needs the multi-rate "
-                "master (issue 24); this one runs every FMU on one tick"
-            )
+        kwargs["component_steps"] = dict(s.step_sizes)
     override = None
     if s.input is not None:
         fmus = {n: c.fmu for n, c in system.ssp.components.items()}
-        tick = time_base(fmus, kwargs.get("step_size")).tick
+        tick = time_base(fmus, s.step_size, s.step_sizes or None).tick
         cols = _input_samples(s, tick)
         cols.pop("time")
         override = cols
@@ -199,6 +181,4 @@ def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.n
         raise SSPError(f"{s.where}: scenario {s.name!r}: {exc}") from None
     with master as m:
         raw = m.run(s.stop_time, engine=s.engine)
-    t = raw["time"]
-    keep = t >= s.start_time - 1e-9 * max(1.0, s.stop_time)
-    return {"time": t[keep], **{n: raw[n][keep] for n in names}}
+    return {"time": raw["time"], **{n: raw[n] for n in names}}

@@ -11,7 +11,6 @@ and the parameters of a system-level ``.ssv``.
 from __future__ import annotations
 
 import fnmatch
-import inspect
 import math
 import os
 import zipfile
@@ -66,8 +65,8 @@ def open_system(
 ) -> SSP:
     """Load an .ssp (``ssd``/``system`` select inside it) or wrap a single .fmu.
 
-    ``system`` and ``lenient`` are passed to :func:`~.ssp.load_ssp` when it takes them (the
-    nested-SSP loader does); otherwise asking for them is an :class:`SSPError`."""
+    ``system`` chooses one .ssd of an archive with several (by file name or SSD name);
+    ``lenient`` turns tolerable modelDescription defects into warnings (:func:`~.ssp.load_ssp`)."""
     path = Path(path)
     if path.suffix.lower() == ".fmu":
         if ssd is not None or system is not None:
@@ -75,13 +74,7 @@ def open_system(
         return single_fmu_ssp(path)
     if not path.exists():
         raise SSPError(f"{path}: no such file")
-    accepted = inspect.signature(load_ssp).parameters
-    kwargs: dict[str, Any] = {}
-    for key, value, default in (("system", system, None), ("lenient", lenient, False)):
-        if value != default:
-            if key not in accepted:
-                raise SSPError(f"{path}: this loader does not support {key!r} yet")
-            kwargs[key] = value
+    kwargs: dict[str, Any] = {"system": system, "lenient": lenient}
     if ssd is not None:
         kwargs["ssd"] = ssd
     return load_ssp(path, **kwargs)

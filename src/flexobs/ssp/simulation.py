@@ -167,7 +167,8 @@ def _json_array(obj: Any) -> Any:
 
 
 class LoadedSystem:
-    """One .ssp loaded for many runs (a batch worker's thread, :mod:`flexobs.batch.worker`):
+    """One .ssp (or a single .fmu) loaded for many runs (a batch worker's thread,
+    :mod:`flexobs.batch.worker`):
     the archive validated and unpacked once, its parameter sets parsed once, its FMU
     instances kept between runs (:class:`~flexobs.cosim.pool.InstancePool`: reset instead of
     loaded and instantiated again).  Pass it to :func:`simulate_ssp` in place of the path;
@@ -178,8 +179,14 @@ class LoadedSystem:
         from flexobs.cosim.ssp import load_ssp
 
         self.path = Path(path)
-        self.members = _ssp_members(self.path)
-        self.ssp = load_ssp(self.path)
+        if self.path.suffix.lower() == ".fmu":  # a single FMU: a one-component system
+            from flexobs.cosim.system import single_fmu_ssp
+
+            self.members: set[str] = set()
+            self.ssp = single_fmu_ssp(self.path)
+        else:
+            self.members = _ssp_members(self.path)
+            self.ssp = load_ssp(self.path)
         try:
             self.ssp.unpack_all()  # the parameter sets of every variant, read from here on
         except BaseException:
