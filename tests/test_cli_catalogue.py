@@ -46,7 +46,26 @@ def files(tmp_path_factory, ssps):
         'variant = "4L"\n'
     )
     (d / "dir").mkdir()
+    # issue 26 item 1: a stray quote opens a field that runs past the csv module's 128 KiB limit
+    filler = "".join(f"{k * 4e-4!r},0.1,0.0,0.0\n" for k in range(1, 8000))
+    (d / "quote.csv").write_text('time,Iref2,q2m,dq2\n0.0,"0.1,0.0,0.0\n' + filler)
+    # issue 26 item 12: an SSD with a DOCTYPE declaring an external entity
+    _doctype_ssp(ssps["fmi3"], d / "doctype.ssp")
     return d
+
+
+def _doctype_ssp(src, dst):
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                head, rest = data.split(b"?>", 1)
+                body = rest.replace(b"<ssd:Elements>", b"<ssd:Elements>&e;", 1)
+                doctype = b'<!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/hostname">]>'
+                data = head + b"?>" + doctype + body
+            zout.writestr(info.filename, data)
 
 
 def _fill(argv, d, ssps):
@@ -326,6 +345,17 @@ CASES = [
         "",
         None,
     ),
+    # issue 26: hostile inputs found by the second probe
+    ("input-stray-quote", [*SIM, "--input", "{d}/quote.csv"], 2, "stray quote", None),
+    ("tune-stray-quote", [*TUNE("quote.csv"), "--out", "{d}/g8.json"], 2, "stray quote", None),
+    (
+        "identify-stray-quote",
+        ["identify", "{d}/quote.csv", "--time", "time", "--position", "q2m", "--torque", "Iref2"],
+        2,
+        "stray quote",
+        None,
+    ),
+    ("ssd-doctype", ["simulate", "{d}/doctype.ssp", "--stop-time", STOP], 2, "DOCTYPE", None),
     ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
     ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),
 ]
@@ -417,3 +447,65 @@ def test_sweep_refusals_are_recorded_and_not_errors(files, ssps):
     rows = list(ResultsTable(files / "ref.parquet").rows.values())
     assert [r["error_type"] for r in rows] == ["DesignError"]
     assert json.dumps(rows[0]["status"]) == '"failed"'
+
+
+# ------------------------------------------- bounded cases: a child with a memory limit (issue 26)
+
+
+def _limited(argv, mb, timeout=60, cwd=None):
+    """``python argv`` under an address-space limit of ``mb`` MiB (RLIMIT_AS): what a run would
+    hold beyond it fails inside the child in seconds, not on the machine."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (mb << 20, mb << 20))
+
+    return subprocess.run(
+        [sys.executable, *argv],
+        capture_output=True,
+        text=True,
+        preexec_fn=limit,
+        timeout=timeout,
+        cwd=cwd,
+    )
+
+
+#: a flexobs process (numpy, lxml, fmpy, a short run) maps ~200 MiB; 300 leave ~100 for data
+LIMIT_MB = 300
+
+
+@pytest.fixture(scope="module")
+def big_log(tmp_path_factory):
+    """A valid 32 MB log of 1.5e6 ticks (600 s): read whole, its text alone is ~250 MiB of
+    Python strings."""
+    import numpy as np
+
+    p = tmp_path_factory.mktemp("big") / "big.csv"
+    k = np.arange(1_500_000)
+    with p.open("w") as f:
+        f.write("time,Iref2,q2m\n")
+        np.savetxt(f, np.column_stack([k * 4e-4, np.full(k.size, 0.1), k * 1e-6]), "%.9g", ",")
+    return p
+
+
+def test_a_short_run_reads_only_its_ticks_of_a_big_log(big_log, ssps, tmp_path):
+    """Issue 26 item 11: ``simulate --input`` reads the ticks the run needs, not the file."""
+    out = tmp_path / "o.csv"
+    argv = ["-m", "flexobs.cli", "simulate", str(ssps["fmi3"]), "--input", str(big_log)]
+    t0 = time.perf_counter()
+    p = _limited([*argv, "--stop-time", STOP, "--out", str(out)], LIMIT_MB)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    assert time.perf_counter() - t0 < 20
+    assert len(out.read_text().splitlines()) == 1 + 1000
+
+
+def test_a_big_log_read_whole_is_held_as_floats(big_log):
+    """What ``identify`` and ``tune`` read (the whole log, through the one reader) costs the
+    wanted columns as float64 (1.5e6 x 3 x 8 B = 36 MB), not the file's text."""
+    code = (
+        "from flexobs.cosim.csvlog import read_csv_columns as r; "
+        f"d = r({str(big_log)!r}, ['Iref2', 'q2m'], tick=4e-4); print(d['time'].size)"
+    )
+    p = _limited(["-c", code], LIMIT_MB)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["1500000"]

@@ -54,3 +54,35 @@ def test_refuses_bad_logs(tmp_path: Path, text: str, message: str) -> None:
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="cannot read"):
         read_csv_columns(tmp_path / "nope.csv", ["x"])
+
+
+def test_a_stray_quote_is_an_input_error_naming_the_line(tmp_path: Path) -> None:
+    """Issue 26 item 1: csv.Error (a field over the module's 128 KiB limit) was let through."""
+    rows = "".join(f"{k * TS!r},1\n" for k in range(1, 20000))
+    p = write(tmp_path, 'time,Iref2\n0,"1\n' + rows)
+    with pytest.raises(InputError, match=r"log.csv, line \d+: not a CSV row .*stray quote"):
+        read_csv_columns(p, ["Iref2"], tick=TS)
+
+
+def test_max_rows_reads_and_checks_only_the_first_rows(tmp_path: Path) -> None:
+    """Issue 26 item 11: a run reads the ticks it needs; what follows is not parsed."""
+    p = write(tmp_path, "time,Iref2\n0,1\n0.0004,2\n0.0008,3\nnot,even numbers\n")
+    got = read_csv_columns(p, ["Iref2"], tick=TS, max_rows=3)
+    np.testing.assert_array_equal(got["Iref2"], [1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match="line 5"):
+        read_csv_columns(p, ["Iref2"], tick=TS, max_rows=4)
+    with pytest.raises(InputError, match="max_rows"):
+        read_csv_columns(p, ["Iref2"], max_rows=0)
+
+
+def test_many_rows_span_blocks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from flexobs.cosim import csvlog
+
+    monkeypatch.setattr(csvlog, "_BLOCK_ROWS", 4)
+    p = write(tmp_path, "time,Iref2\n" + "".join(f"{k * TS!r},{k}\n" for k in range(10)))
+    got = read_csv_columns(p, ["Iref2"], tick=TS)
+    np.testing.assert_array_equal(got["Iref2"], np.arange(10.0))
+    np.testing.assert_array_equal(got["time"], np.arange(10) * TS)
+    bad = write(tmp_path, "time,Iref2\n" + "".join(f"{k * TS!r},{k}\n" for k in range(9)) + "9,9\n")
+    with pytest.raises(InputError, match=r"line 11: time = 9.0 s is not on the tick grid"):
+        read_csv_columns(bad, ["Iref2"], tick=TS)

@@ -54,9 +54,19 @@ def parse_xml(data: bytes, where: str) -> etree._Element:
     try:
         # no network access, no entity expansion: these files come from an archive we do not trust
         parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
-        return etree.fromstring(data, parser)
+        root = etree.fromstring(data, parser)
     except etree.XMLSyntaxError as exc:
         raise SSPError(f"{where} is not well-formed XML: {exc}") from None
+    # SSP files are plain XML Schema documents: a DOCTYPE only declares entities, which are
+    # never resolved here, and an unresolved one in element content makes lxml's validator
+    # fail with "Internal error" (issue 26 item 12), so any DOCTYPE is refused
+    info = root.getroottree().docinfo
+    if info.doctype or info.internalDTD is not None:
+        raise SSPError(
+            f"{where}: a DOCTYPE declaration is not allowed in an SSP file (SSD, SSV, SSM "
+            "are defined by XML schemas; entities are never resolved)"
+        )
+    return root
 
 
 def validate(root: etree._Element, kind: str, where: str) -> None:

@@ -293,7 +293,8 @@ def simulate_ssp(
         override["Excitation.Iref2"] = samples[:n]
     if input_csv is not None:
         n = _input_ticks(stop_time, str(input_csv))
-        cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS)
+        # the run's ticks only: memory and time bounded by the run, not by the log's length
+        cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS, max_rows=n)
         if cols["Iref2"].size < n:
             raise InputError(
                 f"{input_csv}: {cols['Iref2'].size} samples cover less than the stop time "
