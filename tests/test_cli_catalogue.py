@@ -6,6 +6,7 @@ sweep whose runs errored is exit status 1; an interrupt is exit status 130. In p
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -49,6 +50,17 @@ def files(tmp_path_factory, ssps):
     # issue 26 item 1: a stray quote opens a field that runs past the csv module's 128 KiB limit
     filler = "".join(f"{k * 4e-4!r},0.1,0.0,0.0\n" for k in range(1, 8000))
     (d / "quote.csv").write_text('time,Iref2,q2m,dq2\n0.0,"0.1,0.0,0.0\n' + filler)
+    # issue 26 item 2: a log in other units (x 1e300 or x 1e-200), a gyro that varies
+    for name, scale in (("huge", 1e300), ("tiny", 1e-200)):
+        lines = (
+            (k * 4e-4, 0.5 * math.sin(0.0075 * k), 1e-4 * k, math.cos(0.0075 * k))
+            for k in range(2500)
+        )
+        text = "".join(f"{t!r},{i * scale!r},{q * scale!r},{g * scale!r}\n" for t, i, q, g in lines)
+        (d / f"tune_{name}.csv").write_text("time,Iref2,q2m,dq2\n" + text)
+    (d / "rest.csv").write_text(
+        "time,Iref2\n" + "".join(f"{k * 4e-4!r},0.0\n" for k in range(2000))
+    )
     # issue 26 item 12: an SSD with a DOCTYPE declaring an external entity
     _doctype_ssp(ssps["fmi3"], d / "doctype.ssp")
     return d
@@ -355,6 +367,28 @@ CASES = [
         "stray quote",
         None,
     ),
+    (
+        "tune-gyro-constant",
+        [*TUNE("tune.csv"), "--gyro", "dq2", "--out", "{d}/g10.json"],
+        2,
+        "does not vary",
+        None,
+    ),
+    (
+        "tune-gyro-tiny",
+        [*TUNE("tune_tiny.csv"), "--gyro", "dq2", "--out", "{d}/g11.json"],
+        2,
+        "does not vary",
+        None,
+    ),
+    (
+        "tune-gyro-huge",
+        [*TUNE("tune_huge.csv"), "--gyro", "dq2", "--out", "{d}/g12.json"],
+        2,
+        "SI units",
+        None,
+    ),
+    ("tune-huge", [*TUNE("tune_huge.csv"), "--out", "{d}/g9.json"], 2, "SI units", "{d}/g9.json"),
     ("ssd-doctype", ["simulate", "{d}/doctype.ssp", "--stop-time", STOP], 2, "DOCTYPE", None),
     ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
     ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),
@@ -439,6 +473,17 @@ def test_ctrl_c_during_a_run_is_130_one_line_and_no_output(tmp_path, ssps):
     assert p.returncode == 130, err
     assert err == "flexobs: error: interrupted\n"
     assert out.read_text() == "old\n" and [f.name for f in tmp_path.iterdir()] == ["run.csv"]
+
+
+def test_a_robot_at_rest_has_no_fit_and_writes_its_outputs(files, ssps, capsys):
+    """Issue 26 item 3: Iref2 = 0 keeps dq2 = 0, so the fit is undefined; the run still counts."""
+    out = files / "rest-out.csv"
+    argv = [*_fill(SIM, files, ssps), "--input", str(files / "rest.csv"), "--out", str(out)]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert cap.err == ""
+    assert "fit of dq2 (after 0.2 s): n/a (constant reference)" in cap.out
+    assert len(out.read_text().splitlines()) == 1 + 1000
 
 
 def test_sweep_refusals_are_recorded_and_not_errors(files, ssps):

@@ -75,6 +75,15 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
         raise InputError(f"cannot write the plot {path}: {exc}") from None
 
 
+def _no_fit(time) -> str:
+    """Why a run has no fit: too short, or a constant dq2 (a robot at rest, issue 26 item 3)."""
+    from flexobs.constants import FIT_START, TS
+
+    if len(time) <= int(round(FIT_START / TS)) + 1:
+        return "n/a (the run ends before 0.2 s)"
+    return "n/a (constant reference)"
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
 
@@ -96,7 +105,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"{args.seed if args.seed is not None else 'default'}, {args.stop_time:g} s"
     )
     print(title)
-    fit = "n/a (the run ends before 0.2 s)" if r.fit is None else f"{r.fit:.3f} %"
+    fit = f"{r.fit:.3f} %" if r.fit is not None else _no_fit(r.signals["time"])
     print(
         f"fit of dq2 (after 0.2 s): {fit}   "
         f"({r.realtime_factor:.3g}x real time, {r.us_per_tick:.1f} us per tick, "

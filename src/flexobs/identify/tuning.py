@@ -119,6 +119,11 @@ class TuningResult:
     start: str = "preset"  # gyro: the search's start G, "preset", "given" or "innovations"
 
 
+#: the largest magnitude a log's column may reach, far beyond any robot's (A, rad, rad/s): a
+#: log beyond is in other units or corrupt, and its squares overflow the statistics (issue 26)
+COLUMN_LIMITS = {"current": 1e4, "position": 1e9, "gyro": 1e6}
+
+
 def _check_log(Iref2: np.ndarray, q2m: np.ndarray, dq2: np.ndarray | None) -> int:
     arrays = [("current", Iref2), ("position", q2m)] + ([("gyro", dq2)] if dq2 is not None else [])
     K = len(Iref2)
@@ -127,6 +132,12 @@ def _check_log(Iref2: np.ndarray, q2m: np.ndarray, dq2: np.ndarray | None) -> in
             raise InputError(f"the {name} column must be a 1-D signal of {K} ticks")
         if not np.all(np.isfinite(a)):
             raise InputError(f"the {name} column holds NaN or inf")
+        peak = float(np.max(np.abs(a))) if K else 0.0
+        if peak > COLUMN_LIMITS[name]:
+            raise InputError(
+                f"the {name} column reaches {peak:.3g}, beyond +-{COLUMN_LIMITS[name]:g} (A, rad, "
+                "rad/s): is the log in SI units?"
+            )
     if K < MIN_TICKS:
         raise InputError(
             f"the log has {K} ticks ({K * TS:g} s); tuning needs at least {MIN_TICKS} "
@@ -423,6 +434,16 @@ def tune_from_gyro(
         raise InputError(f"max evaluations {max_evaluations} must be a positive integer")
     start = int(round(FIT_START / TS))
     split = start + int(round(train_fraction * (K - start)))
+    for part, (a, b) in (("training", (start, split)), ("held-out", (split, K))):
+        y = np.asarray(dq2[a:b], dtype=float)
+        # Sec. 6.2's denominator, as fit_percent computes it: 0 for a constant gyro (an
+        # unplugged sensor) and for one whose variation underflows float64 (issue 26 item 2)
+        if not np.linalg.norm(y - y.mean()) > 0:
+            raise InputError(
+                f"the gyro column does not vary on the {part} part of the log (ticks {a}..{b}: "
+                "constant, an unplugged sensor?, or below float64's range): the fit it would "
+                "maximise is undefined"
+            )
     G_start = _start_g(v, params, G0, preset)
     R_design = measurement_variance(encoder_bits, noise_std)
     Iref2, q2m, dq2 = (np.asarray(a, dtype=float) for a in (Iref2, q2m, dq2))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_percent", "rms"]
+__all__ = ["fit_percent", "fit_or_none", "rms"]
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -17,6 +17,15 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
     if den == 0:
         raise ValueError("fit is undefined for a constant reference signal")
     return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / den))
+
+
+def fit_or_none(y: np.ndarray, y_hat: np.ndarray) -> float | None:
+    """:func:`fit_percent`, or None where the FIT is undefined: a constant reference (a robot
+    at rest, dq2 = 0 throughout: Sec. 6.2's denominator is 0) or fewer than two samples."""
+    y = np.asarray(y, dtype=float)
+    if y.size < 2 or not np.any(y != y[0]):
+        return None
+    return fit_percent(y, y_hat)
 
 
 def rms(x: np.ndarray) -> float:

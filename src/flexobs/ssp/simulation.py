@@ -23,7 +23,7 @@ import numpy as np
 from flexobs.constants import FIT_START, TS
 from flexobs.errors import FlexobsError, InputError, SSPError
 from flexobs.memory import check_fits
-from flexobs.model.metrics import fit_percent
+from flexobs.model.metrics import fit_or_none
 from flexobs.model.params import PlantParams
 from flexobs.model.variants import Variant
 
@@ -317,11 +317,9 @@ def simulate_ssp(
     for ep in extra_signals:
         signals[ep] = raw[ep]
     k0 = int(round(FIT_START / TS))
-    fit = (
-        fit_percent(signals["dq2"][k0:], signals["dq2_hat"][k0:])
-        if len(signals["dq2"]) > k0 + 1
-        else None  # the fit starts after 0.2 s, as in the paper's tables
-    )
+    # None before 0.2 s (the fit starts there, as in the paper's tables) and for a constant
+    # dq2 (a robot at rest), where the fit is undefined: the run's signals still count
+    fit = fit_or_none(signals["dq2"][k0:], signals["dq2_hat"][k0:])
     return SimulationResult(
         signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
     )
