@@ -58,6 +58,19 @@ def files(tmp_path_factory, ssps):
         )
         text = "".join(f"{t!r},{i * scale!r},{q * scale!r},{g * scale!r}\n" for t, i, q, g in lines)
         (d / f"tune_{name}.csv").write_text("time,Iref2,q2m,dq2\n" + text)
+    # issue 26 items 6-8 and the [quick] typo: invalid specs, exit 2 before any run
+    traj = "[trajectories.slow]\nspeeds = [0.3]\naccel = 1e-300\n"
+    (d / "accel.toml").write_text(spec + 'variant = "4L"\ntrajectory = "slow"\n' + traj)
+    (d / "abs-name.toml").write_text(
+        f'[experiment]\nname = "{d}/abs"\nssp = "{d / "fake.ssp"}"\n[defaults]\nvariant = "4L"\n'
+    )
+    (d / "quick-typo.toml").write_text(
+        spec + f'stop_time = {STOP}\nvariant = "4L"\n[quick]\ndefaults = {{ stop_tme = 0.2 }}\n'
+    )
+    axis = "[" + ", ".join(str(k) for k in range(1000)) + "]"
+    (d / "huge-grid.toml").write_text(
+        spec + f'variant = "4L"\n[grid]\nseed = {axis}\nkalman_bits = {axis}\ndo_order = {axis}\n'
+    )
     (d / "rest.csv").write_text(
         "time,Iref2\n" + "".join(f"{k * 4e-4!r},0.0\n" for k in range(2000))
     )
@@ -389,6 +402,27 @@ CASES = [
         None,
     ),
     ("tune-huge", [*TUNE("tune_huge.csv"), "--out", "{d}/g9.json"], 2, "SI units", "{d}/g9.json"),
+    (
+        "spec-accel-overflow",
+        ["sweep", "{d}/accel.toml", "--workers", "0", "--out", "{d}/acc.parquet"],
+        2,
+        "swings the link",
+        "{d}/acc.parquet",
+    ),
+    (
+        "spec-name-is-a-path",
+        ["sweep", "{d}/abs-name.toml", "--workers", "0"],
+        2,
+        "plain",
+        "{d}/abs.parquet",
+    ),
+    (
+        "spec-quick-typo",
+        ["sweep", "{d}/quick-typo.toml", "--workers", "0", "--out", "{d}/qt.parquet"],
+        2,
+        "stop_tme",
+        "{d}/qt.parquet",
+    ),
     ("ssd-doctype", ["simulate", "{d}/doctype.ssp", "--stop-time", STOP], 2, "DOCTYPE", None),
     ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
     ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),
@@ -531,6 +565,14 @@ def big_log(tmp_path_factory):
         f.write("time,Iref2,q2m\n")
         np.savetxt(f, np.column_stack([k * 4e-4, np.full(k.size, 0.1), k * 1e-6]), "%.9g", ",")
     return p
+
+
+def test_a_huge_grid_is_refused_before_it_is_expanded(files):
+    """Issue 26 item 6: 1e9 runs (1e6 took 106 s and 850 MB to expand) are refused at once."""
+    p = _limited(["-m", "flexobs.cli", "sweep", str(files / "huge-grid.toml")], LIMIT_MB, 30)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.startswith("flexobs: error: ") and len(p.stderr.splitlines()) == 1
+    assert "expands to 1e+09 runs (1000 seed x 1000 kalman_bits x 1000 do_order)" in p.stderr
 
 
 def test_a_short_run_reads_only_its_ticks_of_a_big_log(big_log, ssps, tmp_path):

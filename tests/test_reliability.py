@@ -333,3 +333,38 @@ def test_reference_multisine_components_within_the_fmus_range():
         with pytest.raises(ParameterError, match=r"1\.\.256 components"):
             ExcitationConfig(n_components=bad)
     ExcitationConfig(n_components=256)
+
+
+# ------------------------------------------------------------- issue 26: sweep specs refused
+
+
+@pytest.mark.parametrize("name", ["../../x", "/tmp/x", "a/b", "a\\b", ".hidden", "..", " "])
+def test_an_experiment_name_is_a_plain_file_name(name):
+    from flexobs.batch.spec import parse_spec
+    from flexobs.errors import InputError
+
+    data = {"experiment": {"name": name}, "defaults": {"variant": "4L"}}
+    with pytest.raises(InputError, match="must be a plain file name"):
+        parse_spec(data)
+    assert parse_spec({**data, "experiment": {"name": "ok-1.v2"}}).name == "ok-1.v2"
+
+
+@pytest.mark.parametrize(
+    "trajectory, message",
+    [
+        ({"accel": 1e-300}, r"swings the link 9e\+298 rad"),
+        ({"hold": 1e6}, r"swings the link"),
+        ({"bandwidth_hz": 5000.0}, r"bandwidth_hz = 5000 Hz is above the tick's 1250 Hz"),
+        ({"dither_rms": 0.1, "dither_f_min": 60.0}, r"dither_f_min must be below"),
+    ],
+)
+def test_trajectory_values_that_would_overflow_are_refused(trajectory, message):
+    from flexobs.batch.spec import parse_spec
+    from flexobs.errors import InputError
+
+    data = {
+        "defaults": {"variant": "4L", "trajectory": "t"},
+        "trajectories": {"t": trajectory},
+    }
+    with pytest.raises(InputError, match=message):
+        parse_spec(data)

@@ -90,6 +90,7 @@ from flexobs.model.variants import COMPENSATIONS
 from flexobs.reference.plant import PLANT_OPTIONS  # the rest of a ``plant`` table: PlantParams
 
 __all__ = [
+    "MAX_RUNS",
     "RUN_KEYS",
     "TRAJECTORY_KEYS",
     "PLANT_OPTIONS",
@@ -145,6 +146,17 @@ TRAJECTORY_KEYS: dict[str, Any] = {
     "dither_f_max": 50.0,
     "description": "",
 }
+
+#: a spec expands to at most this many runs: the product of the grid's axes (times the cases)
+#: is known before any run is made, and 1e6 took 106 s and 850 MB to expand (issue 26 item 6)
+MAX_RUNS = 100_000
+
+#: the link-side swing of one stroke (speed^2/accel + speed*hold) [rad] stays below 100 turns:
+#: beyond, the profile is no robot's and its arithmetic overflows (accel = 1e-300, issue 26)
+MAX_STROKE = 200.0 * math.pi
+
+#: the highest frequency a trajectory may name: the tick's Nyquist frequency [Hz]
+NYQUIST_HZ = 1250.0
 
 _SPEC_SECTIONS = ("experiment", "defaults", "grid", "cases", "matrices", "trajectories", "quick")
 _EXPERIMENT_KEYS = ("name", "title", "description", "ssp", "paper")
@@ -499,20 +511,59 @@ def _trajectory(name: str, raw: Any, origin: str) -> dict[str, Any]:
     if not isinstance(t["gravity_ff"], list) or len(t["gravity_ff"]) != 2:
         raise InputError(f"{where}: gravity_ff must be [g_sin22, g_cos22] [N m]")
     t["gravity_ff"] = [_number(v, f"{where}: gravity_ff") for v in t["gravity_ff"]]
+    for k in ("bandwidth_hz", "dither_f_min", "dither_f_max"):
+        if t[k] > NYQUIST_HZ:
+            raise InputError(f"{where}: {k} = {t[k]:g} Hz is above the tick's {NYQUIST_HZ:g} Hz")
+    if t["dither_rms"] > 0 and t["dither_f_min"] >= t["dither_f_max"]:
+        raise InputError(f"{where}: dither_f_min must be below dither_f_max")
+    for v in t["speeds"]:
+        swing = v * v / t["accel"] + v * t["hold"]  # finite: both terms are below 1.8e308
+        if not swing <= MAX_STROKE:
+            raise InputError(
+                f"{where}: a stroke at {v:g} rad/s with accel = {t['accel']:g} rad/s^2 and "
+                f"hold = {t['hold']:g} s swings the link {swing:.3g} rad, more than "
+                f"{MAX_STROKE:.0f} rad (100 turns): raise accel or shorten hold"
+            )
     if t["controller_params"] is not None and not isinstance(t["controller_params"], str):
         raise InputError(f"{where}: controller_params must be a parameter-set name")
     t.pop("description", None)
     return t
 
 
+def _plain_name(value: Any) -> str:
+    """The experiment's name, which names its results table (``<name>.parquet`` in the working
+    folder): a plain file-name stem, not a path (``../../x`` or ``/tmp/x`` wrote the table
+    elsewhere, issue 26 item 8)."""
+    name = str(value)
+    if (
+        not name.strip()
+        or name != Path(name).name
+        or any(c in name for c in "/\\\0")
+        or name.startswith(".")
+    ):
+        raise InputError(
+            f"[experiment] name {name!r} must be a plain file name (letters, digits, '-', '_', "
+            "'.'; no folder): it names the results table <name>.parquet in the working folder"
+        )
+    return name
+
+
 def parse_spec(data: Mapping[str, Any], *, origin: str = "spec", quick: bool = False) -> SweepSpec:
     """Resolve a spec's tables (as read from TOML) into runs."""
     _check_keys(data, _SPEC_SECTIONS, origin)
+    if not quick and data.get("quick"):
+        # a typo in [quick] is found now, not at the first --quick (issue 26): the quick spec
+        # is resolved too (it is the small one) and dropped
+        parse_spec(data, origin=f"{origin} [quick]", quick=True)
     if quick:
         data = _merge_quick(dict(data), origin)
     exp = data.get("experiment") or {}
     _check_keys(exp, _EXPERIMENT_KEYS, f"{origin}: [experiment]")
-    name = str(exp.get("name") or (Path(origin).stem if origin != "spec" else "sweep"))
+    name = (
+        _plain_name(exp["name"])
+        if exp.get("name")
+        else (Path(origin).stem if origin != "spec" else "sweep")
+    )
     ssp = str(exp.get("ssp", "fmi3"))
     defaults = data.get("defaults") or {}
     grid = data.get("grid") or {}
@@ -533,6 +584,15 @@ def parse_spec(data: Mapping[str, Any], *, origin: str = "spec", quick: bool = F
         k: _trajectory(k, v, origin) for k, v in (data.get("trajectories") or {}).items()
     }
     axes = list(grid)
+    total = len(cases) * math.prod(len(grid[a]) for a in axes)
+    if total > MAX_RUNS:
+        sizes = " x ".join([*([str(len(cases))] if len(cases) > 1 else []), *(
+            f"{len(grid[a])} {a}" for a in axes
+        )])  # fmt: skip
+        raise InputError(
+            f"{origin}: the spec expands to {total:.3g} runs ({sizes}), more than {MAX_RUNS}: "
+            "split it into several specs"
+        )
     runs: list[Run] = []
     seen: set[str] = set()
     for ci, case in enumerate(cases):
