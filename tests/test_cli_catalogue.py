@@ -471,6 +471,22 @@ def test_an_fmu_error_is_one_line(monkeypatch, capsys, ssps):
     assert "giving up" in line
 
 
+def test_a_sweep_stopped_by_its_machinery_is_exit_1_and_one_line(monkeypatch, capsys, files):
+    from flexobs.batch import runner
+    from flexobs.errors import InfrastructureError
+
+    def lost(*a, **k):
+        raise InfrastructureError(
+            "sweep cat stopped: the connection to the dask scheduler was lost"
+        )
+
+    monkeypatch.setattr(runner, "run_sweep", lost)
+    assert main(["sweep", str(files / "ok.toml")]) == 1
+    assert capsys.readouterr().err == (
+        "flexobs: error: sweep cat stopped: the connection to the dask scheduler was lost\n"
+    )
+
+
 def test_interrupt_in_process_is_130_and_one_line(monkeypatch, capsys, ssps):
     from flexobs.ssp import simulation
 
@@ -518,6 +534,53 @@ def test_a_robot_at_rest_has_no_fit_and_writes_its_outputs(files, ssps, capsys):
     assert cap.err == ""
     assert "fit of dq2 (after 0.2 s): n/a (constant reference)" in cap.out
     assert len(out.read_text().splitlines()) == 1 + 1000
+
+
+@pytest.mark.parametrize("where", [["--workers", "0", "--engine", "native"], ["--workers", "1"]])
+def test_an_unwritable_cache_is_one_line_before_any_run(where, files, monkeypatch, capsys):
+    """Issue 26 item 10: every run became a failed row ("cannot create the cache folder") and
+    a rerun after the fix skipped them all. Now: exit 2 before any run, no table; fixed, the
+    same command runs."""
+    out = files / f"cache{len(where)}.parquet"
+    argv = ["sweep", str(files / "ok.toml"), *where, "--out", str(out)]
+    monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(files / "file.txt" / "cache"))
+    assert main(argv) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("flexobs: error: ") and "cannot create the cache folder" in line
+    assert not out.exists()
+    monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(files / "cache"))
+    assert main(argv) == 0
+    from flexobs.batch.runner import ResultsTable
+
+    assert [r["status"] for r in ResultsTable(out).rows.values()] == ["ok"]
+
+
+def test_ctrl_c_on_a_sweep_is_130_and_one_line(files, tmp_path):
+    """Issue 26 item 4: SIGINT to the process group (a terminal's Ctrl-C) reached the local
+    cluster's workers too, and each printed a KeyboardInterrupt traceback (~70 lines)."""
+    import signal as sig
+
+    spec = (files / "ok.toml").read_text().replace(f"stop_time = {STOP}", "stop_time = 2.0")
+    (tmp_path / "long.toml").write_text(
+        spec + "[grid]\nseed = [" + ", ".join(map(str, range(200))) + "]\n"
+    )
+    out = tmp_path / "long.parquet"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "flexobs.cli", "sweep", str(tmp_path / "long.toml"), "--workers",
+         "2", "--engine", "python", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not out.exists() and time.monotonic() < deadline:  # the first rows are written
+        time.sleep(0.2)
+    os.killpg(p.pid, sig.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert err == "flexobs: error: interrupted\n"
+    from flexobs.batch.runner import ResultsTable
+
+    rows = ResultsTable(out).rows.values()
+    assert 0 < len(rows) < 200 and {r["status"] for r in rows} == {"ok"}
 
 
 def test_sweep_refusals_are_recorded_and_not_errors(files, ssps):
@@ -573,6 +636,22 @@ def test_a_huge_grid_is_refused_before_it_is_expanded(files):
     assert p.returncode == 2, p.stderr
     assert p.stderr.startswith("flexobs: error: ") and len(p.stderr.splitlines()) == 1
     assert "expands to 1e+09 runs (1000 seed x 1000 kalman_bits x 1000 do_order)" in p.stderr
+
+
+@pytest.mark.parametrize(
+    "extra, mb, needle",
+    [([], 1000, "shorten the stop time"), (["--plot", "x.png"], 3000, "drop --plot")],
+    ids=["address-space", "plot"],
+)
+def test_the_memory_check_sees_the_limit_and_the_plot(extra, mb, needle, ssps, tmp_path):
+    """Issue 26 item 9: under a 3 GB limit, a 6000 s run with --plot ran 35 s and died in
+    numpy (the check compared the recording alone with the machine's MemAvailable)."""
+    argv = ["-m", "flexobs.cli", "simulate", str(ssps["fmi3"]), "--stop-time", "6000", *extra]
+    p = _limited(argv, mb, timeout=30, cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    (line,) = p.stderr.splitlines()
+    assert line.startswith("flexobs: error: a run of 6000 s") and needle in line
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_a_short_run_reads_only_its_ticks_of_a_big_log(big_log, ssps, tmp_path):

@@ -368,3 +368,159 @@ def test_trajectory_values_that_would_overflow_are_refused(trajectory, message):
     }
     with pytest.raises(InputError, match=message):
         parse_spec(data)
+
+
+# ------------------------------------- issue 26: a sweep's machinery failing is not a run's row
+
+
+def _dask(args, folder, log):
+    """A ``dask scheduler``/``dask worker`` process (dask's CLI, through this interpreter) in
+    its own session (killed as a group) and its own cache folder."""
+    import os
+    import subprocess
+    import sys
+
+    folder.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "FLEXOBS_CACHE_DIR": str(folder / "cache")}
+    cmd = [sys.executable, "-m", f"distributed.cli.dask_{args[0]}", *args[1:]]
+    out = open(folder / log, "wb")  # noqa: SIM115 -- kept by the process
+    return subprocess.Popen(
+        cmd, cwd=folder, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+    )
+
+
+def _cluster(folder):
+    """A scheduler and one single-threaded worker on the loopback address: (address, procs)."""
+    import json
+    import time
+
+    info = folder / "scheduler.json"
+    s = _dask(
+        ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+         "--scheduler-file", str(info)],
+        folder, "scheduler.log",
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not info.is_file() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    address = json.loads(info.read_text())["address"]
+    w = _dask(["worker", address, "--nthreads", "1", "--no-dashboard"], folder / "w", "w.log")
+    from dask.distributed import Client
+
+    with Client(address, timeout=30) as c:
+        c.wait_for_workers(1, timeout=60)
+    return address, {"scheduler": s, "worker": w}
+
+
+def _kill(procs):
+    import os
+    import signal
+
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+
+
+def _sweep_spec(ssp, n):
+    from flexobs.batch.spec import parse_spec
+
+    return parse_spec(
+        {
+            "experiment": {"name": "lost", "ssp": str(ssp)},
+            "defaults": {"stop_time": 0.4, "variant": "4L"},
+            "grid": {"seed": list(range(n))},
+        }
+    )
+
+
+@pytest.mark.parametrize("victim", ["scheduler", "worker"])
+def test_losing_the_cluster_mid_sweep_stores_no_row_and_a_rerun_resumes(victim, ssps, tmp_path):
+    """Issue 26 items 5 and "also seen": the scheduler lost mid-sweep stored the runs that never
+    ran as failed rows (and a rerun skipped them); every worker lost made the sweep wait forever
+    and silently. Now both stop the sweep with an InfrastructureError, the table holds the
+    finished runs only, and a rerun on a fresh cluster runs the rest."""
+    import os
+    import signal
+
+    from flexobs.batch.runner import ResultsTable, run_sweep
+    from flexobs.errors import InfrastructureError
+
+    spec = _sweep_spec(ssps["fmi3"], 40)
+    out = tmp_path / "lost.parquet"
+    address, procs = _cluster(tmp_path / "c1")
+    notes: list[str] = []
+    seen: list[dict] = []
+
+    def on_row(row):
+        seen.append(row)
+        if len(seen) == 3:
+            os.killpg(procs[victim].pid, signal.SIGKILL)
+
+    try:
+        reason = {"scheduler": "connection to the dask scheduler was lost", "worker": "no worker"}
+        with pytest.raises(InfrastructureError, match=reason[victim]):
+            run_sweep(
+                spec, out, scheduler=address, engine="python", on_row=on_row, worker_timeout=2.0,
+                on_note=notes.append,
+            )  # fmt: skip
+    finally:
+        _kill(procs)
+    rows = ResultsTable(out).rows
+    assert 3 <= len(rows) < 40 and {r["status"] for r in rows.values()} == {"ok"}
+    address, procs = _cluster(tmp_path / "c2")
+    try:
+        again = run_sweep(spec, out, scheduler=address, engine="python")
+    finally:
+        _kill(procs)
+    assert again.skipped == len(rows) and again.executed == 40 - len(rows)
+    assert {r["status"] for r in again.rows} == {"ok"}
+
+
+def test_a_worker_that_cannot_write_its_cache_stops_the_sweep(ssps, tmp_path, monkeypatch):
+    """Issue 26 item 10 on a worker of another machine: its unwritable cache is the worker's
+    failure (InfrastructureError), not a failed row of each run."""
+    from flexobs.batch import worker
+    from flexobs.errors import InfrastructureError
+
+    monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(tmp_path / "file" / "cache"))
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setattr(worker, "_local", type(worker._local)())
+    blob = worker.SspBlob("x.ssp", "0" * 64, b"PK")
+    run = _sweep_spec(ssps["fmi3"], 1).runs[0]
+    with pytest.raises(InfrastructureError, match=r"cannot run the sweep: .*cache folder"):
+        worker.execute_runs([run], blob)
+
+
+def test_available_memory_is_the_least_of_machine_limit_and_cgroup(tmp_path, monkeypatch):
+    """Issue 26 item 9: the room under RLIMIT_AS and a cgroup limit count, not only the
+    machine's MemAvailable."""
+    import resource
+
+    from flexobs import memory
+
+    monkeypatch.setattr(memory, "machine_memory", lambda: 64 << 30)
+    monkeypatch.setattr(memory, "_cgroup_room", lambda: None)
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    assert memory.available_memory() == (64 << 30 if soft == resource.RLIM_INFINITY else
+                                         min(64 << 30, memory._address_space_room()))  # fmt: skip
+    monkeypatch.setattr(memory, "_address_space_room", lambda: 3 << 30)
+    assert memory.available_memory() == 3 << 30
+    # a cgroup v2 limit of 2 GiB with 0.5 GiB in use
+    group = tmp_path / "user.slice" / "run"
+    group.mkdir(parents=True)
+    (group / "memory.max").write_text(str(2 << 30))
+    (group / "memory.current").write_text(str(1 << 29))
+    proc = tmp_path / "cgroup"
+    proc.write_text("0::/user.slice/run\n")
+    monkeypatch.undo()
+    monkeypatch.setattr(memory, "CGROUP_ROOT", str(tmp_path))
+    real_open = open
+
+    def fake_open(path, *a, **k):
+        return real_open(proc if path == "/proc/self/cgroup" else path, *a, **k)
+
+    monkeypatch.setattr("builtins.open", fake_open)
+    assert memory._cgroup_room() == (2 << 30) - (1 << 29)
+    (group / "memory.max").write_text("max\n")
+    assert memory._cgroup_room() is None

@@ -464,27 +464,35 @@ def _runs_failing_on_seed_1(runs, *args):
     return execute_runs(runs, *args)
 
 
-def test_a_chunk_that_fails_on_dask_is_a_row_per_run_with_its_reason(ssps, tmp_path, monkeypatch):
-    """A task of a sweep that raises (not a run: the chunk) gives each of its runs a failed
-    row with the reason; the other chunks' rows are as usual."""
+def test_a_chunk_that_fails_on_dask_stops_the_sweep_and_a_rerun_resumes(
+    ssps, tmp_path, monkeypatch
+):
+    """A task of a sweep that raises (not a run: the chunk; its runs catch their own errors)
+    is the machinery's failure: no row records it (issue 26, ARCHITECTURE Sec. 6). The sweep
+    stops with an InfrastructureError; the rows that finished stay; a plain rerun runs the
+    rest."""
     import logging
 
     from dask.distributed import Client, LocalCluster
 
     import flexobs.batch.runner as runner
+    from flexobs.errors import InfrastructureError
 
-    monkeypatch.setattr(runner, "execute_runs", _runs_failing_on_seed_1)
     spec = parse_spec(small_spec(str(ssps["fmi3"])))
+    out = tmp_path / "r.parquet"
     with (
         LocalCluster(n_workers=1, processes=False, silence_logs=logging.CRITICAL) as cluster,
         Client(cluster) as c,
     ):
-        o = run_sweep(spec, tmp_path / "r.parquet", client=c)
-    by_seed = {s: [r for r in o.rows if r["seed"] == s] for s in (0, 1)}
-    assert len(by_seed[1]) == 4 and all(
-        r["status"] == "failed"
-        and r["error_type"] == "OSError"
-        and r["error"] == "the chunk's worker lost its disk"
-        for r in by_seed[1]
-    )
-    assert [r["status"] for r in by_seed[0]] == ["ok", "ok", "ok", "failed"]  # 5L+do: refused
+        with monkeypatch.context() as m:
+            m.setattr(runner, "execute_runs", _runs_failing_on_seed_1)
+            with pytest.raises(
+                InfrastructureError, match=r"stopped: OSError: the chunk's worker lost its disk"
+            ):
+                run_sweep(spec, out, client=c)
+        kept = ResultsTable(out).rows.values() if out.exists() else []
+        assert all(r["seed"] == 0 for r in kept)  # nothing of seed 1, not even a failed row
+        again = run_sweep(spec, out, client=c)
+    assert again.executed == 8 - len(kept) and again.skipped == len(kept)
+    by_seed = {s: [r["status"] for r in again.rows if r["seed"] == s] for s in (0, 1)}
+    assert by_seed == {0: ["ok", "ok", "ok", "failed"], 1: ["ok", "ok", "ok", "failed"]}

@@ -6,7 +6,7 @@ description.toml files carry the same numbers, and a test checks that they agree
 
 from __future__ import annotations
 
-__all__ = ["TS", "DELAY", "SUBSTEPS", "FIT_START"]
+__all__ = ["TS", "DELAY", "SUBSTEPS", "FIT_START", "WORKER_TIMEOUT"]
 
 #: Sampling period of the controller and the observers [s] (the tick).
 TS = 4.0e-4
@@ -16,3 +16,5 @@ DELAY = 6.5e-4
 SUBSTEPS = 8
 #: The fit is computed after the first 0.2 s (the observers' transient is excluded).
 FIT_START = 0.2
+#: A sweep stops when its dask cluster has had no worker this long [s] (``--worker-timeout``).
+WORKER_TIMEOUT = 300.0

@@ -1,4 +1,5 @@
-"""Typed errors of the library; the CLI turns each into one line and exit status 2."""
+"""Typed errors of the library; the CLI turns each into one line and exit status 2 (1 for an
+InfrastructureError: a sweep stopped by its machinery, not by bad input)."""
 
 from __future__ import annotations
 
@@ -32,6 +33,13 @@ class InputError(FlexobsError, ValueError):
 
 class ResourceError(FlexobsError, ValueError):
     """A run that would need more memory than the machine has (refused before it starts)."""
+
+
+class InfrastructureError(FlexobsError, RuntimeError):
+    """The machinery a sweep's runs need failed: the scheduler or every worker lost, a cache
+    or disk unwritable. Never a run's result (ARCHITECTURE Sec. 6: the results table holds
+    only what the runs produced): the sweep stops, keeps what finished, and a plain rerun
+    resumes the rest. The CLI prints it as one line with exit status 1."""
 
 
 def close_matches(name: str, names: Iterable[str], n: int = 3) -> list[str]:

@@ -24,18 +24,25 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flexobs.batch.cluster import (  # noqa: F401 -- re-exported: the runner's public names
+    QUIET_DASK,
+    WORKER_MODULES,
+    cluster_client,
+    local_cluster_config,
+    quiet_dask_environ,
+)
 from flexobs.batch.spec import Run, SweepSpec
 from flexobs.batch.trajectory import trajectory_iref2
 from flexobs.batch.worker import SspBlob, execute_run, execute_runs, trajectory_task
-from flexobs.errors import InputError, SSPError
+from flexobs.constants import WORKER_TIMEOUT
+from flexobs.errors import InfrastructureError, InputError, SSPError
 
 __all__ = [
     "SweepOutcome",
@@ -166,6 +173,11 @@ def refused(row: Mapping[str, Any]) -> bool:
     return row["status"] != "ok" and row["error_type"] in REFUSALS
 
 
+#: a sweep whose cluster has had no worker this long says so (``on_note``) ...
+WORKERLESS_NOTE = 10.0
+#: ... and stops after WORKER_TIMEOUT by default (``run_sweep(worker_timeout=...)``)
+
+
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
     """A flavour name (``fmi3``/``fmi2``/``fmi3-fixed``: DIR/flexobs-<flavour>.ssp) or a path
     to an .ssp."""
@@ -195,6 +207,8 @@ def run_sweep(
     on_row: Callable[[dict[str, Any]], None] | None = None,
     client: Any = None,
     engine: str | None = None,
+    worker_timeout: float = WORKER_TIMEOUT,
+    on_note: Callable[[str], None] | None = None,
 ) -> SweepOutcome:
     """Run the spec's runs not yet in the results table ``out`` (default ``<name>.parquet``).
 
@@ -207,6 +221,12 @@ def run_sweep(
     tick loop in every run, ``"python"`` or ``"native"`` (the compiled loop; equal results,
     see :func:`execute_run`); default :func:`flexobs.cosim.engines.default_engine` (native
     where a C compiler is found).
+
+    The table holds only what the runs produced (ARCHITECTURE Sec. 6): when the machinery
+    fails (the scheduler lost, no worker left for ``worker_timeout`` seconds, a worker that
+    cannot write its cache) the sweep stops with an :class:`InfrastructureError`, keeping the
+    rows that finished, and a plain rerun resumes. ``on_note``: told (one line) when the
+    cluster has had no worker for :data:`WORKERLESS_NOTE` seconds.
     """
     from flexobs.cosim.engines import ENGINES, default_engine
     from flexobs.outputs import check_output, exclusive_lock
@@ -222,9 +242,11 @@ def run_sweep(
         engine = default_engine()
     if engine not in ENGINES:
         raise InputError(f"engine={engine!r} must be one of {', '.join(ENGINES)}")
+    if client is None and scheduler is None:  # this machine's workers: check their needs now
+        check_local_machinery(engine, cluster=workers > 0)
     job = _Sweep(
         spec, results, ssp, ssp_path, workers, scheduler, retry_failed, progress, on_row,
-        client, engine, t0,
+        client, engine, t0, on_note, worker_timeout,
     )  # fmt: skip
     # one writer per table: a second sweep into it would replace this one's rows with its own
     with exclusive_lock(results, "the results table"):
@@ -247,6 +269,8 @@ class _Sweep:
     client: Any
     engine: str
     t0: float  # when run_sweep was called: the sweep's wall time starts there
+    on_note: Callable[[str], None] | None = None
+    worker_timeout: float = WORKER_TIMEOUT
 
 
 #: the table is rewritten at most once per this many seconds, and so that rewriting takes at
@@ -289,12 +313,12 @@ def _sweep_locked(job: _Sweep) -> SweepOutcome:
     n_workers = job.workers
     try:
         if todo and job.client is not None:
-            n_workers = _run_dask(todo, job.ssp_path, record, job.client, job.engine)
+            n_workers = _run_dask(todo, job, record, job.client)
         elif todo and job.scheduler is None and job.workers == 0:
             _run_inline(todo, str(job.ssp_path), record, job.engine)
         elif todo:
             with cluster_client(job.workers, job.scheduler) as c:
-                n_workers = _run_dask(todo, job.ssp_path, record, c, job.engine)
+                n_workers = _run_dask(todo, job, record, c)
     except BaseException:
         bar.close()
         if done:  # keep what finished; a sweep that never started leaves no table behind
@@ -330,141 +354,6 @@ def _run_inline(
                     cache.pop(tk, None)  # execute_run generates it again and records why
             iref2 = cache.get(tk)
         record(execute_run(run, ssp, iref2, engine))
-
-
-#: dask settings of a sweep's LocalCluster (which serves no dashboard) for dask's diagnostics
-#: and memory guard. By default every worker samples its running task's stack every 10 ms
-#: (the statistical profiler) and every dask process wakes every 20 ms to time its event loop,
-#: every 100 ms to read its workers' memory, every 500 ms to sample its CPU, memory and disk
-#: counters: ~0.05 CPU s per second in each of the client (scheduler and nannies) and the
-#: workers, measured idle, taken from the runs when the workers use every core. Off, or at
-#: about a second: a blocked event loop is still reported (after 3 s), memory still guarded
-#: (and the runs check their own need, ``flexobs.memory``).
-QUIET_DASK: dict[str, Any] = {
-    "distributed.worker.profile.enabled": False,
-    "distributed.admin.tick.interval": "1s",
-    "distributed.worker.memory.monitor-interval": "500ms",
-    "distributed.admin.system-monitor.interval": "1s",
-    "distributed.admin.system-monitor.disk": False,
-}
-
-
-def quiet_dask_environ() -> dict[str, str]:
-    """:data:`QUIET_DASK` as environment variables (dask's ``DASK_...`` names) for the processes
-    of a cluster started by dask's CLI (``dask scheduler``, ``dask worker``), whose settings a
-    sweep cannot set: for workers that use every core of their machine."""
-    return {
-        "DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
-        for key, value in QUIET_DASK.items()
-    }
-
-
-def local_cluster_config() -> dict[str, Any]:
-    """The dask settings of a sweep's LocalCluster: :data:`QUIET_DASK`, and its workers
-    started by ``forkserver`` on Linux where dask's default ``spawn`` is configured.
-
-    A spawned worker is a new interpreter that imports dask, numpy and flexobs again (~1 CPU s
-    each, measured; W workers at once on W cores, beside the client) and tears them down at
-    the end (~0.25 s). A forkserver imports them once per process (dask preloads distributed
-    and its packages there) and forks each worker from that single-threaded server: measured
-    on 2 workers, 1.1 s for the first cluster of a process, then 0.24 s to start and 0.05 s to
-    close, as fast as ``fork``, which would fork the sweep's own process while dask's event
-    loop thread runs (unsafe with threads: Python 3.12 warns, 3.14 stopped defaulting to it).
-    The server also preloads :data:`WORKER_MODULES` (scipy, fmpy, flexobs's designs and loop):
-    measured, a worker's first run then takes 0.12-0.19 s instead of 0.19-0.32 s, in every
-    sweep. Elsewhere (macOS, Windows) dask's default stays; a configured start method is kept."""
-    import multiprocessing
-    import sys
-
-    import dask
-
-    cfg = dict(QUIET_DASK)
-    method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
-    if (
-        method == "spawn"
-        and sys.platform.startswith("linux")
-        and "forkserver" in multiprocessing.get_all_start_methods()
-    ):
-        cfg["distributed.worker.multiprocessing-method"] = "forkserver"
-    return cfg
-
-
-#: what a worker imports for its runs (designs, loading the .ssp, the native loop): preloaded
-#: in dask's forkserver with dask's own list, so that each worker forked from it starts with
-#: them instead of importing them again in every cluster (:func:`local_cluster_config`)
-WORKER_MODULES = (
-    "scipy.linalg",
-    "fmpy",
-    "flexobs.batch.worker",
-    "flexobs.ssp.simulation",
-    "flexobs.design",
-    "flexobs.design.lpv",
-    "flexobs.design.fmu_parameters",
-    "flexobs.cosim.native",
-)
-
-
-def _preload_worker_modules() -> None:
-    """Add :data:`WORKER_MODULES` to the forkserver's preload list (kept if the server already
-    runs: then it has them, or they are imported at a worker's first run as before)."""
-    import multiprocessing.forkserver
-
-    from distributed.utils import get_mp_context
-
-    ctx = get_mp_context()  # sets dask's own preload list, once per process
-    if ctx.get_start_method() != "forkserver":
-        return
-    server = multiprocessing.forkserver._forkserver
-    have = list(getattr(server, "_preload_modules", None) or ["distributed"])
-    ctx.set_forkserver_preload(have + [m for m in WORKER_MODULES if m not in have])
-
-
-@contextmanager
-def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
-    """A dask ``Client``: on a new LocalCluster of ``workers`` processes (1 thread each), closed
-    on exit, or connected to the existing ``scheduler``. Share one between sweeps with
-    ``run_sweep(..., client=c)`` (the workers start, and import, once)."""
-    import logging
-
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:  # pragma: no cover - a dependency of the package
-        raise InputError("sweeps need dask.distributed: pip install 'dask[distributed]'") from None
-
-    cluster = None
-    if scheduler is None:
-        import dask
-
-        try:
-            with dask.config.set(local_cluster_config()):
-                _preload_worker_modules()
-                cluster = LocalCluster(
-                    n_workers=max(1, workers),
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
-                )
-                client = Client(cluster)
-        except RuntimeError as exc:
-            if cluster is not None:
-                cluster.close()
-            raise InputError(
-                f"could not start {workers} local worker processes ({exc}); dask starts them "
-                "with 'spawn' (by a 'forkserver' on Linux), which re-imports the main script: "
-                "call run_sweep under `if __name__ == '__main__':` (or use workers=0)"
-            ) from None
-    else:
-        try:
-            client = Client(scheduler, timeout=10)
-        except (OSError, ValueError, TypeError) as exc:
-            raise InputError(f"cannot reach the dask scheduler at {scheduler}: {exc}") from None
-    try:
-        yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _ssp_task(blob: SspBlob) -> SspBlob:
@@ -510,14 +399,11 @@ def chunks(todo: Sequence[Run], workers: int) -> list[list[Run]]:
 
 
 def _run_dask(
-    todo: Sequence[Run],
-    ssp_path: Path,
-    record: Callable[[dict[str, Any]], None],
-    client: Any,
-    engine: str,
+    todo: Sequence[Run], job: _Sweep, record: Callable[[dict[str, Any]], None], client: Any
 ) -> int:
     from dask.distributed import as_completed
 
+    ssp_path, engine = job.ssp_path, job.engine
     n = len(client.scheduler_info(n_workers=-1)["workers"])
     data = ssp_path.read_bytes()
     blob = SspBlob(ssp_path.name, hashlib.sha256(data).hexdigest(), data)
@@ -544,30 +430,147 @@ def _run_dask(
         pure=False,
     )
     futures = dict(zip(fs, groups, strict=True))
+    watch = _WorkerWatch(client, job, len(todo))
     try:
         # results gathered on dask's event loop as each chunk finishes: ``f.result()`` here
         # would cost a round trip between this thread and the loop's per chunk (measured: the
-        # client process's CPU per task 4.2 ms -> 2.6 ms, on the second core beside 2 workers)
-        for f, result in as_completed(fs, with_results=True, raise_errors=False):
-            group = futures.pop(f)
-            if f.status == "finished":
-                rows = result
-            else:  # the chunk's workers died, or its trajectory failed: (type, exc, tb)
-                exc = result[1] if isinstance(result, tuple) else result
-                rows = []
-                for run in group:
-                    row = run.row_inputs()
-                    row.update(
-                        engine=engine,
-                        status="failed",
-                        error_type=type(exc).__name__,
-                        error=str(exc) or repr(exc),
-                        finished=time.time(),
-                    )
-                    rows.append(row)
-            f.release()  # its rows are here: the worker may forget them
-            for row in rows:
-                record(row)
+        # client process's CPU per task 4.2 ms -> 2.6 ms, on the second core beside 2 workers);
+        # polled, so that a cluster without workers is noticed (it would wait forever)
+        ac = as_completed(fs, with_results=True, raise_errors=False)
+        while True:
+            batch = ac.next_batch(block=False)
+            if not batch:
+                if ac.is_empty():
+                    break
+                watch.idle()
+                continue
+            watch.busy()
+            for f, result in batch:
+                group = futures.pop(f)
+                if f.status == "finished":
+                    rows = result
+                else:
+                    rows = _failed_chunk(f, result, group, traj_f, engine, watch)
+                f.release()  # its rows are here: the worker may forget them
+                for row in rows:
+                    watch.recorded += 1
+                    record(row)
     finally:
         client.cancel([*futures, *traj_f.values(), blob_f])
     return n
+
+
+#: how often a waiting sweep looks at its results (and, when idle, at the cluster's workers)
+_POLL = 0.05
+_WORKER_CHECK = 1.0
+
+
+class _WorkerWatch:
+    """The sweep's view of its cluster while it waits: how long it has had no worker."""
+
+    def __init__(self, client: Any, job: _Sweep, runs: int) -> None:
+        self.client, self.job, self.runs = client, job, runs
+        self.recorded = 0
+        self.checked = self.since = time.monotonic()
+        self.workerless: float | None = None
+        self.noted = False
+
+    def busy(self) -> None:
+        self.since = time.monotonic()
+
+    def idle(self) -> None:
+        time.sleep(_POLL)
+        now = time.monotonic()
+        if now - self.since < _WORKER_CHECK or now - self.checked < _WORKER_CHECK:
+            return
+        self.checked = now
+        try:
+            workers = len(self.client.scheduler_info(n_workers=-1)["workers"])
+        except Exception as exc:  # the scheduler itself is gone: the futures say so next
+            self.stop(f"the dask scheduler is unreachable ({type(exc).__name__})")
+            return
+        if workers:
+            self.workerless = None
+            return
+        if self.workerless is None:
+            self.workerless = now
+        lost = now - self.workerless
+        if lost >= WORKERLESS_NOTE and not self.noted and self.job.on_note is not None:
+            self.noted = True
+            self.job.on_note(
+                f"the dask cluster has had no worker for {lost:.0f} s; the sweep waits up to "
+                f"{self.job.worker_timeout:g} s for one"
+            )
+        if lost >= self.job.worker_timeout:
+            self.stop(f"the dask cluster has had no worker for {lost:.0f} s")
+
+    def stop(self, reason: str) -> None:
+        """Stop the sweep for ``reason`` (an infrastructure's failure, not a run's)."""
+        raise InfrastructureError(
+            f"sweep {self.job.spec.name} stopped: {reason}; {self.recorded} of {self.runs} runs "
+            f"are in {self.job.results}, the other {self.runs - self.recorded} were not run "
+            "(rerun to resume)"
+        )
+
+
+def _failed_chunk(
+    f: Any,
+    result: Any,
+    group: Sequence[Run],
+    traj_f: Mapping[str, Any],
+    engine: str,
+    watch: _WorkerWatch,
+) -> list[dict[str, Any]]:
+    """The rows of a chunk whose task did not finish: its runs' failed rows when its generated
+    input failed (that error is theirs); otherwise the machinery failed (scheduler or workers
+    lost, a worker that cannot write its cache, a task cancelled), which no row records:
+    the sweep stops (:meth:`_WorkerWatch.stop`)."""
+    from concurrent.futures import CancelledError
+
+    exc = result[1] if isinstance(result, tuple) else result
+    tk = group[0].trajectory_key
+    if isinstance(exc, CancelledError):
+        lost = "scheduler-connection-lost" in str(exc)
+        watch.stop("the connection to the dask scheduler was lost" if lost else "a task cancelled")
+    if tk is None or traj_f[tk].status != "error":
+        reason = one_line(str(exc) or repr(exc))
+        watch.stop(f"{type(exc).__name__}: {reason}" if reason else type(exc).__name__)
+    rows = []
+    for run in group:
+        row = run.row_inputs()
+        row.update(
+            engine=engine,
+            status="failed",
+            error_type=type(exc).__name__,
+            error=one_line(str(exc) or repr(exc)),
+            finished=time.time(),
+        )
+        rows.append(row)
+    return rows
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line (a reason in a table cell, or in the sweep's one-line error)."""
+    return " ".join(text.split())
+
+
+def check_local_machinery(engine: str, *, cluster: bool) -> None:
+    """Before a sweep on this machine (in process, or a LocalCluster): the cache folder its
+    workers write the .ssp to is writable and, for the native engine, the tick loop is
+    built; an FMUError now (one line, exit status 2) instead of a failed row of every run."""
+    import tempfile
+
+    from flexobs.errors import FMUError
+    from flexobs.toolchain import cache_dir, private_dir
+
+    if cluster:
+        folder = private_dir(cache_dir() / "sweep")
+        try:
+            with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+                pass
+        except OSError as exc:
+            raise FMUError(f"cannot write the cache folder {folder}: {exc.strerror}") from None
+    if engine == "native":
+        from flexobs.cosim.native import build_native
+
+        build_native()

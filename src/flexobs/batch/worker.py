@@ -35,7 +35,7 @@ import numpy as np
 from flexobs.batch.spec import Run
 from flexobs.batch.trajectory import trajectory_iref2
 from flexobs.constants import FIT_START, TS
-from flexobs.errors import FlexobsError, SSPError
+from flexobs.errors import FlexobsError, FMUError, InfrastructureError, SSPError
 
 if TYPE_CHECKING:
     from flexobs.ssp.simulation import LoadedSystem
@@ -46,6 +46,7 @@ __all__ = [
     "execute_runs",
     "loaded_system",
     "materialise",
+    "prepare_worker",
     "trajectory_task",
 ]
 
@@ -168,6 +169,33 @@ def execute_run(
     return row
 
 
+def prepare_worker(ssp: SspBlob | str, engine: str = "python") -> None:
+    """What every run of this worker needs besides itself: the shipped .ssp in the cache
+    folder and, for the native engine, the compiled tick loop. A failure here (a cache or disk
+    that cannot be written, no compiler) is the worker's, not a run's: an
+    :class:`~flexobs.errors.InfrastructureError`, which stops the sweep rather than becoming
+    a failed row of every run (ARCHITECTURE Sec. 6). Checked once per worker thread."""
+    done: set[tuple[str, str]] | None = getattr(_local, "prepared", None)
+    if done is None:
+        done = _local.prepared = set()
+    key = (ssp.sha256 if isinstance(ssp, SspBlob) else ssp, engine)
+    if key in done:
+        return
+    try:
+        materialise(ssp)
+        if engine == "native":
+            from flexobs.cosim.native import build_native
+
+            build_native()
+    except (OSError, FMUError) as exc:
+        where = f"{socket.gethostname()}:{os.getpid()}"
+        reason = getattr(exc, "strerror", None) or str(exc)
+        if isinstance(exc, OSError) and getattr(exc, "filename", None):
+            reason = f"{exc.filename}: {reason}"
+        raise InfrastructureError(f"worker {where} cannot run the sweep: {reason}") from None
+    done.add(key)
+
+
 def execute_runs(
     runs: Sequence[Run],
     ssp: SspBlob | str,
@@ -175,7 +203,9 @@ def execute_runs(
     engine: str = "python",
 ) -> list[dict[str, Any]]:
     """:func:`execute_run` for each of ``runs`` (one task of a sweep: a chunk of runs that
-    share the generated input ``iref2``, or need none), their rows in order."""
+    share the generated input ``iref2``, or need none), their rows in order; an
+    InfrastructureError when the worker cannot run any (:func:`prepare_worker`)."""
+    prepare_worker(ssp, engine)
     return [execute_run(run, ssp, iref2, engine) for run in runs]
 
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from flexobs.cli import types
 from flexobs.constants import FIT_START
-from flexobs.errors import FlexobsError, InputError
+from flexobs.errors import FlexobsError, InfrastructureError, InputError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -321,17 +321,33 @@ def check_outputs(args: argparse.Namespace) -> None:
 def run_command(args: argparse.Namespace) -> int:
     """Run the parsed command: its exit status; a FlexobsError is one line on stderr and exit
     status 2, an interrupt (Ctrl-C) one line and exit status 130."""
-    try:
-        check_outputs(args)
-        return int(args.func(args) or 0)
-    except FlexobsError as exc:
-        print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("flexobs: error: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # pragma: no cover
-        return 0
+    import warnings
+
+    # warnings (numpy's RuntimeWarnings, dask's) are held back: a failing command prints its
+    # one line alone, a successful one its warnings after, one line each (issue 26)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            check_outputs(args)
+            status = int(args.func(args) or 0)
+        except InfrastructureError as exc:  # a sweep stopped by its machinery: rerun resumes
+            print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
+            return 1
+        except FlexobsError as exc:
+            print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            print("flexobs: error: out of memory (the run needs more than this process may "
+                  "use)", file=sys.stderr)  # fmt: skip
+            return 2
+        except KeyboardInterrupt:
+            print("flexobs: error: interrupted", file=sys.stderr)
+            return 130
+        except BrokenPipeError:  # pragma: no cover
+            return 0
+    for message in dict.fromkeys(one_line(w.message) for w in caught):
+        print(f"flexobs: warning: {message}", file=sys.stderr)
+    return status
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from flexobs.cli import types
+from flexobs.constants import WORKER_TIMEOUT
 from flexobs.cosim.engines import ENGINES
 from flexobs.errors import InputError
 
@@ -68,7 +70,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _check_workers(args)
     spec = load_spec(args.spec, quick=args.quick)
     outcome = run_sweep(
-        spec, args.out, ssp=args.ssp, retry_failed=args.retry_failed, **_cluster_options(args)
+        spec,
+        args.out,
+        ssp=args.ssp,
+        retry_failed=args.retry_failed,
+        worker_timeout=args.worker_timeout,
+        on_note=lambda note: print(f"flexobs: note: {note}", file=sys.stderr, flush=True),
+        **_cluster_options(args),
     )
     print(format_outcome(outcome))
     return _errored_status([outcome])
@@ -149,7 +157,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--ssp", help="override the spec's .ssp (a flavour fmi3/fmi2/fmi3-fixed or a path)"
     )
-    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run the runs whose rows say failed again (a plain rerun resumes the runs that "
+        "did not finish)",
+    )
+    p.add_argument(
+        "--worker-timeout",
+        type=types.finite_float,
+        default=WORKER_TIMEOUT,
+        metavar="SECONDS",
+        help=f"stop when the cluster has had no worker this long (default {WORKER_TIMEOUT:g})",
+    )
     _add_cluster_options(p)
     p.set_defaults(func=cmd_sweep)
 

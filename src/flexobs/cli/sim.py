@@ -75,6 +75,26 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
         raise InputError(f"cannot write the plot {path}: {exc}") from None
 
 
+#: what --plot holds per byte of the run's recording (matplotlib's copies of the lines and
+#: their paths): measured, peak RSS 390 MB with --plot against 136 MB without for a 400 s run
+#: (1e6 ticks, 104 MB recorded), 245 against 93 MB at 200 s; 3.5, the issue-26 probe's figure
+PLOT_FACTOR = 3.5
+
+
+def _check_plot_fits(stop_time: float) -> None:
+    """Refuse a --plot that would not fit before the run, not after it (issue 26 item 9)."""
+    from flexobs.constants import TS
+    from flexobs.memory import check_fits
+    from flexobs.ssp.simulation import recording_bytes
+
+    ticks = max(0, round(stop_time / TS)) if stop_time == stop_time else 0
+    check_fits(
+        (1.0 + PLOT_FACTOR) * recording_bytes(ticks),
+        f"a run of {stop_time:g} s with --plot ({ticks} ticks, drawn)",
+        "shorten the stop time or drop --plot",
+    )
+
+
 def _no_fit(time) -> str:
     """Why a run has no fit: too short, or a constant dq2 (a robot at rest, issue 26 item 3)."""
     from flexobs.constants import FIT_START, TS
@@ -89,6 +109,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.input and args.seed is not None:
         raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
+    if args.plot:
+        _check_plot_fits(args.stop_time)
     r = simulate_ssp(
         args.ssp,
         variant=args.variant,

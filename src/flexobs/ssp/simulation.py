@@ -27,7 +27,14 @@ from flexobs.model.metrics import fit_or_none
 from flexobs.model.params import PlantParams
 from flexobs.model.variants import Variant
 
-__all__ = ["SIGNALS", "LoadedSystem", "SimulationResult", "simulate_ssp", "default_ssp"]
+__all__ = [
+    "SIGNALS",
+    "LoadedSystem",
+    "SimulationResult",
+    "simulate_ssp",
+    "default_ssp",
+    "recording_bytes",
+]
 
 #: recorded signals: column name -> SSP connector
 SIGNALS = {
@@ -245,7 +252,7 @@ def simulate_ssp(
     # number of ticks (the master's message), or a run whose signals would not fit in memory
     n_run = TimeBase(tick=TS, clocks={}).ticks(float(stop_time))
     check_fits(
-        8.0 * n_run * (len(SIGNALS) + len(extra_signals) + 4),  # + time, the fit's temporaries
+        recording_bytes(n_run, len(extra_signals)),
         f"a run of {stop_time:g} s ({n_run} ticks, "
         f"{len(SIGNALS) + len(extra_signals)} recorded signals)",
     )
@@ -323,6 +330,12 @@ def simulate_ssp(
     return SimulationResult(
         signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
     )
+
+
+def recording_bytes(ticks: int, extra_signals: int = 0) -> float:
+    """The memory a run of ``ticks`` holds: its recorded signals, the time, the fit's
+    temporaries (float64 each); what :func:`simulate_ssp` checks before it starts."""
+    return 8.0 * ticks * (len(SIGNALS) + extra_signals + 4)
 
 
 def _input_ticks(stop_time: float, source: str) -> int:
