@@ -487,6 +487,35 @@ def test_a_sweep_stopped_by_its_machinery_is_exit_1_and_one_line(monkeypatch, ca
     )
 
 
+def test_a_diverged_run_is_an_error_row_and_its_warnings_are_held_back(files, ssps, tmp_path):
+    """Issue 26 also-seen: the LPV Observer with Ntr3 = 1e-300 gave "fit %: min -inf" with
+    exit 0, and numpy's RuntimeWarnings (overflow in dot) on stderr. Now the run is a failed
+    row (it diverged), exit 1, and stderr holds the one line."""
+    spec = (
+        f'[experiment]\nname = "ntr3"\nssp = "{ssps["two-axis-fmi3"]}"\n[defaults]\n'
+        'stop_time = 1.0\nvariant = "6L+coulomb+do+lpv"\nparams = "two-axis"\n'
+        'excitation = "two-axis"\nobserver = { Ntr3 = 1e-300 }\n'
+    )
+    (tmp_path / "ntr3.toml").write_text(spec)
+    argv = ["sweep", str(tmp_path / "ntr3.toml"), "--workers", "0", "--out", "ntr3.parquet"]
+    p = subprocess.run(
+        [sys.executable, "-m", "flexobs.cli", *argv], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert p.returncode == 1, p.stderr
+    (line,) = p.stderr.splitlines()
+    assert line.startswith("flexobs: error: ntr3: 1 of 1 runs failed")
+    assert "FMUError: the run diverged" in p.stdout
+
+
+def test_experiment_multisine_says_the_simulated_time(files, capsys):
+    """Issue 26 also-seen: it printed the wall time where the user reads the simulated time."""
+    assert (
+        main(["experiment", "multisine", "--stop-time", "0.5", "--out", str(files / "ms.csv")]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "1250 ticks (0.5 s simulated in " in out
+
+
 def test_interrupt_in_process_is_130_and_one_line(monkeypatch, capsys, ssps):
     from flexobs.ssp import simulation
 

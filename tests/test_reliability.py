@@ -524,3 +524,14 @@ def test_available_memory_is_the_least_of_machine_limit_and_cgroup(tmp_path, mon
     assert memory._cgroup_room() == (2 << 30) - (1 << 29)
     (group / "memory.max").write_text("max\n")
     assert memory._cgroup_room() is None
+
+
+def test_a_diverged_run_is_an_error_not_a_fit_of_minus_inf(ssps):
+    """Issue 26 also-seen: the LPV Observer with Ntr3 = 1e-300 ran to "fit -inf %", exit 0."""
+    from flexobs.ssp.simulation import simulate_ssp
+
+    kw = {"params": "two-axis", "variant": "6L+coulomb+do+lpv", "excitation": "two-axis"}
+    with pytest.raises(FMUError, match=r"the run diverged: the Observer's dq2_hat reaches"):
+        simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, observer_overrides={"Ntr3": 1e-300},
+                     progress=False, **kw)  # fmt: skip
+    assert simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, progress=False, **kw).fit > 90

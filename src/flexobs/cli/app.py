@@ -345,8 +345,9 @@ def run_command(args: argparse.Namespace) -> int:
             return 130
         except BrokenPipeError:  # pragma: no cover
             return 0
-    for message in dict.fromkeys(one_line(w.message) for w in caught):
-        print(f"flexobs: warning: {message}", file=sys.stderr)
+    if status == 0:  # after exit 1 (runs that errored) the one line says what counts
+        for message in dict.fromkeys(one_line(w.message) for w in caught):
+            print(f"flexobs: warning: {message}", file=sys.stderr)
     return status
 
 

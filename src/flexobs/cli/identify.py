@@ -220,6 +220,7 @@ def _cmd_excitation_experiment(args: argparse.Namespace) -> int:
     """The simulation scenario with known noise, logged for ``flexobs tune``."""
     import time
 
+    from flexobs.constants import TS
     from flexobs.identify.experiment import run_excitation_experiment, write_csv
     from flexobs.ssp.parameters import get_params
 
@@ -242,6 +243,7 @@ def _cmd_excitation_experiment(args: argparse.Namespace) -> int:
     summary = {
         "out": str(args.out),
         "samples": int(cols["time"].size),
+        "simulated_s": cols["time"].size * TS,
         "elapsed_s": elapsed,
         "excitation": args.kind,
         "params": str(args.params),
@@ -255,7 +257,8 @@ def _cmd_excitation_experiment(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(
-            f"wrote {args.out}: {cols['time'].size} ticks ({elapsed:.1f} s), {args.kind} "
+            f"wrote {args.out}: {cols['time'].size} ticks ({cols['time'].size * TS:g} s "
+            f"simulated in {elapsed:.1f} s), {args.kind} "
             f"excitation, plant {args.params}, encoder {args.encoder_bits} bits + noise "
             f"{summary['noise_std']:g} rad, torque noise {summary['torque_noise_std']:g} N m, "
             f"seed {args.seed}; columns {', '.join(cols)} (dq2: the gyroscope)"

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.constants import FIT_START, TS
-from flexobs.errors import FlexobsError, InputError, SSPError
+from flexobs.errors import FlexobsError, FMUError, InputError, SSPError
 from flexobs.memory import check_fits
 from flexobs.model.metrics import fit_or_none
 from flexobs.model.params import PlantParams
@@ -326,7 +326,15 @@ def simulate_ssp(
     k0 = int(round(FIT_START / TS))
     # None before 0.2 s (the fit starts there, as in the paper's tables) and for a constant
     # dq2 (a robot at rest), where the fit is undefined: the run's signals still count
-    fit = fit_or_none(signals["dq2"][k0:], signals["dq2_hat"][k0:])
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run is refused below
+        fit = fit_or_none(signals["dq2"][k0:], signals["dq2_hat"][k0:])
+    if fit is not None and not math.isfinite(fit):
+        # e.g. the LPV Observer with Ntr3 = 1e-300 printed "fit -inf %" with exit 0 (issue 26)
+        peak = float(np.max(np.abs(signals["dq2_hat"][k0:])))
+        raise FMUError(
+            f"the run diverged: the Observer's dq2_hat reaches {peak:.3g} rad/s, so the fit is "
+            "not a number; check the Observer's parameters (e.g. Ntr3 > 0 of a real gear)"
+        )
     return SimulationResult(
         signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
     )
