@@ -435,17 +435,22 @@ def _sweep_spec(ssp, n):
 
 
 @pytest.mark.parametrize("victim", ["scheduler", "worker"])
-def test_losing_the_cluster_mid_sweep_stores_no_row_and_a_rerun_resumes(victim, ssps, tmp_path):
+def test_losing_the_cluster_mid_sweep_stores_no_row_and_a_rerun_resumes(
+    victim, ssps, tmp_path, monkeypatch
+):
     """Issue 26 items 5 and "also seen": the scheduler lost mid-sweep stored the runs that never
     ran as failed rows (and a rerun skipped them); every worker lost made the sweep wait forever
     and silently. Now both stop the sweep with an InfrastructureError, the table holds the
     finished runs only, and a rerun on a fresh cluster runs the rest."""
     import os
+    import re
     import signal
 
+    from flexobs.batch import runner
     from flexobs.batch.runner import ResultsTable, run_sweep
     from flexobs.errors import InfrastructureError
 
+    monkeypatch.setattr(runner, "WORKERLESS_NOTE", 1.0)
     spec = _sweep_spec(ssps["fmi3"], 40)
     out = tmp_path / "lost.parquet"
     address, procs = _cluster(tmp_path / "c1")
@@ -461,11 +466,15 @@ def test_losing_the_cluster_mid_sweep_stores_no_row_and_a_rerun_resumes(victim, 
         reason = {"scheduler": "connection to the dask scheduler was lost", "worker": "no worker"}
         with pytest.raises(InfrastructureError, match=reason[victim]):
             run_sweep(
-                spec, out, scheduler=address, engine="python", on_row=on_row, worker_timeout=2.0,
+                spec, out, scheduler=address, engine="python", on_row=on_row, worker_timeout=3.0,
                 on_note=notes.append,
             )  # fmt: skip
     finally:
         _kill(procs)
+    if victim == "worker":  # said after WORKERLESS_NOTE, once
+        (note,) = notes
+        assert re.fullmatch(r"the dask cluster has had no worker for \d s; the sweep waits up to "
+                            r"3 s for one", note), note  # fmt: skip
     rows = ResultsTable(out).rows
     assert 3 <= len(rows) < 40 and {r["status"] for r in rows.values()} == {"ok"}
     address, procs = _cluster(tmp_path / "c2")
@@ -535,3 +544,26 @@ def test_a_diverged_run_is_an_error_not_a_fit_of_minus_inf(ssps):
         simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, observer_overrides={"Ntr3": 1e-300},
                      progress=False, **kw)  # fmt: skip
     assert simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, progress=False, **kw).fit > 90
+
+
+@pytest.mark.parametrize("ticks", [1e9, 1e16])
+def test_a_fixed_flavour_step_runs_a_bounded_number_of_ticks(fmu, ticks):
+    """Issue 26 also-seen: fmi3DoStep of 1e9 ticks (fmi3-fixed, no stop time) ran 23 minutes
+    uninterruptibly, and 1e16 was refused as "not a whole multiple of Ts". Both are refused
+    at once, with the real reason."""
+    import time
+
+    from fmpy.fmi1 import FMICallException
+    from fmu_driver import Driver
+
+    from flexobs.constants import TS
+    from flexobs.fmu.build import FMI3_FIXED
+
+    d = Driver(fmu("Plant", FMI3_FIXED))
+    d.initialize()
+    t0 = time.perf_counter()
+    with pytest.raises(FMICallException):
+        d.fmu.doStep(0.0, ticks * TS)
+    assert time.perf_counter() - t0 < 1.0
+    assert any("more than the 10000000 one step may run" in m for m in d.messages), d.messages
+    d.free()

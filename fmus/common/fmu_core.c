@@ -853,6 +853,10 @@ FmuStatus fmu_do_step(FmuInstance *I, const char *fn, double t, double h) {
     return run_substeps(I, fn, n);
 }
 
+/* the ticks one fmi3DoStep of the fixed flavour may run (4000 s simulated, ~15 s of CPU): the
+ * call cannot be interrupted, and 1e9 ticks ran 23 minutes (issue 26) */
+#define MAX_TICKS_PER_STEP 10000000
+
 /* n whole ticks from t_k, each the discrete update with the inputs set at t_k (held over the
  * step) and the sub-steps to the next tick; refused unless t + h = t_k + n*Ts, 1 <= n <= most. */
 static FmuStatus run_ticks(FmuInstance *I, const char *fn, double t, double h, int64_t most) {
@@ -863,6 +867,10 @@ static FmuStatus run_ticks(FmuInstance *I, const char *fn, double t, double h, i
     if (I->s.substep != 0)
         return fmu_fail(I, "%s: internal error: FMU time is between ticks", fn);
     q = h / MODEL_TS;
+    if (most > MAX_TICKS_PER_STEP && q > MAX_TICKS_PER_STEP + 0.5)
+        return fmu_fail(I, "%s: communicationStepSize %.17g s is %.3g ticks of Ts = %.17g, more "
+                           "than the %d one step may run: make several steps",
+                        fn, h, q, MODEL_TS, (int)MAX_TICKS_PER_STEP);
     n = q < 0.5 || q > 1e15 ? 0 : round_i64(q);
     if (n < 1 || n > most || !same_time(t + h, (double)(I->s.tick + n) * MODEL_TS)) {
         if (most == 1)
