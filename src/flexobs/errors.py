@@ -37,7 +37,7 @@ class ResourceError(FlexobsError, ValueError):
 
 class InfrastructureError(FlexobsError, RuntimeError):
     """The machinery a sweep's runs need failed: the scheduler or every worker lost, a cache
-    or disk unwritable. Never a run's result (ARCHITECTURE Sec. 6: the results table holds
+    or disk unwritable. Never a run's result (ARCHITECTURE Sec. 5: the results table holds
     only what the runs produced): the sweep stops, keeps what finished, and a plain rerun
     resumes the rest. The CLI prints it as one line with exit status 1."""
 

@@ -16,7 +16,10 @@ they are neither swept nor reused.
 Faults: the .ssp's bytes reach the workers as the result of a task (not scattered data), so
 the scheduler can make them again when a worker dies; the runs that worker held are run again
 on the others (dask reschedules them), and every run is recorded once.  A run that fails (in
-the FMU, in the design, or a worker that cannot load the FMUs) is a row with its reason.
+the FMU, in the design, or a worker that cannot load the FMUs) is a row with its reason.  The
+table holds only what the runs produced (ARCHITECTURE Sec. 5): a failure of the machinery (the
+scheduler lost, no worker left, a worker that cannot write its cache) is never a row; the
+sweep stops with an InfrastructureError and a plain rerun resumes.
 """
 
 from __future__ import annotations
@@ -173,9 +176,9 @@ def refused(row: Mapping[str, Any]) -> bool:
     return row["status"] != "ok" and row["error_type"] in REFUSALS
 
 
-#: a sweep whose cluster has had no worker this long says so (``on_note``) ...
+#: a sweep whose cluster has had no worker this long says so (``on_note``); it stops after
+#: ``run_sweep(worker_timeout=...)``, default :data:`flexobs.constants.WORKER_TIMEOUT`
 WORKERLESS_NOTE = 10.0
-#: ... and stops after WORKER_TIMEOUT by default (``run_sweep(worker_timeout=...)``)
 
 
 def resolve_ssp(ssp: str, build_dir: str | os.PathLike[str] = "build") -> Path:
@@ -222,7 +225,7 @@ def run_sweep(
     see :func:`execute_run`); default :func:`flexobs.cosim.engines.default_engine` (native
     where a C compiler is found).
 
-    The table holds only what the runs produced (ARCHITECTURE Sec. 6): when the machinery
+    The table holds only what the runs produced (ARCHITECTURE Sec. 5): when the machinery
     fails (the scheduler lost, no worker left for ``worker_timeout`` seconds, a worker that
     cannot write its cache) the sweep stops with an :class:`InfrastructureError`, keeping the
     rows that finished, and a plain rerun resumes. ``on_note``: told (one line) when the

@@ -174,7 +174,7 @@ def prepare_worker(ssp: SspBlob | str, engine: str = "python") -> None:
     folder and, for the native engine, the compiled tick loop. A failure here (a cache or disk
     that cannot be written, no compiler) is the worker's, not a run's: an
     :class:`~flexobs.errors.InfrastructureError`, which stops the sweep rather than becoming
-    a failed row of every run (ARCHITECTURE Sec. 6). Checked once per worker thread."""
+    a failed row of every run (ARCHITECTURE Sec. 5). Checked once per worker thread."""
     done: set[tuple[str, str]] | None = getattr(_local, "prepared", None)
     if done is None:
         done = _local.prepared = set()
