@@ -423,6 +423,7 @@ CASES = [
         "stop_tme",
         "{d}/qt.parquet",
     ),
+    ("sweep-worker-timeout", ["sweep", "{d}/ok.toml", "--worker-timeout", "0"], 2, "> 0", None),
     ("ssd-doctype", ["simulate", "{d}/doctype.ssp", "--stop-time", STOP], 2, "DOCTYPE", None),
     ("valid-design", ["design", "--model", "6", "--observer", "kalman", "--json"], 0, "", None),
     ("valid-simulate", [*SIM, "--variant", "4L", "--out", "{d}/ok.csv"], 0, "", None),

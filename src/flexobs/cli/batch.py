@@ -165,7 +165,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--worker-timeout",
-        type=types.finite_float,
+        type=types.positive_float,
         default=WORKER_TIMEOUT,
         metavar="SECONDS",
         help=f"stop when the cluster has had no worker this long (default {WORKER_TIMEOUT:g})",

@@ -12,6 +12,7 @@ __all__ = [
     "seed",
     "encoder_bits",
     "finite_float",
+    "positive_float",
     "add_coulomb_options",
 ]
 
@@ -50,6 +51,14 @@ def finite_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (a duration, a timeout)."""
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
     return value
 
 
