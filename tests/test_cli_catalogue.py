@@ -508,6 +508,29 @@ def test_a_diverged_run_is_an_error_row_and_its_warnings_are_held_back(files, ss
     assert "FMUError: the run diverged" in p.stdout
 
 
+def test_a_sweep_with_port_8787_busy_prints_nothing_on_stderr(files, tmp_path):
+    """Issue 26 also-seen: the local cluster's scheduler took dask's dashboard port 8787 for
+    its HTTP server and warned ("Port 8787 is already in use") when another dask had it."""
+    import socket
+
+    busy = socket.socket()
+    busy.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        busy.bind(("", 8787))
+        busy.listen()
+    except OSError:  # already taken: busy all the same
+        pass
+    try:
+        argv = ["sweep", str(files / "ok.toml"), "--workers", "1", "--out", "p.parquet"]
+        p = subprocess.run(
+            [sys.executable, "-m", "flexobs.cli", *argv], capture_output=True, text=True,
+            cwd=tmp_path, timeout=120,
+        )  # fmt: skip
+    finally:
+        busy.close()
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+
+
 def test_experiment_multisine_says_the_simulated_time(files, capsys):
     """Issue 26 also-seen: it printed the wall time where the user reads the simulated time."""
     assert (

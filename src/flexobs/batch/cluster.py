@@ -159,6 +159,9 @@ def cluster_client(workers: int = 2, scheduler: str | None = None) -> Iterator[A
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=None,
+                    # no dashboard, but the scheduler's HTTP server (health, metrics) would
+                    # take port 8787 and warn when it is busy (issue 26): any free port
+                    scheduler_kwargs={"dashboard_address": ":0"},
                     silence_logs=logging.CRITICAL,  # shutdown heartbeats log errors
                 )
                 client = Client(cluster)

@@ -325,8 +325,7 @@ def run_command(args: argparse.Namespace) -> int:
 
     # warnings (numpy's RuntimeWarnings, dask's) are held back: a failing command prints its
     # one line alone, a successful one its warnings after, one line each (issue 26)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+    with warnings.catch_warnings(record=True) as caught:  # the filters as they are
         try:
             check_outputs(args)
             status = int(args.func(args) or 0)
