@@ -416,11 +416,14 @@ def _run_dask(
     blob_f = client.submit(_ssp_task, blob, pure=False)
     traj_f: dict[str, Any] = {}
     groups = chunks(todo, n)
+    # this sweep's task keys: a stopped sweep cancels its tasks as it leaves, and a rerun on
+    # the same client must not submit keys the scheduler is still cancelling
+    sweep = os.urandom(4).hex()
     deps = []
     for group in groups:
         tk = group[0].trajectory_key
         if tk is not None and tk not in traj_f:
-            traj_f[tk] = client.submit(trajectory_task, group[0], key=tk, pure=False)
+            traj_f[tk] = client.submit(trajectory_task, group[0], key=f"{tk}-{sweep}", pure=False)
         deps.append(traj_f[tk] if tk is not None else None)
     # one call for all chunks (client.submit per task costs ~1 ms each on the client)
     fs = client.map(
@@ -429,7 +432,7 @@ def _run_dask(
         [blob_f] * len(groups),
         deps,
         [engine] * len(groups),
-        key=[f"runs-{g[0].key}-{len(g)}" for g in groups],
+        key=[f"runs-{g[0].key}-{len(g)}-{sweep}" for g in groups],
         pure=False,
     )
     futures = dict(zip(fs, groups, strict=True))
