@@ -333,3 +333,237 @@ def test_reference_multisine_components_within_the_fmus_range():
         with pytest.raises(ParameterError, match=r"1\.\.256 components"):
             ExcitationConfig(n_components=bad)
     ExcitationConfig(n_components=256)
+
+
+# ------------------------------------------------------------- issue 26: sweep specs refused
+
+
+@pytest.mark.parametrize("name", ["../../x", "/tmp/x", "a/b", "a\\b", ".hidden", "..", " "])
+def test_an_experiment_name_is_a_plain_file_name(name):
+    from flexobs.batch.spec import parse_spec
+    from flexobs.errors import InputError
+
+    data = {"experiment": {"name": name}, "defaults": {"variant": "4L"}}
+    with pytest.raises(InputError, match="must be a plain file name"):
+        parse_spec(data)
+    assert parse_spec({**data, "experiment": {"name": "ok-1.v2"}}).name == "ok-1.v2"
+
+
+@pytest.mark.parametrize(
+    "trajectory, message",
+    [
+        ({"accel": 1e-300}, r"swings the link 9e\+298 rad"),
+        ({"hold": 1e6}, r"swings the link"),
+        ({"bandwidth_hz": 5000.0}, r"bandwidth_hz = 5000 Hz is above the tick's 1250 Hz"),
+        ({"dither_rms": 0.1, "dither_f_min": 60.0}, r"dither_f_min must be below"),
+    ],
+)
+def test_trajectory_values_that_would_overflow_are_refused(trajectory, message):
+    from flexobs.batch.spec import parse_spec
+    from flexobs.errors import InputError
+
+    data = {
+        "defaults": {"variant": "4L", "trajectory": "t"},
+        "trajectories": {"t": trajectory},
+    }
+    with pytest.raises(InputError, match=message):
+        parse_spec(data)
+
+
+# ------------------------------------- issue 26: a sweep's machinery failing is not a run's row
+
+
+def _dask(args, folder, log):
+    """A ``dask scheduler``/``dask worker`` process (dask's CLI, through this interpreter) in
+    its own session (killed as a group) and its own cache folder."""
+    import os
+    import subprocess
+    import sys
+
+    folder.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "FLEXOBS_CACHE_DIR": str(folder / "cache")}
+    cmd = [sys.executable, "-m", f"distributed.cli.dask_{args[0]}", *args[1:]]
+    out = open(folder / log, "wb")  # noqa: SIM115 -- kept by the process
+    return subprocess.Popen(
+        cmd, cwd=folder, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+    )
+
+
+def _cluster(folder):
+    """A scheduler and one single-threaded worker on the loopback address: (address, procs)."""
+    import json
+    import time
+
+    info = folder / "scheduler.json"
+    s = _dask(
+        ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+         "--scheduler-file", str(info)],
+        folder, "scheduler.log",
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not info.is_file() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    address = json.loads(info.read_text())["address"]
+    w = _dask(["worker", address, "--nthreads", "1", "--no-dashboard"], folder / "w", "w.log")
+    from dask.distributed import Client
+
+    with Client(address, timeout=30) as c:
+        c.wait_for_workers(1, timeout=60)
+    return address, {"scheduler": s, "worker": w}
+
+
+def _kill(procs):
+    import os
+    import signal
+
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+
+
+def _sweep_spec(ssp, n):
+    from flexobs.batch.spec import parse_spec
+
+    return parse_spec(
+        {
+            "experiment": {"name": "lost", "ssp": str(ssp)},
+            "defaults": {"stop_time": 0.4, "variant": "4L"},
+            "grid": {"seed": list(range(n))},
+        }
+    )
+
+
+@pytest.mark.parametrize("victim", ["scheduler", "worker"])
+def test_losing_the_cluster_mid_sweep_stores_no_row_and_a_rerun_resumes(
+    victim, ssps, tmp_path, monkeypatch
+):
+    """Issue 26 items 5 and "also seen": the scheduler lost mid-sweep stored the runs that never
+    ran as failed rows (and a rerun skipped them); every worker lost made the sweep wait forever
+    and silently. Now both stop the sweep with an InfrastructureError, the table holds the
+    finished runs only, and a rerun on a fresh cluster runs the rest."""
+    import os
+    import re
+    import signal
+
+    from flexobs.batch import runner
+    from flexobs.batch.runner import ResultsTable, run_sweep
+    from flexobs.errors import InfrastructureError
+
+    monkeypatch.setattr(runner, "WORKERLESS_NOTE", 1.0)
+    spec = _sweep_spec(ssps["fmi3"], 40)
+    out = tmp_path / "lost.parquet"
+    address, procs = _cluster(tmp_path / "c1")
+    notes: list[str] = []
+    seen: list[dict] = []
+
+    def on_row(row):
+        seen.append(row)
+        if len(seen) == 3:
+            os.killpg(procs[victim].pid, signal.SIGKILL)
+
+    try:
+        reason = {"scheduler": "connection to the dask scheduler was lost", "worker": "no worker"}
+        with pytest.raises(InfrastructureError, match=reason[victim]):
+            run_sweep(
+                spec, out, scheduler=address, engine="python", on_row=on_row, worker_timeout=3.0,
+                on_note=notes.append,
+            )  # fmt: skip
+    finally:
+        _kill(procs)
+    if victim == "worker":  # said after WORKERLESS_NOTE, once
+        (note,) = notes
+        assert re.fullmatch(r"the dask cluster has had no worker for \d s; the sweep waits up to "
+                            r"3 s for one", note), note  # fmt: skip
+    rows = ResultsTable(out).rows
+    assert 3 <= len(rows) < 40 and {r["status"] for r in rows.values()} == {"ok"}
+    address, procs = _cluster(tmp_path / "c2")
+    try:
+        again = run_sweep(spec, out, scheduler=address, engine="python")
+    finally:
+        _kill(procs)
+    assert again.skipped == len(rows) and again.executed == 40 - len(rows)
+    assert {r["status"] for r in again.rows} == {"ok"}
+
+
+def test_a_worker_that_cannot_write_its_cache_stops_the_sweep(ssps, tmp_path, monkeypatch):
+    """Issue 26 item 10 on a worker of another machine: its unwritable cache is the worker's
+    failure (InfrastructureError), not a failed row of each run."""
+    from flexobs.batch import worker
+    from flexobs.errors import InfrastructureError
+
+    monkeypatch.setenv("FLEXOBS_CACHE_DIR", str(tmp_path / "file" / "cache"))
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setattr(worker, "_local", type(worker._local)())
+    blob = worker.SspBlob("x.ssp", "0" * 64, b"PK")
+    run = _sweep_spec(ssps["fmi3"], 1).runs[0]
+    with pytest.raises(InfrastructureError, match=r"cannot run the sweep: .*cache folder"):
+        worker.execute_runs([run], blob)
+
+
+def test_available_memory_is_the_least_of_machine_limit_and_cgroup(tmp_path, monkeypatch):
+    """Issue 26 item 9: the room under RLIMIT_AS and a cgroup limit count, not only the
+    machine's MemAvailable."""
+    import resource
+
+    from flexobs import memory
+
+    monkeypatch.setattr(memory, "machine_memory", lambda: 64 << 30)
+    monkeypatch.setattr(memory, "_cgroup_room", lambda: None)
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    assert memory.available_memory() == (64 << 30 if soft == resource.RLIM_INFINITY else
+                                         min(64 << 30, memory._address_space_room()))  # fmt: skip
+    monkeypatch.setattr(memory, "_address_space_room", lambda: 3 << 30)
+    assert memory.available_memory() == 3 << 30
+    # a cgroup v2 limit of 2 GiB with 0.5 GiB in use
+    group = tmp_path / "user.slice" / "run"
+    group.mkdir(parents=True)
+    (group / "memory.max").write_text(str(2 << 30))
+    (group / "memory.current").write_text(str(1 << 29))
+    proc = tmp_path / "cgroup"
+    proc.write_text("0::/user.slice/run\n")
+    monkeypatch.undo()
+    monkeypatch.setattr(memory, "CGROUP_ROOT", str(tmp_path))
+    real_open = open
+
+    def fake_open(path, *a, **k):
+        return real_open(proc if path == "/proc/self/cgroup" else path, *a, **k)
+
+    monkeypatch.setattr("builtins.open", fake_open)
+    assert memory._cgroup_room() == (2 << 30) - (1 << 29)
+    (group / "memory.max").write_text("max\n")
+    assert memory._cgroup_room() is None
+
+
+def test_a_diverged_run_is_an_error_not_a_fit_of_minus_inf(ssps):
+    """Issue 26 also-seen: the LPV Observer with Ntr3 = 1e-300 ran to "fit -inf %", exit 0."""
+    from flexobs.ssp.simulation import simulate_ssp
+
+    kw = {"params": "two-axis", "variant": "6L+coulomb+do+lpv", "excitation": "two-axis"}
+    with pytest.raises(FMUError, match=r"the run diverged: the Observer's dq2_hat reaches"):
+        simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, observer_overrides={"Ntr3": 1e-300},
+                     progress=False, **kw)  # fmt: skip
+    assert simulate_ssp(ssps["two-axis-fmi3"], stop_time=1.0, progress=False, **kw).fit > 90
+
+
+@pytest.mark.parametrize("ticks", [1e9, 1e16])
+def test_a_fixed_flavour_step_runs_a_bounded_number_of_ticks(fmu, ticks):
+    """Issue 26 also-seen: fmi3DoStep of 1e9 ticks (fmi3-fixed, no stop time) ran 23 minutes
+    uninterruptibly, and 1e16 was refused as "not a whole multiple of Ts". Both are refused
+    at once, with the real reason."""
+    import time
+
+    from fmpy.fmi1 import FMICallException
+    from fmu_driver import Driver
+
+    from flexobs.constants import TS
+    from flexobs.fmu.build import FMI3_FIXED
+
+    d = Driver(fmu("Plant", FMI3_FIXED))
+    d.initialize()
+    t0 = time.perf_counter()
+    with pytest.raises(FMICallException):
+        d.fmu.doStep(0.0, ticks * TS)
+    assert time.perf_counter() - t0 < 1.0
+    assert any("more than the 10000000 one step may run" in m for m in d.messages), d.messages
+    d.free()

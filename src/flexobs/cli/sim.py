@@ -87,6 +87,35 @@ GENERIC_OPTIONS = {"start_time": "--start-time", "step_size": "--step-size", "re
                    "timeout": "--timeout", "isolate": "--isolate"}  # fmt: skip
 
 
+#: what --plot holds per byte of the run's recording (matplotlib's copies of the lines and
+#: their paths): measured, peak RSS 390 MB with --plot against 136 MB without for a 400 s run
+#: (1e6 ticks, 104 MB recorded), 245 against 93 MB at 200 s; 3.5, the issue-26 probe's figure
+PLOT_FACTOR = 3.5
+
+
+def _check_plot_fits(stop_time: float) -> None:
+    """Refuse a --plot that would not fit before the run, not after it (issue 26 item 9)."""
+    from flexobs.constants import TS
+    from flexobs.memory import check_fits
+    from flexobs.ssp.simulation import recording_bytes
+
+    ticks = max(0, round(stop_time / TS)) if stop_time == stop_time else 0
+    check_fits(
+        (1.0 + PLOT_FACTOR) * recording_bytes(ticks),
+        f"a run of {stop_time:g} s with --plot ({ticks} ticks, drawn)",
+        "shorten the stop time or drop --plot",
+    )
+
+
+def _no_fit(time) -> str:
+    """Why a run has no fit: too short, or a constant dq2 (a robot at rest, issue 26 item 3)."""
+    from flexobs.constants import FIT_START, TS
+
+    if len(time) <= int(round(FIT_START / TS)) + 1:
+        return "n/a (the run ends before 0.2 s)"
+    return "n/a (constant reference)"
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from flexobs.cosim.system import component_names
 
@@ -115,6 +144,8 @@ def _simulate_ours(args: argparse.Namespace) -> int:
         raise InputError("--seed draws the Excitation's signal, which --input replaces: give one")
     stop_time = 4.0 if args.stop_time is None else args.stop_time
     args.engine = args.engine or "python"
+    if args.plot:
+        _check_plot_fits(stop_time)
     r = simulate_ssp(
         args.ssp,
         variant=args.variant or "6L+coulomb+do",
@@ -131,7 +162,7 @@ def _simulate_ours(args: argparse.Namespace) -> int:
         f"{args.seed if args.seed is not None else 'default'}, {stop_time:g} s"
     )
     print(title)
-    fit = "n/a (the run ends before 0.2 s)" if r.fit is None else f"{r.fit:.3f} %"
+    fit = f"{r.fit:.3f} %" if r.fit is not None else _no_fit(r.signals["time"])
     print(
         f"fit of dq2 (after 0.2 s): {fit}   "
         f"({r.realtime_factor:.3g}x real time, {r.us_per_tick:.1f} us per tick, "

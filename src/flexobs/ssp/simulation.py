@@ -21,13 +21,20 @@ from typing import Any
 import numpy as np
 
 from flexobs.constants import FIT_START, TS
-from flexobs.errors import FlexobsError, InputError, SSPError
+from flexobs.errors import FlexobsError, FMUError, InputError, SSPError
 from flexobs.memory import check_fits
-from flexobs.model.metrics import fit_percent
+from flexobs.model.metrics import fit_or_none
 from flexobs.model.params import PlantParams
 from flexobs.model.variants import Variant
 
-__all__ = ["SIGNALS", "LoadedSystem", "SimulationResult", "simulate_ssp", "default_ssp"]
+__all__ = [
+    "SIGNALS",
+    "LoadedSystem",
+    "SimulationResult",
+    "simulate_ssp",
+    "default_ssp",
+    "recording_bytes",
+]
 
 #: recorded signals: column name -> SSP connector
 SIGNALS = {
@@ -252,7 +259,7 @@ def simulate_ssp(
     # number of ticks (the master's message), or a run whose signals would not fit in memory
     n_run = TimeBase(tick=TS, clocks={}).ticks(float(stop_time))
     check_fits(
-        8.0 * n_run * (len(SIGNALS) + len(extra_signals) + 4),  # + time, the fit's temporaries
+        recording_bytes(n_run, len(extra_signals)),
         f"a run of {stop_time:g} s ({n_run} ticks, "
         f"{len(SIGNALS) + len(extra_signals)} recorded signals)",
     )
@@ -300,7 +307,8 @@ def simulate_ssp(
         override["Excitation.Iref2"] = samples[:n]
     if input_csv is not None:
         n = _input_ticks(stop_time, str(input_csv))
-        cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS)
+        # the run's ticks only: memory and time bounded by the run, not by the log's length
+        cols = read_csv_columns(input_csv, ["Iref2"], time_column="time", tick=TS, max_rows=n)
         if cols["Iref2"].size < n:
             raise InputError(
                 f"{input_csv}: {cols['Iref2'].size} samples cover less than the stop time "
@@ -323,14 +331,26 @@ def simulate_ssp(
     for ep in extra_signals:
         signals[ep] = raw[ep]
     k0 = int(round(FIT_START / TS))
-    fit = (
-        fit_percent(signals["dq2"][k0:], signals["dq2_hat"][k0:])
-        if len(signals["dq2"]) > k0 + 1
-        else None  # the fit starts after 0.2 s, as in the paper's tables
-    )
+    # None before 0.2 s (the fit starts there, as in the paper's tables) and for a constant
+    # dq2 (a robot at rest), where the fit is undefined: the run's signals still count
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run is refused below
+        fit = fit_or_none(signals["dq2"][k0:], signals["dq2_hat"][k0:])
+    if fit is not None and not math.isfinite(fit):
+        # e.g. the LPV Observer with Ntr3 = 1e-300 printed "fit -inf %" with exit 0 (issue 26)
+        peak = float(np.max(np.abs(signals["dq2_hat"][k0:])))
+        raise FMUError(
+            f"the run diverged: the Observer's dq2_hat reaches {peak:.3g} rad/s, so the fit is "
+            "not a number; check the Observer's parameters (e.g. Ntr3 > 0 of a real gear)"
+        )
     return SimulationResult(
         signals, fit, str(Variant.parse(variant)), stats.us_per_tick, stats.seconds
     )
+
+
+def recording_bytes(ticks: int, extra_signals: int = 0) -> float:
+    """The memory a run of ``ticks`` holds: its recorded signals, the time, the fit's
+    temporaries (float64 each); what :func:`simulate_ssp` checks before it starts."""
+    return 8.0 * ticks * (len(SIGNALS) + extra_signals + 4)
 
 
 def _input_ticks(stop_time: float, source: str) -> int:
