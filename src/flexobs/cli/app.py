@@ -38,15 +38,10 @@ def _load_g(path: str) -> np.ndarray:
     return G
 
 
-def _design_from_args(args: argparse.Namespace, variant: str):
-    from flexobs.design import design_observer
-    from flexobs.ssp.parameters import get_params
-
-    params = get_params(args.params)
+def design_options(args: argparse.Namespace) -> dict:
+    """The keyword arguments of ``design_observer`` that ``_add_design_options`` parsed."""
     preset = args.preset or ("identified" if args.params == "identified" else "simulation")
-    return design_observer(
-        variant,
-        params,
+    return dict(
         poles_hz=args.poles_hz,
         preset=preset,
         kalman_G=_load_g(args.kalman_g) if args.kalman_g else None,
@@ -55,6 +50,13 @@ def _design_from_args(args: argparse.Namespace, variant: str):
         do_order=args.do_order,
         do_pole_hz=args.do_pole_hz,
     )
+
+
+def _design_from_args(args: argparse.Namespace, variant: str):
+    from flexobs.design import design_observer
+    from flexobs.ssp.parameters import get_params
+
+    return design_observer(variant, get_params(args.params), **design_options(args))
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -281,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(func=func)
 
     from flexobs.cli import batch as cli_batch
+    from flexobs.cli import export_c as cli_export_c
     from flexobs.cli import identify as cli_identify
     from flexobs.cli import sim as cli_sim
     from flexobs.cli import tune as cli_tune
@@ -289,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_tune.register(sub)
     cli_sim.register(sub)
     cli_batch.register(sub)
+    cli_export_c.register(sub, _add_design_options)
     return parser
 
 

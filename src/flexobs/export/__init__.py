@@ -88,17 +88,21 @@ def export_c(
     params: PlantParams,
     real: str = "double",
     test: bool = True,
+    tolerance: float | None = None,
 ) -> ExportedC:
     """The files of ``d`` with names ``prefix`` (``test``: NAME_test.c's vectors: 1 s of the
-    default scenario on ``params`` through the numpy reference; double precision only, the
-    float32 build's deviation is measured, not asserted to the bit)."""
+    default scenario on ``params`` through the numpy reference, checked to the bit; a float32
+    build's dq2_hat within ``tolerance`` [rad/s], which ``real="float"`` needs)."""
+    if real == "float" and test and tolerance is None:
+        raise ValueError("a float32 export's test needs a tolerance (float32.float32_checks)")
     check_prefix(prefix)
     header = c_header(d, prefix, provenance, real)
     source = c_source(d, prefix, provenance, real)
     text = ""
     if test:
         sc = scenario(params, d.lpv is not None, TEST_SECONDS)
-        text = test_source(d, prefix, provenance, sc, reference_outputs(d, sc))
+        tol = tolerance if real == "float" else None
+        text = test_source(d, prefix, provenance, sc, reference_outputs(d, sc), tol)
     return ExportedC(prefix, real, header, source, text, d)
 
 

@@ -88,10 +88,17 @@ def fit(sc: Scenario, dq2_hat: np.ndarray) -> float:
 
 
 def test_source(
-    d: ExportDesign, prefix: str, provenance: Sequence[str], sc: Scenario, expected: np.ndarray
+    d: ExportDesign,
+    prefix: str,
+    provenance: Sequence[str],
+    sc: Scenario,
+    expected: np.ndarray,
+    tolerance: float | None = None,
 ) -> str:
     """NAME_test.c: runs NAME_step over the vectors and prints one line; exit status 0 when
-    every dq2_hat, d_hat, e of every tick and x_hat of the last equal the reference's bits."""
+    every dq2_hat, d_hat, e of every tick and x_hat of the last equal the reference's bits, or
+    for a float32 build (``tolerance`` [rad/s]) when every dq2_hat lies within ``tolerance``
+    of the (double) reference's."""
     P = prefix
     cols = [sc.Iref2, sc.q2m] + ([sc.q3m] if d.lpv is not None else [])
     inputs = ",\n".join(
@@ -101,12 +108,13 @@ def test_source(
         "    {" + ", ".join(literal(v) for v in expected[k, :3]) + "}" for k in range(sc.ticks)
     )
     last = ", ".join(literal(v) for v in expected[-1, 3:])
-    q3 = "        in.q3m = IN[k][2];\n" if d.lpv is not None else ""
+    q3 = "        in.q3m = (@REAL@)IN[k][2];\n" if d.lpv is not None else ""
     head = [f"{P}_test.c -- test vectors of {P}.c from the numpy reference: {sc.name}."]
     head += [*provenance, "Build and run with your own flags, e.g."]
     head.append(f"  cc -std=c99 -O2 {P}.c {P}_test.c -lm -o {P}_test && ./{P}_test")
-    text = _TEST_MAIN
+    text = _TEST_MAIN if tolerance is None else _TEST_MAIN_FLOAT32
     for key, value in (
+        ("@TOL@", literal(tolerance or 0.0)),
         ("@P@", P),
         ("@K@", str(sc.ticks)),
         ("@NI@", str(len(cols))),
@@ -115,6 +123,7 @@ def test_source(
         ("@OUT@", outs),
         ("@LAST@", last),
         ("@Q3@", q3),
+        ("@REAL@", "double" if tolerance is None else "float"),
         ("@VARIANT@", str(d.variant)),
     ):
         text = text.replace(key, value)
@@ -145,8 +154,8 @@ int main(void) {
     @P@_init(&s);
     in.tau_pred = 0.0;
     for (k = 0; k < K; k++) {
-        in.Iref2 = IN[k][0];
-        in.q2m = IN[k][1];
+        in.Iref2 = (@REAL@)IN[k][0];
+        in.q2m = (@REAL@)IN[k][1];
 @Q3@        @P@_step(&s, &in, &out);
         if (!same(out.dq2_hat, OUT[k][0]) || !same(out.d_hat, OUT[k][1]) ||
             !same(out.e, OUT[k][2])) {
@@ -163,6 +172,47 @@ int main(void) {
             return 1;
         }
     printf("@P@_test: PASS: @VARIANT@, %d ticks equal the numpy reference bit for bit\n", K);
+    return 0;
+}
+"""
+
+_TEST_MAIN_FLOAT32 = r"""#include "@P@.h"
+
+#include <math.h>
+#include <stdio.h>
+
+#define K @K@
+#define TOL @TOL@ /* twice the largest deviation measured at export, over 4 s */
+
+static const double IN[K][@NI@] = {
+@IN@};
+/* the double reference's dq2_hat, d_hat, e per tick */
+static const double OUT[K][3] = {
+@OUT@};
+
+int main(void) {
+    static @P@_state s;
+    @P@_input in;
+    @P@_output out;
+    double worst = 0.0;
+    int k;
+    @P@_init(&s);
+    in.tau_pred = 0.0f;
+    for (k = 0; k < K; k++) {
+        double dev;
+        in.Iref2 = (@REAL@)IN[k][0];
+        in.q2m = (@REAL@)IN[k][1];
+@Q3@        @P@_step(&s, &in, &out);
+        dev = fabs((double)out.dq2_hat - OUT[k][0]);
+        if (!(dev <= TOL)) {
+            printf("@P@_test: FAIL at tick %d: dq2_hat %.9g, the reference's %.17g "
+                   "(tolerance %g)\n", k, (double)out.dq2_hat, OUT[k][0], TOL);
+            return 1;
+        }
+        if (dev > worst) worst = dev;
+    }
+    printf("@P@_test: PASS: @VARIANT@ in float32, %d ticks within %.3g rad/s of the numpy "
+           "reference (tolerance %.3g)\n", K, worst, TOL);
     return 0;
 }
 """
