@@ -5,8 +5,10 @@ the float32 check, ``flexobs export-c --report`` and benchmarks/export_c.py.
 The binary's two modes, ``BIN PREFIX 0`` streams: rows of 4 doubles (Iref2, q2m, tau_pred,
 q3m) on stdin, rows of 3 + n doubles (dq2_hat, d_hat, e, x_hat) on stdout, native byte order;
 ``BIN PREFIX ITERS`` times ITERS steps one by one over the rows on stdin, cycled, and prints
-``ns_median M ns_max X ns_timer T``: the median and the largest step and the median of an
-empty timed interval (the clock's own cost, not subtracted).
+``ns_median M ns_max X ns_timer T ns_mean A``: the median and the largest step, the median
+of an empty timed interval (the clock's own cost, not subtracted) and the mean step of the same
+steps run again in 10 timed loops, the least disturbed of them (no clock per step: finer than
+the clock's resolution).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ __all__ = [
     "build",
     "run_outputs",
     "time_steps",
+    "StepTimes",
     "MAX_BENCH_ROWS",
 ]
 
@@ -62,7 +65,8 @@ static int run_{P}(long iters) {{
     static {P}_state s;
     {P}_input in;
     {P}_output out;
-    long it, n;
+    long it, n, chunk;
+    double best = 0.0;
     {P}_init(&s);
     if (iters == 0) {{
         double r[4];
@@ -91,7 +95,20 @@ static int run_{P}(long iters) {{
         times[it] = t1 - t0;
         sink += (double)out.dq2_hat;
     }}
-    return report(iters);
+    for (chunk = 0; chunk < 10; chunk++) {{ /* the same steps again in 10 timed loops */
+        const long first = chunk * (iters / 10), end = first + iters / 10;
+        const double t0 = now_ns();
+        for (it = first; it < end; it++) {{
+            set_{P}(&in, rows[it % n]);
+            {P}_step(&s, &in, &out);
+            sink += (double)out.dq2_hat;
+        }}
+        if (end > first) {{
+            const double m = (now_ns() - t0) / (double)(end - first);
+            if (chunk == 0 || m < best) best = m;
+        }}
+    }}
+    return report(iters, best);
 }}
 """
 
@@ -129,7 +146,7 @@ static int cmp(const void *a, const void *b) {{
     return (x > y) - (x < y);
 }}
 
-static int report(long iters) {{
+static int report(long iters, double mean) {{
     double mx = 0.0, med, timer;
     long it;
     for (it = 0; it < iters; it++)
@@ -142,7 +159,7 @@ static int report(long iters) {{
     }}
     qsort(times, (size_t)iters, sizeof times[0], cmp);
     timer = times[iters / 2];
-    printf("ns_median %.1f ns_max %.1f ns_timer %.1f\\n", med, mx, timer);
+    printf("ns_median %.1f ns_max %.1f ns_timer %.1f ns_mean %.2f\\n", med, mx, timer, mean);
     return 0;
 }}
 """
@@ -221,10 +238,18 @@ def run_outputs(binary: Binary, prefix: str, n: int, inputs: np.ndarray) -> np.n
     return out.reshape(len(inputs), 3 + n)
 
 
-def time_steps(
-    binary: Binary, prefix: str, inputs: np.ndarray, iterations: int
-) -> tuple[float, float, float]:
-    """(median, max, timer) ns of ``iterations`` steps of ``prefix`` (module docstring)."""
+@dataclass(frozen=True)
+class StepTimes:
+    """ns per step of one export (module docstring)."""
+
+    median: float
+    max: float
+    timer: float
+    mean: float
+
+
+def time_steps(binary: Binary, prefix: str, inputs: np.ndarray, iterations: int) -> StepTimes:
+    """The times of ``iterations`` steps of ``prefix`` (module docstring)."""
     rows = np.ascontiguousarray(inputs[:MAX_BENCH_ROWS], dtype=np.float64).tobytes()
     f = _run(binary, [prefix, str(int(iterations))], rows, 600).decode().split()
-    return float(f[1]), float(f[3]), float(f[5])
+    return StepTimes(float(f[1]), float(f[3]), float(f[5]), float(f[7]))
