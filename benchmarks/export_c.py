@@ -4,16 +4,16 @@ FMU's model code and the 400 us tick.
 What is measured: ``NAME_step`` of the generated library (double and float32), compiled by the
 machine's C compiler with the export's strict flags (-std=c99 -O2, no LTO: the step is its own
 translation unit), called once per tick over 10^6 ticks of the default scenario's inputs (2 s,
-cycled; two axes moving for +lpv), each step timed alone with clock_gettime: the median and the
-maximum over the 10^6, so that the worst case shows (on a shared, non-real-time machine the
-maximum is a preemption, not the code: a controller's real-time task sees the median plus its
-cache misses), and the mean of the same steps run again in 10 timed loops, the least disturbed
-(no clock per step: finer than the clock's resolution, 10 ns on some machines). The median and
-the maximum include the clock's own cost, printed as "timer" (an empty timed interval's
-median). Beside it, the FMU's model code per tick (``flexobs.fmu.step_cost``: the Observer's
-and DO's model_outputs + model_tick in a harness, the mean per tick, best of the repetitions),
-and the multiply-adds per step read off the C code (step_cost's counts; +lpv: the tick's plus
-1/25 of a schedule). The share is the export's maximum over Ts = 400 us.
+cycled; two axes moving for +lpv), each step timed alone with clock_gettime: the median, the
+99.9th percentile and the maximum over the 10^6, so that the worst case shows (on a shared,
+non-real-time machine the maximum is a preemption, not the code; a controller's real-time task
+sees the median plus its cache misses). These include the clock's own cost, printed as "timer"
+(an empty timed interval's median). The mean is that of the same steps run again in 10 timed
+loops, the least disturbed (no clock per step: finer than the clock's resolution, 10 ns on
+some machines). Beside it, the FMU's model code per tick (``flexobs.fmu.step_cost``: the
+Observer's and DO's model_outputs + model_tick in a harness, the mean per tick, best of the
+repetitions), and the multiply-adds per step read off the C code (step_cost's counts; +lpv:
+the tick's plus 1/25 of a schedule). The share is the export's maximum over Ts = 400 us.
 
 Run from the repository: ``python benchmarks/export_c.py [--iterations 1000000]
 [--fmu-iterations 500000] [--variants 6K+coulomb 6L+do+lpv ...]``.
@@ -93,8 +93,8 @@ def main() -> None:
     fmu = fmu_costs(designs, args.fmu_iterations, args.reps)
     budget = TS * 1e9
     head = (
-        f"{'variant':<20}{'MAC':>5}{'double: mean':>14}{'median':>8}{'max':>9}"
-        f"{'float32: mean':>15}{'median':>8}{'max':>9}{'FMU model':>11}{'max/Ts':>8}"
+        f"{'variant':<20}{'MAC':>5}{'double: mean':>13}{'med':>5}{'p99.9':>7}{'max':>9}"
+        f"{'float32: mean':>14}{'med':>5}{'p99.9':>7}{'max':>9}{'FMU model':>10}{'max/Ts':>8}"
     )
     print(f"ns per step; Ts = {budget:.0f} ns")
     print(head)
@@ -111,9 +111,9 @@ def main() -> None:
             key = str(d.variant.without_do()) if d.lpv is not None else str(d.variant)
             f = fmu.get(key, float("nan"))
             print(
-                f"{str(d.variant):<20}{macs(d):>5.0f}{a.mean:>14.1f}{a.median:>8.0f}{a.max:>9.0f}"
-                f"{b.mean:>15.1f}{b.median:>8.0f}{b.max:>9.0f}{f:>11.1f}"
-                f"{max(a.max, b.max) / budget:>8.1%}"
+                f"{str(d.variant):<20}{macs(d):>5.0f}{a.mean:>13.1f}{a.median:>5.0f}"
+                f"{a.p999:>7.0f}{a.max:>9.0f}{b.mean:>14.1f}{b.median:>5.0f}{b.p999:>7.0f}"
+                f"{b.max:>9.0f}{f:>10.1f}{max(a.max, b.max) / budget:>8.1%}"
             )
     print(f"timer: {timer:.0f} ns per empty timed interval (inside the medians and maxima)")
     print("FMU model: observer + DO model code per tick (mean, best of the repetitions); LPV +do:")

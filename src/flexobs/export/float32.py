@@ -144,5 +144,5 @@ def format_row(c: Float32Check) -> str:
 def format_report(checks: Sequence[Float32Check], skipped: dict[str, str]) -> str:
     """The table of ``--report``: one row per variant, then the variants a design refused."""
     lines = [HEADER, *(format_row(c) for c in checks)]
-    lines += [f"{v:<22}not designed: {why}" for v, why in skipped.items()]
+    lines += [f"{v:<22}not designed: {why.split(':')[0]}" for v, why in skipped.items()]
     return "\n".join(lines)

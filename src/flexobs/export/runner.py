@@ -5,10 +5,10 @@ the float32 check, ``flexobs export-c --report`` and benchmarks/export_c.py.
 The binary's two modes, ``BIN PREFIX 0`` streams: rows of 4 doubles (Iref2, q2m, tau_pred,
 q3m) on stdin, rows of 3 + n doubles (dq2_hat, d_hat, e, x_hat) on stdout, native byte order;
 ``BIN PREFIX ITERS`` times ITERS steps one by one over the rows on stdin, cycled, and prints
-``ns_median M ns_max X ns_timer T ns_mean A``: the median and the largest step, the median
+``ns_median M ns_max X ns_timer T ns_mean A ns_p999 P``: the median and the largest step, the median
 of an empty timed interval (the clock's own cost, not subtracted) and the mean step of the same
 steps run again in 10 timed loops, the least disturbed of them (no clock per step: finer than
-the clock's resolution).
+the clock's resolution), and the 99.9th percentile of the timed steps.
 """
 
 from __future__ import annotations
@@ -147,19 +147,21 @@ static int cmp(const void *a, const void *b) {{
 }}
 
 static int report(long iters, double mean) {{
-    double mx = 0.0, med, timer;
+    double mx = 0.0, med, p999, timer;
     long it;
     for (it = 0; it < iters; it++)
         if (times[it] > mx) mx = times[it];
     qsort(times, (size_t)iters, sizeof times[0], cmp);
     med = times[iters / 2];
+    p999 = times[iters - 1 - iters / 1000];
     for (it = 0; it < iters; it++) {{
         const double t0 = now_ns();
         times[it] = now_ns() - t0;
     }}
     qsort(times, (size_t)iters, sizeof times[0], cmp);
     timer = times[iters / 2];
-    printf("ns_median %.1f ns_max %.1f ns_timer %.1f ns_mean %.2f\\n", med, mx, timer, mean);
+    printf("ns_median %.1f ns_max %.1f ns_timer %.1f ns_mean %.2f ns_p999 %.1f\\n", med, mx,
+           timer, mean, p999);
     return 0;
 }}
 """
@@ -246,10 +248,11 @@ class StepTimes:
     max: float
     timer: float
     mean: float
+    p999: float  # the 99.9th percentile
 
 
 def time_steps(binary: Binary, prefix: str, inputs: np.ndarray, iterations: int) -> StepTimes:
     """The times of ``iterations`` steps of ``prefix`` (module docstring)."""
     rows = np.ascontiguousarray(inputs[:MAX_BENCH_ROWS], dtype=np.float64).tobytes()
     f = _run(binary, [prefix, str(int(iterations))], rows, 600).decode().split()
-    return StepTimes(float(f[1]), float(f[3]), float(f[5]), float(f[7]))
+    return StepTimes(*(float(f[i]) for i in (1, 3, 5, 7, 9)))
