@@ -129,6 +129,18 @@ def test_aarch64_under_qemu_bit_exact(exports, vectors, tmp_path):
         emulator=("qemu-aarch64",),
     )
     _assert_bit_exact(b, exports, vectors)
+    # gcc's own default mode (GNU C, which contracts into fused multiply-adds where the CPU
+    # has them) differs in the last bits without the file's pragma; with it, it is exact too
+    some = [e for e in exports if str(e.design.variant) in ("4L", "6K+coulomb+do")]
+    gnu = build(
+        some,
+        tmp_path / "gnu",
+        "aarch64-linux-gnu-gcc",
+        flags=("-O2",),
+        link_flags=("-static", "-lm"),
+        emulator=("qemu-aarch64",),
+    )
+    _assert_bit_exact(gnu, some, vectors)
 
 
 def test_library_objects_allocate_nothing_print_nothing_and_hold_no_mutable_global(

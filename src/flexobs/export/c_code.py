@@ -17,7 +17,9 @@ No allocation, no stdio, no mutable global: the design's matrices are ``static c
 tables, everything that changes lives in the caller's ``NAME_state``; the values a user may tune
 at run time (Cw, the gravity model's g_sin22, g_cos22, Ntr2) are its ``params``.
 The transcendental functions are the FMUs' own (``fx_source``). Floating-point contraction
-must be off (clang: the pragma below; gcc: ISO mode ``-std=c99``, or ``-ffp-contract=off``).
+into fused multiply-adds must be off, whatever the user's flags: the file says so to clang
+(``#pragma STDC FP_CONTRACT OFF``) and to gcc (``#pragma GCC optimize("fp-contract=off")``;
+its GNU modes contract by default, which on aarch64 changes the last bits: measured, tested).
 """
 
 from __future__ import annotations
@@ -308,7 +310,8 @@ def c_source(d: ExportDesign, prefix: str, provenance: Sequence[str], real: str 
         _comment([f"{P}.c -- {d.variant} observer, {real} precision.", *provenance])
         + f'#include "{P}.h"\n\n#include <math.h>\n#include <stdint.h>\n\n'
         + "/* the reference rounds every product and sum: no fused multiply-add */\n"
-        + "#if defined(__clang__)\n#pragma STDC FP_CONTRACT OFF\n#endif\n\n"
+        + "#if defined(__clang__)\n#pragma STDC FP_CONTRACT OFF\n"
+        + '#elif defined(__GNUC__)\n#pragma GCC optimize("fp-contract=off")\n#endif\n\n'
         + "\n".join(defs)
         + "\n\n"
         + _tables(d, t)
