@@ -94,7 +94,7 @@ def main() -> None:
     budget = TS * 1e9
     head = (
         f"{'variant':<20}{'MAC':>5}{'double: mean':>13}{'med':>5}{'p99.9':>7}{'max':>9}"
-        f"{'float32: mean':>14}{'med':>5}{'p99.9':>7}{'max':>9}{'FMU model':>10}{'max/Ts':>8}"
+        f"{'float32: mean':>14}{'med':>5}{'p99.9':>7}{'max':>9}{'FMU model':>10}{'max/Ts':>9}"
     )
     print(f"ns per step; Ts = {budget:.0f} ns")
     print(head)
@@ -113,7 +113,7 @@ def main() -> None:
             print(
                 f"{str(d.variant):<20}{macs(d):>5.0f}{a.mean:>13.1f}{a.median:>5.0f}"
                 f"{a.p999:>7.0f}{a.max:>9.0f}{b.mean:>14.1f}{b.median:>5.0f}{b.p999:>7.0f}"
-                f"{b.max:>9.0f}{f:>10.1f}{max(a.max, b.max) / budget:>8.1%}"
+                f"{b.max:>9.0f}{f:>10.1f} {max(a.max, b.max) / budget:>8.1%}"
             )
     print(f"timer: {timer:.0f} ns per empty timed interval (inside the medians and maxima)")
     print("FMU model: observer + DO model code per tick (mean, best of the repetitions); LPV +do:")
