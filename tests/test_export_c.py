@@ -240,9 +240,8 @@ def test_a_wrong_vector_fails_the_user_test(tmp_path):
     e = export_c(d, "ctl", ["test"], NOMINAL)
     write_files(e, tmp_path)
     text = (tmp_path / "ctl_test.c").read_text()
-    i = text.index("static const double OUT")
-    j = text.index("0x", i)  # the first tick's expected dq2_hat, nudged by one ulp
-    k = text.index(",", j)
+    j = text.index("{", text.index("static const double OUT[K][3] = {") + 33) + 1
+    k = text.index(",", j)  # the first tick's expected dq2_hat (0.0), nudged by one ulp
     x = float.fromhex(text[j:k])
     (tmp_path / "ctl_test.c").write_text(text[:j] + np.nextafter(x, 1.0).hex() + text[k:])
     r = _cc_test(tmp_path, "ctl")

@@ -24,6 +24,7 @@ its GNU modes contract by default, which on aarch64 changes the last bits: measu
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 from flexobs.constants import TS
@@ -37,8 +38,11 @@ REALS = ("double", "float")
 
 
 def literal(v: float, real: str = "double") -> str:
-    """``v`` as an exact C hex literal (``float``: rounded to nearest by the compiler)."""
-    return float(v).hex() + ("f" if real == "float" else "")
+    """``v`` as an exact C literal: hex, or 0.0 for a zero (its sign kept); ``float``: rounded
+    to nearest by the compiler."""
+    v = float(v)
+    text = ("-0.0" if math.copysign(1.0, v) < 0 else "0.0") if v == 0.0 else v.hex()
+    return text + ("f" if real == "float" else "")
 
 
 def _array(values: Sequence[float], real: str, indent: str = "    ", per_line: int = 3) -> str:
@@ -65,21 +69,7 @@ def c_header(d: ExportDesign, prefix: str, provenance: Sequence[str], real: str 
     fields.append(f"    {t} tau_pred; /* predictable link torque [N m] (0 if none) */")
     if d.lpv is not None:
         fields.append(f"    {t} q3m;      /* axis-3 motor encoder angle [rad] (schedule) */")
-    state = [
-        f"    {P}_params params; /* set by {P}_init to the design's values; tunable */",
-        f"    {t} x[{G}_N];     /* x_hat(k) */",
-        f"    {t} u1, u2;        /* Iref2(k-1), Iref2(k-2) */",
-        f"    {t} q2m1;          /* q2m(k-1) */",
-        "    int q2m1_set;      /* 0 before the first tick */",
-    ]
-    if d.n_do:
-        state.append(f"    {t} z[{G}_N_DO];  /* the disturbance observer's state */")
-    if d.lpv is not None:
-        state += [
-            f"    {t} sched[{G}_N_SCHED]; /* scheduled Phi, Gamma1, ..., Gamma_v (packed) */",
-            f"    {t} theta1;    /* q3m(k-1)/Ntr3 */",
-            "    int countdown; /* ticks to the next schedule */",
-        ]
+    state = [f"    {decl}; /* {why} */" for decl, _, why in _state_members(d, P, t)]
     lpv_decl = ""
     if d.lpv is not None:
         lpv_decl = (
@@ -269,29 +259,38 @@ def _step(d: ExportDesign, P: str, t: str) -> str:
     )
 
 
-def _init(d: ExportDesign, P: str, t: str) -> str:
-    z = literal(0.0, t)
-    lines = [
-        "    int i;",
-        f"    s->params.Cw = {literal(d.Cw, t)};",
-        f"    s->params.g_sin22 = {literal(d.g_sin22, t)};",
-        f"    s->params.g_cos22 = {literal(d.g_cos22, t)};",
-        f"    s->params.Ntr2 = {literal(d.Ntr2, t)};",
-        f"    for (i = 0; i < N; i++) s->x[i] = {z};",
-        f"    s->u1 = {z};",
-        f"    s->u2 = {z};",
-        f"    s->q2m1 = {z};",
-        "    s->q2m1_set = 0;",
+def _state_members(d: ExportDesign, P: str, t: str) -> list[tuple[str, str, str]]:
+    """NAME_state's members: (declaration, its reset in NAME_init, comment), one list so that
+    the struct and its reset cannot drift apart."""
+    G, z = P.upper(), literal(0.0, t)
+    out = [
+        (f"{P}_params params", "", f"set by {P}_init to the design's values; tunable"),
+        (f"{t} x[{G}_N]", f"for (i = 0; i < N; i++) s->x[i] = {z};", "x_hat(k)"),
+        (f"{t} u1", f"s->u1 = {z};", "Iref2(k-1)"),
+        (f"{t} u2", f"s->u2 = {z};", "Iref2(k-2)"),
+        (f"{t} q2m1", f"s->q2m1 = {z};", "q2m(k-1)"),
+        ("int q2m1_set", "s->q2m1_set = 0;", "0 before the first tick"),
     ]
     if d.n_do:
-        lines.append(f"    for (i = 0; i < N_DO; i++) s->z[i] = {z};")
+        reset = f"for (i = 0; i < N_DO; i++) s->z[i] = {z};"
+        out.append((f"{t} z[{G}_N_DO]", reset, "the disturbance observer's state"))
     if d.lpv is not None:
-        lines += [
-            "    /* the first grid point's design until the first tick's schedule */",
-            "    for (i = 0; i < NSCHED; i++) s->sched[i] = TABLE[0][i];",
-            f"    s->theta1 = {z};",
-            "    s->countdown = 0;",
+        reset = "for (i = 0; i < NSCHED; i++) s->sched[i] = TABLE[0][i];"
+        why = "scheduled Phi, Gamma1, ..., Gamma_v (packed); the first grid point's until k = 0"
+        out += [
+            (f"{t} sched[{G}_N_SCHED]", reset, why),
+            (f"{t} theta1", f"s->theta1 = {z};", "q3m(k-1)/Ntr3"),
+            ("int countdown", "s->countdown = 0;", "ticks to the next schedule"),
         ]
+    return out
+
+
+def _init(d: ExportDesign, P: str, t: str) -> str:
+    lines = ["    int i;"]
+    for name in ("Cw", "g_sin22", "g_cos22", "Ntr2"):
+        v = getattr(d, name)
+        lines.append(f"    s->params.{name} = {literal(v, t)}; /* {v!r} */")
+    lines += [f"    {reset}" for _, reset, _ in _state_members(d, P, t) if reset]
     return f"\nvoid {P}_init({P}_state *s) {{\n" + "\n".join(lines) + "\n}\n"
 
 

@@ -18,6 +18,7 @@ from flexobs.export.c_code import literal
 from flexobs.export.design import ExportDesign
 from flexobs.model.metrics import fit_percent
 from flexobs.model.params import PlantParams
+from flexobs.reference.runs import PlantRun
 
 __all__ = ["Scenario", "scenario", "reference_outputs", "test_source", "TEST_SECONDS", "fit"]
 
@@ -27,21 +28,20 @@ TEST_SECONDS = 1.0
 
 @dataclass(frozen=True)
 class Scenario:
-    """Inputs per tick (K,) and the truth dq2 the fit compares with."""
+    """A reference plant run (its Iref2, q2m and the truth dq2 the fit compares with) and the
+    axis-3 encoder q3m (zeros for one axis)."""
 
     name: str
-    Iref2: np.ndarray
-    q2m: np.ndarray
+    run: PlantRun
     q3m: np.ndarray
-    dq2: np.ndarray
 
     @property
     def ticks(self) -> int:
-        return len(self.Iref2)
+        return len(self.run.Iref2)
 
     def inputs(self) -> np.ndarray:
         """(K, 4): Iref2, q2m, tau_pred (0), q3m, the input struct's fields."""
-        return np.column_stack([self.Iref2, self.q2m, np.zeros(self.ticks), self.q3m])
+        return np.column_stack([self.run.Iref2, self.run.q2m, np.zeros(self.ticks), self.q3m])
 
 
 def scenario(params: PlantParams, lpv: bool, stop_time: float, seed: int = 0) -> Scenario:
@@ -53,7 +53,7 @@ def scenario(params: PlantParams, lpv: bool, stop_time: float, seed: int = 0) ->
             Plant(params), stop_time=stop_time, excitation=Excitation(ExcitationConfig(seed=seed))
         )
         name = f"the multisine (seed {seed}), {stop_time:g} s"
-        return Scenario(name, pr.Iref2, pr.q2m, np.zeros(len(pr.q2m)), pr.dq2)
+        return Scenario(name, pr, np.zeros(len(pr.q2m)))
     from flexobs.reference.axis3_sweep import Axis3SweepConfig
     from flexobs.reference.two_axis_plant import TwoAxisPlant
     from flexobs.reference.two_axis_runs import run_two_axis_plant
@@ -63,7 +63,7 @@ def scenario(params: PlantParams, lpv: bool, stop_time: float, seed: int = 0) ->
         TwoAxisPlant(params, axis3_moving=True), stop_time=stop_time, excitation=ex
     )
     name = f"two axes moving (multisine and axis-3 sweep, seed {seed}), {stop_time:g} s"
-    return Scenario(name, pr.Iref2, pr.q2m, pr.q3m, pr.dq2)
+    return Scenario(name, pr, pr.q3m)
 
 
 def reference_outputs(d: ExportDesign, sc: Scenario) -> np.ndarray:
@@ -75,16 +75,16 @@ def reference_outputs(d: ExportDesign, sc: Scenario) -> np.ndarray:
 
     if d.lpv is not None:
         lpv, do = d.source
-        r = run_lpv_observer(LPVObserver(lpv), sc.Iref2, sc.q2m, sc.q3m, do)
+        r = run_lpv_observer(LPVObserver(lpv), sc.run.Iref2, sc.run.q2m, sc.q3m, do)
     else:
-        r = run_observer(d.source, sc.Iref2, sc.q2m)
+        r = run_observer(d.source, sc.run.Iref2, sc.run.q2m)
     return np.column_stack([r.dq2_hat, r.d_hat, r.e, r.x_hat])
 
 
 def fit(sc: Scenario, dq2_hat: np.ndarray) -> float:
     """fit % of dq2 after FIT_START (the Table 7 measure)."""
     k0 = int(round(FIT_START / TS))
-    return fit_percent(sc.dq2[k0:], np.asarray(dq2_hat, dtype=float)[k0:])
+    return fit_percent(sc.run.dq2[k0:], np.asarray(dq2_hat, dtype=float)[k0:])
 
 
 def test_source(
@@ -100,7 +100,7 @@ def test_source(
     for a float32 build (``tolerance`` [rad/s]) when every dq2_hat lies within ``tolerance``
     of the (double) reference's."""
     P = prefix
-    cols = [sc.Iref2, sc.q2m] + ([sc.q3m] if d.lpv is not None else [])
+    cols = [sc.run.Iref2, sc.run.q2m] + ([sc.q3m] if d.lpv is not None else [])
     inputs = ",\n".join(
         "    {" + ", ".join(literal(c[k]) for c in cols) + "}" for k in range(sc.ticks)
     )
