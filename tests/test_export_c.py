@@ -321,3 +321,40 @@ def test_math_is_emitted_from_the_fmus_fx_math_h():
     assert "fx_atan" not in fx_math_source("double", atan=False)
     single = fx_math_source("float")
     assert "double" not in single and "fabsf(" in single and "0x1.5555555555555p-2f" in single
+
+
+def test_a_missing_tool_skips_outside_ci_and_fails_in_ci(monkeypatch):
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="no-such-tool-29 not installed"):
+        need("no-such-tool-29")
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="CI: no-such-tool-29 not installed"):
+        need("no-such-tool-29")
+
+
+def test_export_with_a_kalman_g_file_names_it_and_passes_its_vectors(tmp_path, capsys):
+    """A G from `flexobs tune` (here: the preset's with a heavier link-velocity row) designs
+    the exported filter; the files name the G file by its hash."""
+    need("gcc")
+    import hashlib
+    import json
+
+    from flexobs.design.kalman import kalman_g
+
+    G = kalman_g(6, NOMINAL.Ntr2, "simulation")
+    G[0] *= 10.0
+    g_file = tmp_path / "G.json"
+    g_file.write_text(json.dumps(G.tolist()))
+    out = tmp_path / "out"
+    argv = ["export-c", "--variant", "6K+coulomb", "--kalman-g", str(g_file), "--prefix", "kg"]
+    assert main([*argv, "--out", str(out)]) == 0
+    digest = hashlib.sha256(g_file.read_bytes()).hexdigest()
+    assert f"Kalman G: file {g_file} (sha256 {digest})" in (out / "kg.h").read_text()
+    default = export_c(design_export("6K+coulomb", NOMINAL), "kg", [], NOMINAL, test=False)
+
+    def gain(source: str) -> str:
+        return source.split("GAIN_L[N] = ")[1].split("};")[0]
+
+    assert gain(default.source) != gain((out / "kg.c").read_text())  # another L
+    r = _cc_test(out, "kg")
+    assert r.returncode == 0 and "PASS: 6K+coulomb, 2500 ticks" in r.stdout
