@@ -19,7 +19,15 @@ from flexobs.export import ExportDesign, default_prefix, export_c, write_files
 from flexobs.export.runner import STRICT_FLAGS
 from flexobs.model.params import PlantParams
 
-__all__ = ["TARGETS", "ARM_CC", "TargetSize", "compile_for", "section_sizes", "cortex_m_sizes"]
+__all__ = [
+    "TARGETS",
+    "ARM_CC",
+    "TargetSize",
+    "compile_for",
+    "section_sizes",
+    "cortex_m_sizes",
+    "format_sizes",
+]
 
 ARM_CC = "arm-none-eabi-gcc"
 #: (name, precision, flags)
