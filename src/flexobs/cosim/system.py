@@ -20,6 +20,7 @@ from typing import Any
 
 from lxml import etree
 
+from flexobs.cosim.archive import MAX_DESCRIPTION_BYTES
 from flexobs.cosim.description import FmuDescription, read_fmu_description
 from flexobs.cosim.parameters import Scalar, parse_ssv_bytes, resolve_parameters, split_name
 from flexobs.cosim.plan import RECORD_DTYPES
@@ -49,11 +50,18 @@ def component_names(path: str | os.PathLike[str], ssd: str | None = None) -> lis
             data = (path / name).read_bytes()
         else:
             with zipfile.ZipFile(path) as z:
+                if z.getinfo(name).file_size > MAX_DESCRIPTION_BYTES:
+                    return []  # load_ssp refuses it, naming the limit
                 data = z.read(name)
         root = etree.fromstring(data, etree.XMLParser(resolve_entities=False, no_network=True))
     except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
         return []  # load_ssp gives the real error
-    return [el.get("name", "") for el in root.iter() if etree.QName(el).localname == "Component"]
+    # iter(etree.Element): elements only, not the comments, entities and PIs of a hostile SSD
+    return [
+        el.get("name", "")
+        for el in root.iter(etree.Element)
+        if etree.QName(el).localname == "Component"
+    ]
 
 
 def open_system(
