@@ -71,6 +71,16 @@ def test_no_module_over_700_lines():
     assert {n: k for n, k in long.items() if k > MAX_LINES} == {}
 
 
+def test_no_c_file_over_700_lines():
+    """The C framework and models too (fmus/, src/): one file per concern (issue 28)."""
+    from flexobs.data import shipped_folder
+
+    files = [p for root in (shipped_folder("fmus"), SRC) for p in root.rglob("*.[ch]")]
+    assert any(p.name == "fmu_core.c" for p in files)  # the rule sees the framework
+    long = {p.name: len(p.read_text().splitlines()) for p in files}
+    assert {n: k for n, k in long.items() if k > MAX_LINES} == {}
+
+
 def _imports_anywhere(path: Path) -> set[str]:
     names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):

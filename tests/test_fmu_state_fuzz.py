@@ -36,7 +36,7 @@ NAMES = ("Excitation", "Plant", "Observer", "DisturbanceObserver")
 VERSIONS = (3, 2)
 TS = 0.0004
 VR_TIME, VR_TICK = 0, 1
-HEADER = 24  # bytes before the FmuState copy in a serialized state (fmus/common/fmu_core.c)
+HEADER = 24  # bytes before the FmuState copy in a serialized state (fmus/common/fmu_state.c)
 TICKS_BEFORE = 5  # ticks run before the state is taken
 TICKS_AFTER = 2  # ticks stepped after each accepted restore
 #: written over one 4-byte field at a time: zero, a small count, the int32 extremes, -1, the high

@@ -235,20 +235,26 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 #endif
 }
 
+/* fmi2Get*Status knows one kind each: FMU_OK if `value` may be written with kind s. */
+static FmuStatus status_kind(FmuInstance *I, const char *fn, const void *value, fmi2StatusKind s,
+                             fmi2StatusKind known, const char *known_name) {
+    if (!value) return fmu_fail(I, "%s: value is NULL", fn);
+    if (s != known) return fmu_fail(I, "%s: only %s is available", fn, known_name);
+    return FMU_OK;
+}
+#define M_STATUS (FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE)
+
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    BEGIN("fmi2GetRealStatus", FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE);
-    if (!value) return (fmi2Status)fmu_fail(I, "%s: value is NULL", FN);
-    if (s != fmi2LastSuccessfulTime)
-        return (fmi2Status)fmu_fail(I, "%s: only fmi2LastSuccessfulTime is available", FN);
+    BEGIN("fmi2GetRealStatus", M_STATUS);
+    if (status_kind(I, FN, value, s, fmi2LastSuccessfulTime, "fmi2LastSuccessfulTime"))
+        return fmi2Error;
     *value = fmu_time(I);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    BEGIN("fmi2GetBooleanStatus", FMU_STEP | FMU_TERMINATED | FMU_ERROR_STATE);
-    if (!value) return (fmi2Status)fmu_fail(I, "%s: value is NULL", FN);
-    if (s != fmi2Terminated)
-        return (fmi2Status)fmu_fail(I, "%s: only fmi2Terminated is available", FN);
+    BEGIN("fmi2GetBooleanStatus", M_STATUS);
+    if (status_kind(I, FN, value, s, fmi2Terminated, "fmi2Terminated")) return fmi2Error;
     *value = fmi2False; /* the FMU never asks to stop */
     return fmi2OK;
 }
@@ -357,46 +363,21 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
     return (fmi2Status)fmu_me_get_nominals(I, FN, x_nominal, nx);
 }
 #else
-fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    UNSUPPORTED("fmi2EnterEventMode (Model Exchange)");
-}
-
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo) {
-    UNSUPPORTED("fmi2NewDiscreteStates (Model Exchange)");
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    UNSUPPORTED("fmi2EnterContinuousTimeMode (Model Exchange)");
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
-                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean *enterEventMode,
-                                       fmi2Boolean *terminateSimulation) {
-    UNSUPPORTED("fmi2CompletedIntegratorStep (Model Exchange)");
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    UNSUPPORTED("fmi2SetTime (Model Exchange)");
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    UNSUPPORTED("fmi2SetContinuousStates (Model Exchange)");
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    UNSUPPORTED("fmi2GetDerivatives (Model Exchange)");
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    UNSUPPORTED("fmi2GetEventIndicators (Model Exchange)");
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    UNSUPPORTED("fmi2GetContinuousStates (Model Exchange)");
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    UNSUPPORTED("fmi2GetNominalsOfContinuousStates (Model Exchange)");
-}
+/* Co-Simulation: the Model Exchange entry points exist (an importer may look them up) and
+ * refuse every call */
+#define ME_ONLY(fn, params)                                                                     \
+    fmi2Status fn params { UNSUPPORTED(#fn " (Model Exchange)"); }
+ME_ONLY(fmi2EnterEventMode, (fmi2Component c))
+ME_ONLY(fmi2NewDiscreteStates, (fmi2Component c, fmi2EventInfo *fmi2eventInfo))
+ME_ONLY(fmi2EnterContinuousTimeMode, (fmi2Component c))
+ME_ONLY(fmi2CompletedIntegratorStep, (fmi2Component c,
+        fmi2Boolean noSetFMUStatePriorToCurrentPoint, fmi2Boolean *enterEventMode,
+        fmi2Boolean *terminateSimulation))
+ME_ONLY(fmi2SetTime, (fmi2Component c, fmi2Real time))
+ME_ONLY(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t nx))
+ME_ONLY(fmi2GetDerivatives, (fmi2Component c, fmi2Real derivatives[], size_t nx))
+ME_ONLY(fmi2GetEventIndicators, (fmi2Component c, fmi2Real eventIndicators[], size_t ni))
+ME_ONLY(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t nx))
+ME_ONLY(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x_nominal[], size_t nx))
+#undef ME_ONLY
 #endif

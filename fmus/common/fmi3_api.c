@@ -11,7 +11,7 @@
  *   the importer may change inputs; the tick itself always runs inside fmi3DoStep.
  *
  * Every fmi3* entry point: checks the instance and the state machine (which call is allowed in
- * which mode), then delegates to fmu_core.c.  Entry points this FMU does not support (Model
+ * which mode), then delegates to the core (fmu_*.c).  Entry points this FMU does not support (Model
  * Exchange, Scheduled Execution, derivatives, configuration mode, ...) return fmi3Error with a
  * logged reason.  Compiled with a model_vars.h that defines MODEL_NX, the same file is the
  * FMI 3.0 Model Exchange front end instead (fmu_core.h, "Model Exchange"); then the
@@ -617,51 +617,26 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
     return fmi3OK;
 }
 #else
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    UNSUPPORTED("fmi3EnterContinuousTimeMode (Model Exchange)");
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
-                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode,
-                                       fmi3Boolean *terminateSimulation) {
-    UNSUPPORTED("fmi3CompletedIntegratorStep (Model Exchange)");
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    UNSUPPORTED("fmi3SetTime (Model Exchange)");
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    UNSUPPORTED("fmi3SetContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetContinuousStateDerivatives (Model Exchange)");
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
-                                  size_t nEventIndicators) {
-    UNSUPPORTED("fmi3GetEventIndicators (Model Exchange)");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
-                                             size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetNominalsOfContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    UNSUPPORTED("fmi3GetNumberOfEventIndicators (Model Exchange)");
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    UNSUPPORTED("fmi3GetNumberOfContinuousStates (Model Exchange)");
-}
+/* Co-Simulation: the Model Exchange entry points exist (an importer may look them up) and
+ * refuse every call */
+#define ME_ONLY(fn, params)                                                                     \
+    fmi3Status fn params { UNSUPPORTED(#fn " (Model Exchange)"); }
+ME_ONLY(fmi3EnterContinuousTimeMode, (fmi3Instance instance))
+ME_ONLY(fmi3CompletedIntegratorStep, (fmi3Instance instance,
+        fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *enterEventMode,
+        fmi3Boolean *terminateSimulation))
+ME_ONLY(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time))
+ME_ONLY(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[],
+        size_t nEventIndicators))
+ME_ONLY(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t *nEventIndicators))
+ME_ONLY(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t *nContinuousStates))
+#undef ME_ONLY
 #endif

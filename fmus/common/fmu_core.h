@@ -1,10 +1,15 @@
 /*
  * flexobs FMU framework -- the FMI-version independent core.
  *
- * fmu_core.c owns the instance: mode (state machine), integer time, the tick clock, variable
- * access through the generated table, argument checks, logging and the FMU state.  The front
- * ends fmi3_api.c and fmi2_api.c translate the FMI C API onto it and check which calls are
- * allowed in which mode.  Nothing here knows a model; nothing here includes an FMI header.
+ * The core owns the instance: mode (state machine), integer time, the tick clock, variable
+ * access through the generated table, argument checks, logging and the FMU state, one file per
+ * concern: fmu_core.c (state machine, initialization, outputs), fmu_log.c (messages),
+ * fmu_time.c (time and the tick grid), fmu_registry.c (live instances: create, reset, free),
+ * fmu_access.c (get/set and value checks), fmu_step.c (clocks and stepping), fmu_state.c (FMU
+ * state and its validation), fmu_me.c (Model Exchange); fmu_internal.h is what they share.
+ * The front ends fmi3_api.c and fmi2_api.c translate the FMI C API onto it and check which
+ * calls are allowed in which mode.  Nothing here knows a model; nothing here includes an FMI
+ * header.
  */
 #ifndef FMU_CORE_H
 #define FMU_CORE_H
@@ -105,7 +110,7 @@ FMU_HIDDEN FmuInstance *fmu_create(const char *fn, const char *name, const char 
  * twice is undefined in FMI: here it is harmless). */
 FMU_HIDDEN void fmu_destroy(void *handle);
 
-/* The registry of live instances (see fmu_core.c): slots in buckets by a hash of the address,
+/* The registry of live instances (see fmu_registry.c): slots in buckets by a hash of the address,
  * written under a lock by fmu_create and fmu_destroy, read without one by fmu_instance. */
 #define FMU_REG_BUCKETS 256 /* 16 kB per loaded FMU binary */
 #define FMU_REG_SLOTS 8     /* one cache line; more live instances in a bucket are spilled */

@@ -4,7 +4,7 @@
  * A model file (fmus/<name>/model.c) includes this header FIRST, before any system header,
  * and defines the six model_* callbacks declared below.  It knows its equations, not FMI:
  * the state machine, time keeping, clocks, argument checks, logging and FMU-state handling
- * live in fmu_core.c, fmi3_api.c and fmi2_api.c.  See fmus/README.md.
+ * live in fmu_*.c, fmi3_api.c and fmi2_api.c.  See fmus/README.md.
  *
  * ModelData (the model's whole instance data) is generated from description.toml into
  * model_vars.h: one field per FMI variable (arrays for families such as Phi[i,j]) plus the

@@ -162,7 +162,20 @@ FLAVOURS: dict[int | str, Flavour] = {
     FMI3_FIXED: Flavour(FMI3_FIXED, 3, clocks=False),
 }
 
-_FRAMEWORK_FILES = ("fmu_model.h", "fmu_core.h", "fmu_core.c")
+#: the framework every flavour compiles (fmus/common/; the FMI front end is added per flavour)
+_FRAMEWORK_FILES = (
+    "fmu_model.h",
+    "fmu_core.h",
+    "fmu_internal.h",
+    "fmu_core.c",
+    "fmu_log.c",
+    "fmu_time.c",
+    "fmu_registry.c",
+    "fmu_access.c",
+    "fmu_step.c",
+    "fmu_state.c",
+    "fmu_me.c",
+)
 _GENERATED_FILES = ("model_vars.h", "model_vars.c")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed, so that identical inputs give identical archives
 

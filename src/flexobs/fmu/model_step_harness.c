@@ -21,19 +21,10 @@
 
 #include "fmu_core.h" /* includes fmu_model.h first, as a model file must */
 
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-
-const char *fmu_msgf(FmuMsg *msg, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(msg->text, sizeof msg->text, fmt, ap);
-    va_end(ap);
-    return msg->text;
-}
 
 static const FmuVariable *find(const char *name) {
     unsigned i;

@@ -147,6 +147,7 @@ def build_harness(model: str, out: Path) -> Path:
         str(HARNESS),
         str(fmus / model / "model.c"),
         str(gen / "model_vars.c"),
+        str(fmus / "common" / "fmu_log.c"),  # fmu_msgf, the model's reason strings
         "-lm",
         "-o",
         str(exe),
