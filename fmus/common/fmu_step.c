@@ -124,6 +124,14 @@ static FmuStatus run_ticks(FmuInstance *I, const char *fn, double t, double h, i
     if (st != FMU_OK) return st;
     if (I->s.substep != 0)
         return fmu_fail(I, "%s: internal error: FMU time is between ticks", fn);
+    if (same_time(t + h, fmu_time(I))) {
+        /* a sliver: an importer that accumulates t += h lands a rounding remainder short of
+         * its stop time and steps it (issue 27); no tick, the outputs stay those of t_k */
+        fmu_debug(I, "%s: communicationStepSize %.17g ends on the current communication point "
+                     "t = %.17g (within its time tolerance): a rounding remainder, no tick",
+                  fn, h, fmu_time(I));
+        return FMU_OK;
+    }
     q = h / MODEL_TS;
     n = q < 0.5 || q > 1e15 ? 0 : round_i64(q);
     if (n < 1 || n > most || !same_time(t + h, (double)(I->s.tick + n) * MODEL_TS)) {

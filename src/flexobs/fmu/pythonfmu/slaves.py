@@ -26,7 +26,7 @@ from typing import Any
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 from flexobs import reference as ref
-from flexobs.constants import TS
+from flexobs.constants import SUBSTEPS, TS
 from flexobs.model.params import PlantParams
 from flexobs.model.two_link import Axis3Motor, TwoLinkArm
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
@@ -52,6 +52,12 @@ _VARIABILITY = {
 #: descriptions read once per process and folder (pythonfmu builds an instance per
 #: fmi2Instantiate).
 _SPECS: dict[str, Any] = {}
+
+
+def sliver_tolerance(t: float) -> float:
+    """The C framework's time tolerance at t (fmu_internal.h ``time_tol``): relative to t, at
+    most a quarter of the RK4 sub-step."""
+    return min(1e-9 * max(abs(t), TS), 0.25 * TS / SUBSTEPS)
 
 
 def _spec(resources: str | None, component: str) -> Any:
@@ -139,10 +145,13 @@ class _ReferenceSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.state is None:
             raise RuntimeError("do_step before initialisation")
-        if abs(step_size - TS) > 1e-9 * TS:
-            raise ValueError(f"communication step {step_size} s must equal Ts = {TS} s")
         if abs(current_time - self.k * TS) > 1e-9 * max(1.0, current_time):
             raise ValueError(f"doStep at t = {current_time} s, expected {self.k * TS} s")
+        now = self.k * TS
+        if abs(current_time + step_size - now) <= sliver_tolerance(now):
+            return True  # a rounding remainder of an importer's t += h: no tick (issue 27)
+        if abs(step_size - TS) > 1e-9 * TS:
+            raise ValueError(f"communication step {step_size} s must equal Ts = {TS} s")
         self.tick()
         self.k += 1
         return True
