@@ -1,0 +1,193 @@
+"""What an importer pays per FMI variable (issue 27): load + a 10-s run of the FMI 2 Observer
+as built today (its LPV tables as 3,234 scalar parameters) beside the same Observer with the
+tables out of the variable list (the 8 table families declared as internal fields of the same
+model.c: the variable list part 1 of issue 27 aims at, lpv = false), in the same run, as ratios.
+
+Per importer, load + 25,000 ticks (10 s of Ts = 400 us), median of --reps runs, the two
+Observers interleaved:
+
+  fmpy     fmpy.simulate_fmu of the Observer alone (reads the modelDescription on every load,
+           then steps it with its inputs at their start values)
+  libcosim CosimExecution.from_ssp_file(flexobs-fmi2.ssp) + step(25,000): the whole system
+  ecos     EcosSimulation(flexobs-fmi2.ssp) + init + step(25,000): the whole system
+
+The system is the product's one-axis FMI 2 .ssp with no parameter set applied (the FMUs'
+start values); only resources/Observer.fmu differs between the two columns. Importers that
+do not load here (tests/support/importers.py says why) are skipped with the reason.
+
+    python benchmarks/importer_variables.py [--reps 3] [--only fmpy,libcosim,ecos]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import re
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))  # support.importers: the third-party importer drivers
+
+TICKS = 25_000  # 10 s of Ts
+#: the LPV table families of fmus/observer/description.toml
+TABLES = ("Phi", "Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L", "Gamma_w", "Gamma_v")
+
+
+def tables_out(description: str) -> str:
+    """The Observer's description.toml with its LPV tables as internal fields (same names and
+    shapes, so that model.c compiles unchanged), not FMI variables."""
+    blocks = re.split(r"(?m)^(?=\[\[)", description)
+    out = []
+    moved = 0
+    for b in blocks:
+        m = re.match(r'\[\[variable\]\]\nname = "(\w+)_lpv\[[^"]*\]"\nshape = (\[[^\]]*\])', b)
+        if m and m.group(1) in TABLES:
+            name, shape = f"{m.group(1)}_lpv", m.group(2)
+            out.append(
+                f'[[internal]]\nname = "{name}"\ntype = "double"\nshape = {shape}\n'
+                f'description = "LPV table (benchmark: not an FMI variable)"\n\n'
+            )
+            moved += 1
+        else:
+            out.append(b)
+    if moved != len(TABLES):
+        raise SystemExit(f"found {moved} of the {len(TABLES)} LPV tables in description.toml")
+    return "".join(out)
+
+
+def build(work: Path) -> dict[str, Path]:
+    """{"today": ssp, "tables out": ssp}, and the two Observer FMUs next to them."""
+    from flexobs.fmu.build import build_fmus, fmus_root
+    from flexobs.ssp.product import ssp_folder
+    from flexobs.ssp.system import package_ssp
+
+    today = build_fmus(work / "today", fmi_versions=(2,), cross=False)
+    model = work / "observer-tables-out"
+    shutil.copytree(fmus_root() / "observer", model)
+    desc = model / "description.toml"
+    desc.write_text(tables_out(desc.read_text()))
+    after = build_fmus(work / "after", models=[model], fmi_versions=(2,), cross=False)
+    fmu_dirs = {"today": work / "today" / "fmi2", "tables out": work / "mixed"}
+    shutil.copytree(fmu_dirs["today"], fmu_dirs["tables out"])
+    shutil.copy(after["Observer"][2], fmu_dirs["tables out"] / "Observer.fmu")
+    assert today["Observer"][2].parent == fmu_dirs["today"]
+    return {
+        k: package_ssp(work / f"{k.replace(' ', '-')}.ssp", d, ssp_folder())
+        for k, d in fmu_dirs.items()
+    }
+
+
+def variables(ssp: Path) -> int:
+    """The number of ScalarVariables in the .ssp's Observer."""
+    with zipfile.ZipFile(ssp) as z, tempfile.TemporaryDirectory() as tmp:
+        fmu = Path(tmp) / "Observer.fmu"
+        fmu.write_bytes(z.read("resources/Observer.fmu"))
+        with zipfile.ZipFile(fmu) as f:
+            md = f.read("modelDescription.xml").decode()
+    return md.count("<ScalarVariable")
+
+
+def observer_fmu(ssp: Path, work: Path) -> Path:
+    out = work / f"{ssp.stem}-Observer.fmu"
+    if not out.exists():
+        with zipfile.ZipFile(ssp) as z:
+            out.write_bytes(z.read("resources/Observer.fmu"))
+    return out
+
+
+def run_fmpy(ssp: Path, work: Path) -> None:
+    import fmpy
+
+    from flexobs.constants import TS
+
+    fmpy.simulate_fmu(
+        str(observer_fmu(ssp, work)),
+        stop_time=TICKS * TS,
+        output_interval=TS,
+        output=["dq2_hat"],
+    )
+
+
+def run_libcosim(ssp: Path, work: Path) -> None:
+    from support.importers import load_libcosimpy
+
+    from flexobs.constants import TS
+
+    execution = load_libcosimpy()
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = execution.CosimExecution.from_ssp_file(str(ssp), step_size=round(TS * 1e9))
+    if not ex.step(TICKS):
+        raise RuntimeError("libcosim: stepping failed")
+
+
+def run_ecos(ssp: Path, work: Path) -> None:
+    from support.importers import load_ecospy
+
+    from flexobs.constants import TS
+
+    ecospy = load_ecospy()
+    ecospy.EcosLib.set_log_level("warn")
+    sim = ecospy.EcosSimulation(step_size=TS, ssp_path=str(ssp))
+    try:
+        if not sim.init():
+            raise RuntimeError(f"ecos: init failed: {ecospy.EcosLib.get_last_error()}")
+        sim.step(TICKS)
+        sim.terminate()
+    finally:
+        sim.free()
+
+
+IMPORTERS: dict[str, Callable[[Path, Path], None]] = {
+    "fmpy": run_fmpy,
+    "libcosim": run_libcosim,
+    "ecos": run_ecos,
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=3, help="runs per importer and Observer")
+    ap.add_argument("--only", default=",".join(IMPORTERS), help="comma-separated importers")
+    args = ap.parse_args()
+    only = [s for s in args.only.split(",") if s]
+    unknown = [s for s in only if s not in IMPORTERS]
+    if unknown or args.reps < 1:
+        ap.error(f"unknown importer(s) {unknown}" if unknown else "--reps must be >= 1")
+    from support.importers import ImporterUnavailable
+
+    with tempfile.TemporaryDirectory(prefix="flexobs-bench-vars-") as tmp:
+        work = Path(tmp)
+        ssps = build(work)
+        counts = {k: variables(p) for k, p in ssps.items()}
+        print(f"# {platform.node()} {platform.machine()}, Python {platform.python_version()}")
+        print(
+            f"# Observer FMI 2 variables: today {counts['today']}, "
+            f"tables out {counts['tables out']}; load + {TICKS} ticks, median of {args.reps}"
+        )
+        print(f"{'importer':<10} {'today [s]':>10} {'tables out [s]':>15} {'ratio':>7}")
+        for name in only:
+            times: dict[str, list[float]] = {k: [] for k in ssps}
+            try:
+                for _ in range(args.reps):
+                    for k, ssp in ssps.items():  # interleaved: drifts hit both columns
+                        t0 = time.perf_counter()
+                        IMPORTERS[name](ssp, work)
+                        times[k].append(time.perf_counter() - t0)
+            except ImporterUnavailable as e:
+                print(f"{name:<10} skipped: {e}")
+                continue
+            a, b = (statistics.median(times[k]) for k in ("today", "tables out"))
+            print(f"{name:<10} {a:>10.3f} {b:>15.3f} {a / b:>7.2f}")
+
+
+if __name__ == "__main__":
+    main()
