@@ -87,8 +87,13 @@ class Log:
 
 #: the FMI 3 names of the variable types, and their FMI 2 spelling in fmpy's get/set functions
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32"}
-_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-_CAST: dict[str, Callable[[Any], Any]] = {"Float64": float, "Int32": int, "Boolean": bool}
+_FMI2_TYPE = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+_CAST: dict[str, Callable[[Any], Any]] = {
+    "Float64": float,
+    "Int32": int,
+    "Boolean": bool,
+    "String": str,
+}
 
 
 class Driver:
@@ -153,7 +158,8 @@ class Driver:
         out: list[Any] = []
         for type_, group in itertools.groupby(names, key=self._type):
             vrs = [self.u.vars[n].valueReference for n in group]
-            out += self._function("get", type_)(vrs)
+            values = self._function("get", type_)(vrs)
+            out += [x.decode() if isinstance(x, bytes) else x for x in values]  # fmpy's FMI 2
         return out
 
     def initialize(self, parameters: Mapping[str, float | int | bool] | None = None) -> None:

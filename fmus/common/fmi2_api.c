@@ -159,7 +159,11 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     BEGIN("fmi2GetString", M_GET);
+#if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
+    return (fmi2Status)fmu_get(I, FN, FMU_STRING, vr, nvr, (void *)value, nvr);
+#else
     return (fmi2Status)fmu_no_variables_of_type(I, FN, "String", vr, nvr);
+#endif
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -183,7 +187,11 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
     BEGIN("fmi2SetString", M_SET);
+#if MODEL_NUM_STRINGS > 0
+    return (fmi2Status)fmu_set(I, FN, FMU_STRING, vr, nvr, (const void *)value, nvr);
+#else
     return (fmi2Status)fmu_no_variables_of_type(I, FN, "String", vr, nvr);
+#endif
 }
 
 /* ---- FMU state ---------------------------------------------------------------------------- */

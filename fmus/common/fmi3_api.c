@@ -217,7 +217,16 @@ NO_VARIABLES_GET(fmi3GetUInt16, fmi3UInt16, "UInt16")
 NO_VARIABLES_GET(fmi3GetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_GET(fmi3GetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_GET(fmi3GetUInt64, fmi3UInt64, "UInt64")
+#if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, fmi3String values[], size_t nValues) {
+    BEGIN("fmi3GetString", M_GET);
+    return (fmi3Status)fmu_get(I, FN, FMU_STRING, valueReferences, nValueReferences,
+                               (void *)values, nValues);
+}
+#else
 NO_VARIABLES_GET(fmi3GetString, fmi3String, "String")
+#endif
 NO_VARIABLES_SET(fmi3SetFloat32, fmi3Float32, "Float32")
 NO_VARIABLES_SET(fmi3SetInt8, fmi3Int8, "Int8")
 NO_VARIABLES_SET(fmi3SetUInt8, fmi3UInt8, "UInt8")
@@ -226,7 +235,16 @@ NO_VARIABLES_SET(fmi3SetUInt16, fmi3UInt16, "UInt16")
 NO_VARIABLES_SET(fmi3SetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_SET(fmi3SetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_SET(fmi3SetUInt64, fmi3UInt64, "UInt64")
+#if MODEL_NUM_STRINGS > 0
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, const fmi3String values[], size_t nValues) {
+    BEGIN("fmi3SetString", M_SET);
+    return (fmi3Status)fmu_set(I, FN, FMU_STRING, valueReferences, nValueReferences,
+                               (const void *)values, nValues);
+}
+#else
 NO_VARIABLES_SET(fmi3SetString, fmi3String, "String")
+#endif
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {

@@ -20,6 +20,7 @@ static const char *type_name(int type) {
     case FMU_FLOAT64: return "Float64";
     case FMU_INT32: return "Int32";
     case FMU_BOOLEAN: return "Boolean";
+    case FMU_STRING: return "String";
     default: return "?";
     }
 }
@@ -124,6 +125,10 @@ FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
         if (st != FMU_OK) return st;
         if (is_calculated(v)) need_outputs = true;
     }
+    if (type == FMU_STRING && !I->strings) {
+        I->strings = (char *)I->alloc(MODEL_NUM_STRINGS, MODEL_STRING_CHARS);
+        if (!I->strings) return fmu_fail(I, "%s: out of memory", fn);
+    }
     if (need_outputs && (I->s.mode & (FMU_INIT | FMU_EVENT | FMU_STEP))) {
         if (I->s.mode == FMU_INIT) {
             st = fmu_ensure_initialized(I, fn);
@@ -151,6 +156,12 @@ FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
             if (I->fmi_version == 3) ((bool *)values)[i] = *(const bool *)p;
             else ((int *)values)[i] = *(const bool *)p ? 1 : 0;
             break;
+        case FMU_STRING: {
+            char *out = I->strings + (size_t)v->slot * MODEL_STRING_CHARS;
+            fmu_pack_encode(v, &I->s.model, out);
+            ((const char **)values)[i] = out;
+            break;
+        }
         }
     }
     return FMU_OK;
@@ -195,6 +206,7 @@ static void store_value(const FmuInstance *I, FmuType type, void *p, const void 
         *(bool *)p = I->fmi_version == 3 ? ((const bool *)values)[i]
                                          : ((const int *)values)[i] != 0;
         break;
+    case FMU_STRING: break; /* decoded by fmu_pack_decode */
     }
 }
 
@@ -236,7 +248,8 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
             if (st != FMU_OK) return st;
             break;
         }
-        why = fmu_check_value(I, v, numeric_value(I, type, values, i));
+        why = type == FMU_STRING ? fmu_pack_check(I, v, ((const char *const *)values)[i])
+                                 : fmu_check_value(I, v, numeric_value(I, type, values, i));
         if (why) return fmu_fail(I, "%s: %s; value not taken", fn, why);
     }
     /* 2. a tunable parameter changed while running: let the model accept or refuse the new set */
@@ -248,7 +261,8 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
     }
     for (i = 0; i < nvr; i++) {
         const FmuVariable *v = lookup(vr[i]);
-        store_value(I, type, (char *)target + v->offset, values, i);
+        if (type == FMU_STRING) fmu_pack_decode(v, ((const char *const *)values)[i], target);
+        else store_value(I, type, (char *)target + v->offset, values, i);
     }
     if (tunable_running) {
         I->msg.text[0] = '\0';

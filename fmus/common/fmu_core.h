@@ -18,9 +18,15 @@
 
 typedef enum { FMU_OK = 0, FMU_WARNING = 1, FMU_DISCARD = 2, FMU_ERROR = 3, FMU_FATAL = 4 } FmuStatus;
 
-typedef enum { FMU_FLOAT64 = 1, FMU_INT32 = 2, FMU_BOOLEAN = 3 } FmuType;
+typedef enum { FMU_FLOAT64 = 1, FMU_INT32 = 2, FMU_BOOLEAN = 3, FMU_STRING = 4 } FmuType;
 typedef enum { FMU_PARAMETER = 1, FMU_INPUT = 2, FMU_OUTPUT = 3, FMU_LOCAL = 4 } FmuCausality;
 typedef enum { FMU_FIXED = 1, FMU_TUNABLE = 2, FMU_DISCRETE = 3, FMU_CONTINUOUS = 4 } FmuVariability;
+
+/* One array a String parameter carries (fmu_packed.c): count doubles at offset in ModelData. */
+typedef struct {
+    size_t offset;
+    size_t count;
+} FmuPack;
 
 /* One scalar FMI variable; the table is generated from description.toml into model_vars.c. */
 typedef struct {
@@ -35,6 +41,9 @@ typedef struct {
     double min;
     bool has_max;
     double max;
+    const FmuPack *packs; /* a String: the arrays it carries (else NULL) */
+    uint32_t npacks;
+    uint32_t slot;        /* a String: its buffer for get, 0..MODEL_NUM_STRINGS-1 */
 } FmuVariable;
 
 FMU_HIDDEN extern const FmuVariable fmu_variables[MODEL_NUM_VARIABLES];
@@ -99,6 +108,7 @@ typedef struct FmuInstance {
     FmuAlloc alloc;
     FmuDealloc dealloc;
     FmuMsg msg;          /* scratch for model messages */
+    char *strings;       /* MODEL_NUM_STRINGS buffers of MODEL_STRING_CHARS: what get returns */
     char logbuf[1024];
 } FmuInstance;
 
@@ -178,13 +188,22 @@ FMU_HIDDEN FmuStatus fmu_enter_initialization(FmuInstance *inst, const char *fn)
 FMU_HIDDEN FmuStatus fmu_exit_initialization(FmuInstance *inst, const char *fn);
 FMU_HIDDEN FmuStatus fmu_terminate(FmuInstance *inst, const char *fn);
 
-/* Variable access.  `values` is double[] (Float64), int32_t[] / int[] (Int32: FMI 3 / FMI 2) or
- * bool[] / int[] (Boolean: FMI 3 / FMI 2); nvalues must equal nvr (all variables are scalars).
+/* Variable access.  `values` is double[] (Float64), int32_t[] / int[] (Int32: FMI 3 / FMI 2),
+ * bool[] / int[] (Boolean: FMI 3 / FMI 2) or const char *[] (String; a get's strings stay valid
+ * until the next get); nvalues must equal nvr (all variables are scalars).
  * A set checks every value first and takes none if one is refused. */
 FMU_HIDDEN FmuStatus fmu_get(FmuInstance *inst, const char *fn, FmuType type, const uint32_t vr[],
                              size_t nvr, void *values, size_t nvalues);
 FMU_HIDDEN FmuStatus fmu_set(FmuInstance *inst, const char *fn, FmuType type, const uint32_t vr[],
                              size_t nvr, const void *values, size_t nvalues);
+
+/* Packed tables (fmu_packed.c, flexobs/packed.py): a String that carries double arrays.  The
+ * check gives NULL if s is a value of v (the reason in I->msg otherwise); decode writes it into
+ * m; encode writes m's arrays as v's value into out (MODEL_STRING_CHARS bytes). */
+FMU_HIDDEN const char *fmu_pack_check(FmuInstance *I, const FmuVariable *v, const char *s);
+FMU_HIDDEN void fmu_pack_decode(const FmuVariable *v, const char *s, ModelData *m);
+FMU_HIDDEN void fmu_pack_encode(const FmuVariable *v, const ModelData *m, char *out);
+FMU_HIDDEN size_t fmu_pack_chars(const FmuVariable *v); /* the encoding's length with NUL */
 
 /* FMI 3 clock and event handling (the input clock `tick`). */
 FMU_HIDDEN FmuStatus fmu_enter_event_mode(FmuInstance *inst, const char *fn);

@@ -191,6 +191,7 @@ void fmu_destroy(void *handle) {
     FmuDealloc dealloc;
     if (!handle || !reg_remove(handle)) return; /* never read a freed instance */
     dealloc = I->dealloc;
+    if (I->strings) dealloc(I->strings);
     dealloc(I->name);
     dealloc(I);
 }

@@ -111,6 +111,18 @@ static const char *check_state(FmuInstance *I, const FmuState *s) {
         const char *p = (const char *)m + v->offset;
         double x;
         if (v->causality != FMU_PARAMETER && v->causality != FMU_INPUT) continue;
+        if (v->type == FMU_STRING) { /* the arrays it packs: finite, as a set demands */
+            uint32_t p;
+            size_t k;
+            for (p = 0; p < v->npacks; p++)
+                for (k = 0; k < v->packs[p].count; k++) {
+                    memcpy(&x, (const char *)m + v->packs[p].offset + k * sizeof x, sizeof x);
+                    if (!isfinite(x))
+                        return fmu_msgf(&I->msg, "'%s' packs a value %g that is not finite",
+                                        v->name, x);
+                }
+            continue;
+        }
         if (v->type == FMU_FLOAT64) {
             memcpy(&x, p, sizeof x);
         } else if (v->type == FMU_INT32) {

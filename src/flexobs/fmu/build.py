@@ -175,6 +175,7 @@ _FRAMEWORK_FILES = (
     "fmu_step.c",
     "fmu_state.c",
     "fmu_me.c",
+    "fmu_packed.c",
 )
 _GENERATED_FILES = ("model_vars.h", "model_vars.c")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed, so that identical inputs give identical archives

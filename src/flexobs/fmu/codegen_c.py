@@ -10,6 +10,7 @@ built from.
 from __future__ import annotations
 
 import hashlib
+import math
 import uuid
 from collections.abc import Iterable
 from fractions import Fraction
@@ -23,7 +24,12 @@ GENERATION_TOOL = f"flexobs {__version__}"
 #: Bumped whenever the generated C or XML changes meaning; part of the instantiation token.
 GENERATOR_FORMAT = "1"
 
-_C_ENUM_TYPES = {"Float64": "FMU_FLOAT64", "Int32": "FMU_INT32", "Boolean": "FMU_BOOLEAN"}
+_C_ENUM_TYPES = {
+    "Float64": "FMU_FLOAT64",
+    "Int32": "FMU_INT32",
+    "Boolean": "FMU_BOOLEAN",
+    "String": "FMU_STRING",
+}
 _SECTION_TITLES = {
     "parameter": "parameters",
     "input": "inputs",
@@ -68,6 +74,17 @@ def _c_value(v: Variable, value: float | int | bool) -> str:
     return _c_double(float(value))
 
 
+def _strings(spec: ModelSpec) -> list[Variable]:
+    """The String parameters (packed tables, flexobs.packed), in table order."""
+    return [v for v in spec.variables if v.type == "String"]
+
+
+def _packed_chars(spec: ModelSpec, v: Variable) -> int:
+    """The length of v's encoding with its NUL (fmu_pack_chars in fmu_packed.c)."""
+    count = sum(math.prod(s) for s in spec.packed_shapes(v))
+    return 5 + 9 + 4 * ((8 * count + 2) // 3) + 1
+
+
 def c_header(spec: ModelSpec, token: str, fmi3_clocks: bool = True) -> str:
     """``model_vars.h``: ModelData and the MODEL_* constants the framework and model use.
 
@@ -96,6 +113,9 @@ def c_header(spec: ModelSpec, token: str, fmi3_clocks: bool = True) -> str:
         f"#define MODEL_VR_TICK {VR_TICK}u",
         f"#define MODEL_VR_FIRST {VR_FIRST}u",
         f"#define MODEL_FMI3_CLOCKS {int(fmi3_clocks)} /* FMI 3: input Clock tick (1), none (0) */",
+        f"#define MODEL_NUM_STRINGS {len(_strings(spec))}u /* String parameters: packed tables */",
+        "#define MODEL_STRING_CHARS "
+        f"{max([1] + [_packed_chars(spec, v) for v in _strings(spec)])}u /* their longest value */",
     ]
     if spec.schedule_ticks:
         lines += [
@@ -148,17 +168,28 @@ def c_table(spec: ModelSpec) -> str:
         "",
         "#include <string.h>",
         "",
-        "const FmuVariable fmu_variables[MODEL_NUM_VARIABLES] = {",
     ]
+    shapes = {f.name: f.shape for f in spec.fields}
+    for v in _strings(spec):
+        lines.append(f"static const FmuPack packs_{v.base}[] = {{")
+        lines += [
+            f"    {{offsetof(ModelData, {name}), {math.prod(shapes[name])}u}}," for name in v.packs
+        ]
+        lines += ["};", ""]
+    lines.append("const FmuVariable fmu_variables[MODEL_NUM_VARIABLES] = {")
+    slots = {v.name: i for i, v in enumerate(_strings(spec))}
     for v in spec.variables:
         bounds = []
         for bound in (v.min, v.max):
             bounds += ["false", "0.0"] if bound is None else ["true", _c_double(float(bound))]
+        if v.type == "String":
+            where = f"0, {', '.join(bounds)}, packs_{v.base}, {len(v.packs)}u, {slots[v.name]}u"
+        else:
+            where = f"offsetof(ModelData, {v.c_field}), {', '.join(bounds)}, NULL, 0u, 0u"
         lines.append(
             f"    {{{v.vr}u, {_c_string(v.name)}, {_C_ENUM_TYPES[v.type]}, "
             f"FMU_{v.causality.upper()}, FMU_{v.variability.upper()}, "
-            f"{'true' if v.clocked else 'false'}, offsetof(ModelData, {v.c_field}), "
-            f"{', '.join(bounds)}}},"
+            f"{'true' if v.clocked else 'false'}, {where}}},"
         )
     calculated = _calculated_f64(spec)
     lines += [
@@ -174,7 +205,7 @@ def c_table(spec: ModelSpec) -> str:
         "    memset(m, 0, sizeof *m);",
     ]
     for v in spec.variables:
-        if v.start is not None:
+        if v.start is not None and v.type != "String":  # a String's start: its arrays all zero
             lines.append(f"    m->{v.c_field} = {_c_value(v, v.start)};")
     lines += ["}", ""]
     return "\n".join(lines)

@@ -151,7 +151,9 @@ def _type_attributes(v: Variable) -> dict[str, str]:
         attrs["min"] = _xml_number(v.min)
     if v.max is not None:
         attrs["max"] = _xml_number(v.max)
-    if v.start is not None:
+    if isinstance(v.start, str):  # a String (packed tables): FMI 2's start attribute
+        attrs["start"] = v.start
+    elif v.start is not None:
         attrs["start"] = _xml_number(v.start)
     return attrs
 
@@ -193,7 +195,11 @@ def fmi3_variables(
         attrs.update(_type_attributes(v))
         if derivative and v.name in derivative:
             attrs["derivative"] = str(derivative[v.name])
-        ET.SubElement(variables, v.type, attrs)
+        if v.type == "String":  # FMI 3.0 Sec. 2.4.7.5: a String's start is a <Start> child
+            start = attrs.pop("start")
+            ET.SubElement(ET.SubElement(variables, v.type, attrs), "Start", value=start)
+        else:
+            ET.SubElement(variables, v.type, attrs)
 
 
 def fmi2_variables(
@@ -203,7 +209,12 @@ def fmi2_variables(
     state, referred to by 1-based index (FMI 2.0 Sec. 2.2.7)."""
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
     variables = ET.SubElement(root, "ModelVariables")
-    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+    type_elements = {
+        "Float64": "Real",
+        "Int32": "Integer",
+        "Boolean": "Boolean",
+        "String": "String",
+    }
     for v in spec.variables:
         sv = ET.SubElement(variables, "ScalarVariable", _variable_attributes(v, clocks=False))
         attrs = _type_attributes(v)

@@ -111,6 +111,11 @@ class ModelSpec:
         """Value reference of the clock ``schedule``: the one after the last variable."""
         return self.variables[-1].vr + 1 if self.schedule_ticks else None
 
+    def packed_shapes(self, v: Variable) -> tuple[tuple[int, ...], ...]:
+        """The shapes of the arrays the String ``v`` packs, in order (flexobs.packed)."""
+        fields = {f.name: f for f in self.fields}
+        return tuple(fields[name].shape for name in v.packs)
+
     @property
     def outputs(self) -> tuple[Variable, ...]:
         return tuple(v for v in self.variables if v.causality == "output")
@@ -153,6 +158,7 @@ def load_model(directory: str | Path) -> ModelSpec:
         raw_internals = []
     variables, fields, used_units, seen = parse_variables(errors, raw_variables, units)
     fields += _parse_internals(errors, raw_internals, seen)
+    _check_packs(errors, variables, fields)
     errors.raise_if_any()
     return ModelSpec(
         directory=directory,
@@ -258,6 +264,20 @@ def _parse_units(errors: Errors, custom: Any) -> dict[str, dict[str, int]]:
             continue
         units[unit] = dict(exponents)
     return units
+
+
+def _check_packs(errors: Errors, variables: list[Variable], fields: list[Field]) -> None:
+    """A String's packs name [[internal]] double arrays, each in one String at most."""
+    internal = {f.name: f for f in fields if f.section == "internal"}
+    owner: dict[str, str] = {}
+    for v in variables:
+        for name in v.packs:
+            f = internal.get(name)
+            if f is None or f.c_type != "double":
+                errors.add(f"variable {v.name!r}", f"packs {name!r}: no [[internal]] double")
+            elif name in owner:
+                errors.add(f"variable {v.name!r}", f"packs {name!r}, packed by {owner[name]!r}")
+            owner[name] = v.name
 
 
 def _parse_internals(errors: Errors, raw_internals: list[Any], seen: set[str]) -> list[Field]:

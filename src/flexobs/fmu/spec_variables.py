@@ -12,7 +12,7 @@ import itertools
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from flexobs.fmu.spec_checks import IDENT, Errors, check_identifier, check_keys
@@ -26,6 +26,8 @@ VR_TICK = 1
 VR_FIRST = 2
 
 _C_TYPES = {"Float64": "double", "Int32": "int32_t", "Boolean": "bool"}
+#: a String parameter has no C field: it packs [[internal]] double arrays (flexobs.packed)
+_TYPES = (*_C_TYPES, "String")
 _CAUSALITIES = ("parameter", "input", "output", "local")
 _VARIABILITIES = ("fixed", "tunable", "discrete", "continuous")
 _NAME_RE = re.compile(rf"^({IDENT})(?:\[\s*([a-z](?:\s*,\s*[a-z])*)\s*\])?$")
@@ -45,7 +47,7 @@ class Variable:
     causality: str
     variability: str
     clocked: bool
-    start: float | int | bool | None
+    start: float | int | bool | str | None
     unit: str | None
     description: str
     min: float | int | None
@@ -54,6 +56,8 @@ class Variable:
     depends_on: tuple[str, ...] | None
     #: knowns an output depends on during initialization (inputs and parameters)
     initial_depends_on: tuple[str, ...] | None
+    #: a String: the [[internal]] double arrays it carries, in order (flexobs.packed)
+    packs: tuple[str, ...] = ()
 
     @property
     def c_field(self) -> str:
@@ -229,6 +233,7 @@ def parse_variables(
         "shape",
         "depends_on",
         "initial_depends_on",
+        "packs",
     }
     parameter_names = [
         e
@@ -240,8 +245,14 @@ def parse_variables(
         where = f"variable {raw['name']!r}"
         check_keys(errors, where, raw, allowed_keys)
         vtype = raw.get("type", "Float64")
-        if vtype not in _C_TYPES:
-            errors.add(where, f"type {vtype!r} must be one of {', '.join(_C_TYPES)}")
+        if vtype not in _TYPES:
+            errors.add(where, f"type {vtype!r} must be one of {', '.join(_TYPES)}")
+            continue
+        if vtype == "String" or "packs" in raw:
+            packed = _packed_string(errors, where, raw, shape)
+            if packed is not None:
+                variables.append(replace(packed, vr=vr))
+                vr += 1
             continue
         causality = raw.get("causality")
         if causality not in _CAUSALITIES:
@@ -416,6 +427,58 @@ def parse_variables(
             )
             vr += 1
     return variables, fields, used_units, seen
+
+
+def _packed_string(
+    errors: Errors, where: str, raw: Mapping[str, Any], shape: tuple[int, ...]
+) -> Variable | None:
+    """A String parameter that packs [[internal]] arrays (checked against them in spec.py)."""
+    ok = True
+    if raw.get("type") != "String":
+        errors.add(where, "packs is for a String parameter")
+        ok = False
+    if shape:
+        errors.add(where, "a String is a scalar")
+        ok = False
+    if raw.get("causality") != "parameter":
+        errors.add(where, "a String is a parameter")
+        ok = False
+    variability = raw.get("variability", "fixed")
+    if variability not in ("fixed", "tunable"):
+        errors.add(where, "a parameter is fixed or tunable")
+        ok = False
+    if raw.get("start") != "":
+        errors.add(where, 'a String packs its arrays all zero at start: start = ""')
+        ok = False
+    for key in ("unit", "min", "max", "clocked", "depends_on", "initial_depends_on"):
+        if key in raw:
+            errors.add(where, f"a String has no {key}")
+            ok = False
+    packs = raw.get("packs")
+    if not (isinstance(packs, list) and packs and all(isinstance(p, str) for p in packs)):
+        errors.add(where, "a String needs packs = [names of [[internal]] double arrays]")
+        ok = False
+    description = raw.get("description", "")
+    if not ok:
+        return None
+    return Variable(
+        name=raw["name"],
+        base=raw["name"],
+        index=(),
+        vr=0,
+        type="String",
+        causality="parameter",
+        variability=variability,
+        clocked=False,
+        start="",
+        unit=None,
+        description=description if isinstance(description, str) else "",
+        min=None,
+        max=None,
+        depends_on=None,
+        initial_depends_on=None,
+        packs=tuple(packs),
+    )
 
 
 def _field_comment(description: str, unit: str | None, placeholders: Sequence[str]) -> str:
