@@ -1,7 +1,8 @@
 """What an importer pays per FMI variable (issue 27): load + a 10-s run of the FMI 2 Observer
-as built today (its LPV tables as 3,234 scalar parameters) beside the same Observer with the
-tables out of the variable list (the 8 table families declared as internal fields of the same
-model.c: the variable list part 1 of issue 27 aims at, lpv = false), in the same run, as ratios.
+with its LPV tables as 3,234 scalar parameters (as before issue 27: 3,354 variables) beside
+today's, whose tables are packed into one String parameter (121 variables), in the same run,
+as ratios. Both are built here from today's fmus/observer (the "before" one with the packed
+tables declared back as scalar families, so that only the variable list differs).
 
 Per importer, load + 25,000 ticks (10 s of Ts = 400 us), median of --reps runs, the two
 Observers interleaved:
@@ -40,43 +41,52 @@ TICKS = 25_000  # 10 s of Ts
 TABLES = ("Phi", "Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L", "Gamma_w", "Gamma_v")
 
 
-def tables_out(description: str) -> str:
-    """The Observer's description.toml with its LPV tables as internal fields (same names and
-    shapes, so that model.c compiles unchanged), not FMI variables."""
+def tables_as_scalars(description: str) -> str:
+    """The Observer's description.toml with the String ``lpv_tables`` removed and the arrays it
+    packs declared as scalar parameter families again (``Phi_lpv[g,i,j]``, ...), as before
+    issue 27; model.c compiles unchanged (same fields, same names)."""
     blocks = re.split(r"(?m)^(?=\[\[)", description)
     out = []
     moved = 0
     for b in blocks:
-        m = re.match(r'\[\[variable\]\]\nname = "(\w+)_lpv\[[^"]*\]"\nshape = (\[[^\]]*\])', b)
+        if b.startswith('[[variable]]\nname = "lpv_tables"'):
+            continue
+        m = re.match(
+            r'\[\[internal\]\]\nname = "(\w+)_lpv"\ntype = "double"\nshape = (\[[^\]]*\])', b
+        )
         if m and m.group(1) in TABLES:
-            name, shape = f"{m.group(1)}_lpv", m.group(2)
+            shape = m.group(2)
+            index = "g,i,j" if shape.count(",") == 2 else "g,i"
             out.append(
-                f'[[internal]]\nname = "{name}"\ntype = "double"\nshape = {shape}\n'
-                f'description = "LPV table (benchmark: not an FMI variable)"\n\n'
+                f'[[variable]]\nname = "{m.group(1)}_lpv[{index}]"\nshape = {shape}\n'
+                f'causality = "parameter"\nstart = 0.0\n'
+                f'description = "{m.group(1)} at grid point {{g}}, entry {{i}}"\n\n'
             )
             moved += 1
         else:
             out.append(b)
     if moved != len(TABLES):
-        raise SystemExit(f"found {moved} of the {len(TABLES)} LPV tables in description.toml")
+        raise SystemExit(
+            f"found {moved} of the {len(TABLES)} packed LPV tables in description.toml"
+        )
     return "".join(out)
 
 
 def build(work: Path) -> dict[str, Path]:
-    """{"today": ssp, "tables out": ssp}, and the two Observer FMUs next to them."""
+    """{"before": ssp, "today": ssp}: the FMI 2 system with either Observer."""
     from flexobs.fmu.build import build_fmus, fmus_root
     from flexobs.ssp.product import ssp_folder
     from flexobs.ssp.system import package_ssp
 
     today = build_fmus(work / "today", fmi_versions=(2,), cross=False)
-    model = work / "observer-tables-out"
+    model = work / "observer-scalar-tables"
     shutil.copytree(fmus_root() / "observer", model)
     desc = model / "description.toml"
-    desc.write_text(tables_out(desc.read_text()))
-    after = build_fmus(work / "after", models=[model], fmi_versions=(2,), cross=False)
-    fmu_dirs = {"today": work / "today" / "fmi2", "tables out": work / "mixed"}
-    shutil.copytree(fmu_dirs["today"], fmu_dirs["tables out"])
-    shutil.copy(after["Observer"][2], fmu_dirs["tables out"] / "Observer.fmu")
+    desc.write_text(tables_as_scalars(desc.read_text()))
+    before = build_fmus(work / "before", models=[model], fmi_versions=(2,), cross=False)
+    fmu_dirs = {"before": work / "mixed", "today": work / "today" / "fmi2"}
+    shutil.copytree(fmu_dirs["today"], fmu_dirs["before"])
+    shutil.copy(before["Observer"][2], fmu_dirs["before"] / "Observer.fmu")
     assert today["Observer"][2].parent == fmu_dirs["today"]
     return {
         k: package_ssp(work / f"{k.replace(' ', '-')}.ssp", d, ssp_folder())
@@ -170,10 +180,10 @@ def main() -> None:
         counts = {k: variables(p) for k, p in ssps.items()}
         print(f"# {platform.node()} {platform.machine()}, Python {platform.python_version()}")
         print(
-            f"# Observer FMI 2 variables: today {counts['today']}, "
-            f"tables out {counts['tables out']}; load + {TICKS} ticks, median of {args.reps}"
+            f"# Observer FMI 2 variables: before {counts['before']}, today {counts['today']}; "
+            f"load + {TICKS} ticks, median of {args.reps}"
         )
-        print(f"{'importer':<10} {'today [s]':>10} {'tables out [s]':>15} {'ratio':>7}")
+        print(f"{'importer':<10} {'before [s]':>11} {'today [s]':>10} {'before/today':>13}")
         for name in only:
             times: dict[str, list[float]] = {k: [] for k in ssps}
             try:
@@ -185,8 +195,8 @@ def main() -> None:
             except ImporterUnavailable as e:
                 print(f"{name:<10} skipped: {e}")
                 continue
-            a, b = (statistics.median(times[k]) for k in ("today", "tables out"))
-            print(f"{name:<10} {a:>10.3f} {b:>15.3f} {a / b:>7.2f}")
+            a, b = (statistics.median(times[k]) for k in ("before", "today"))
+            print(f"{name:<10} {a:>11.3f} {b:>10.3f} {a / b:>13.2f}")
 
 
 if __name__ == "__main__":

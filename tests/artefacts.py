@@ -30,6 +30,12 @@ def assert_current(
     """Every name of ``fresh`` has its value in ``stored``: a scalar within ``scalar_rtol``
     (entry-wise, as before: these are no products of cancellation), each family ``M[i,j]`` /
     ``v[i]`` within ARTEFACT_RTOL of the fresh one's norm."""
+    if "lpv_tables" in fresh:  # the packed LPV tables (issue 27): compared entry by entry
+        from flexobs.reference.lpv_observer import lpv_table_entries
+
+        stored = {**stored, **lpv_table_entries(str(stored["lpv_tables"]))}
+        fresh = {**fresh, **lpv_table_entries(str(fresh["lpv_tables"]))}
+        del stored["lpv_tables"], fresh["lpv_tables"]
     families: dict[str, list[str]] = {}
     for name in fresh:
         m = _INDEXED.fullmatch(name)

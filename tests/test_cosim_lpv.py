@@ -94,12 +94,14 @@ def test_a_clock_off_the_tick_is_refused(built_fmus):
 def test_lpv_variant_parameters_with_and_without_the_q0_do():
     """`+lpv` names the LPV tables (linear interpolation) and no DO; `+do+lpv` the same tables
     and the DO of the variant designed at q0, to the bit of the `+do` variant's."""
+    from flexobs.reference.lpv_observer import lpv_table_entries
     from flexobs.ssp.simulation import variant_parameters
 
     p = variant_parameters("6L+coulomb+lpv", set(), "nominal")
     obs = p["Observer"]
     assert obs["lpv"] is True and obs["lpv_interpolation"] == 0 and obs["lpv_points"] == 29
-    assert obs["Phi_lpv[1,1,1]"] != obs["Phi_lpv[29,1,1]"]  # designed per q3
+    tables = lpv_table_entries(obs["lpv_tables"])
+    assert tables["Phi_lpv[1,1,1]"] != tables["Phi_lpv[29,1,1]"]  # designed per q3
     assert p["DisturbanceObserver"]["n_do"] == 0
     both = variant_parameters("6L+coulomb+do+lpv", set(), "nominal")
     assert both["Observer"] == obs

@@ -1,8 +1,8 @@
 """How many variables each FMU declares (issue 27): an importer pays per variable, per load
-(fmpy parses every one) or per step (benchmarks/importer_variables.py, docs/fmus.md: ecos runs
-the FMI 2 system 6.5x slower with today's 3,354-variable Observer than with its 120). Counted
-as the children of <ModelVariables>: an FMI 3 array counts once, FMI 3's `time` and clocks
-count too."""
+(fmpy parses every one) or per step (benchmarks/importer_variables.py, docs/fmus.md: ecos ran
+the FMI 2 system 6.2x slower with the Observer's LPV tables as 3,234 scalars, 3,354 variables,
+than with them packed in one String, 121). Counted as the children of <ModelVariables>: an
+FMI 3 array would count once, FMI 3's `time` and clocks count too."""
 
 from __future__ import annotations
 
@@ -35,11 +35,6 @@ def test_no_fmu_declares_more_variables_than_today(built_fmus, name, flavour):
     assert count(built_fmus[name][flavour]) <= TODAY[name][FLAVOURS.index(flavour)]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 27 part 1 (the LPV tables out of the scalar variable list) is not done: the "
-    "Observer declares 3,354-3,357 variables today",
-)
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_the_observer_declares_at_most_150_variables(built_fmus, flavour):
     assert count(built_fmus["Observer"][flavour]) <= OBSERVER_LIMIT

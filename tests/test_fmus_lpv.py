@@ -129,6 +129,21 @@ def _refused(fmu, version, params, needle):
     d.free()
 
 
+def _with_entry(params: dict, entry: str, value: float) -> dict:
+    """``params`` with one entry of the packed tables (``lpv_tables``) changed, packed by hand
+    (flexobs.packed refuses a value that is not finite, and a test must send one)."""
+    import base64
+    import zlib
+
+    from flexobs.reference.lpv_observer import lpv_table_entries
+
+    entries = lpv_table_entries(params["lpv_tables"])
+    entries[entry] = value
+    raw = np.array(list(entries.values()), dtype="<f8").tobytes()
+    text = f"fxp1:{zlib.crc32(raw):08x}:{base64.b64encode(raw).decode()}"
+    return {**params, "lpv_tables": text}
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 def test_bad_tables_are_refused_with_the_reason(fmu, version, lpv_designs):
     good = lpv_observer_parameters(lpv_designs["4L+coulomb"])
@@ -136,9 +151,9 @@ def test_bad_tables_are_refused_with_the_reason(fmu, version, lpv_designs):
     _refused(fmu, version, {**good, "lpv_q3_step": -0.1}, "must increase")
     _refused(fmu, version, {**good, "lpv_points": LPV_POINTS_MAX + 1}, "lpv_points")
     _refused(fmu, version, {**good, "lpv_points": 1}, "lpv_points")
-    _refused(fmu, version, {**good, "Phi_lpv[3,2,6]": 0.5}, "beyond n")
-    _refused(fmu, version, {**good, "L_lpv[29,7]": 1e-3}, "beyond n")
-    _refused(fmu, version, {**good, "Gamma1_lpv[2,1]": math.nan}, "not finite")
+    _refused(fmu, version, _with_entry(good, "Phi_lpv[3,2,6]", 0.5), "beyond n")
+    _refused(fmu, version, _with_entry(good, "L_lpv[29,7]", 1e-3), "beyond n")
+    _refused(fmu, version, _with_entry(good, "Gamma1_lpv[2,1]", math.nan), "not finite")
     _refused(fmu, version, {**good, "Ntr3": 0.0}, "Ntr3")
 
 

@@ -6,7 +6,8 @@
  * concern: fmu_core.c (state machine, initialization, outputs), fmu_log.c (messages),
  * fmu_time.c (time and the tick grid), fmu_registry.c (live instances: create, reset, free),
  * fmu_access.c (get/set and value checks), fmu_step.c (clocks and stepping), fmu_state.c (FMU
- * state and its validation), fmu_me.c (Model Exchange); fmu_internal.h is what they share.
+ * state and its validation), fmu_me.c (Model Exchange), fmu_packed.c (String parameters that
+ * carry double arrays); fmu_internal.h is what they share.
  * The front ends fmi3_api.c and fmi2_api.c translate the FMI C API onto it and check which
  * calls are allowed in which mode.  Nothing here knows a model; nothing here includes an FMI
  * header.

@@ -290,6 +290,8 @@ def stored_parameters(ssp: str | os.PathLike[str], member: str) -> dict[str, Any
             out[v.name] = float(v.start)
         elif v.type == "Boolean":
             out[v.name] = str(v.start).lower() in ("true", "1")
+        elif v.type == "String":  # the Observer's packed LPV tables
+            out[v.name] = str(v.start)
         else:
             out[v.name] = int(v.start)
     return out

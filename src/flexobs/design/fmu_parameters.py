@@ -14,7 +14,14 @@ from flexobs.design.disturbance import DO_STATES_MAX
 from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
 from flexobs.errors import DesignError
 from flexobs.model.two_link import NOMINAL_MOTOR3
-from flexobs.reference.lpv_observer import INTERPOLATIONS, POINTS_MAX, VECTORS, ScheduleGrid
+from flexobs.packed import pack
+from flexobs.reference.lpv_observer import (
+    INTERPOLATIONS,
+    POINTS_MAX,
+    VECTORS,
+    ScheduleGrid,
+    lpv_table_shapes,
+)
 
 __all__ = [
     "N_MAX",
@@ -91,13 +98,8 @@ def lpv_off_parameters() -> dict[str, float | int | bool]:
         "lpv_q3_min": float(grid.q3_min),
         "lpv_q3_step": float(grid.step),
         "Ntr3": float(NOMINAL_MOTOR3.Ntr3),
+        "lpv_tables": "",  # flexobs.packed: every table entry 0
     }
-    for g in range(1, LPV_POINTS_MAX + 1):
-        out.update(
-            {f"Phi_lpv[{g},{i},{j}]": 0.0 for i in range(1, N_MAX + 1) for j in range(1, N_MAX + 1)}
-        )
-        for name in VECTORS:
-            out.update({f"{name}_lpv[{g},{i}]": 0.0 for i in range(1, N_MAX + 1)})
     return out
 
 
@@ -107,8 +109,8 @@ def lpv_observer_parameters(
     """Parameters of the Observer FMU for the LPV design ``lpv`` (issue 18): the design nearest
     q0 as the matrices until the first schedule, ``lpv = true``, the grid and the tables
     ``Phi_lpv[g,i,j]``, ``Gamma1_lpv[g,i]``, ... (``g`` the 1-based grid point, the rows of
-    ``lpv.table`` in ``pack_order``), zero beyond the order and beyond the grid's points, so
-    that every table entry is set."""
+    ``lpv.table`` in ``pack_order``), zero beyond the order and beyond the grid's points, packed
+    into the one String ``lpv_tables`` (flexobs.packed, issue 27: not 3,234 scalars)."""
     if interpolation not in INTERPOLATIONS:
         raise DesignError(f"interpolation {interpolation!r} must be one of {INTERPOLATIONS}")
     grid, n = lpv.grid, lpv.n
@@ -130,16 +132,12 @@ def lpv_observer_parameters(
     )
     table = np.zeros((LPV_POINTS_MAX, n * n + len(VECTORS) * n))
     table[: grid.count] = lpv.table
-    for g, row in enumerate(table, 1):
-        Phi = np.zeros((N_MAX, N_MAX))
-        Phi[:n, :n] = row[: n * n].reshape(n, n)
-        for i in range(N_MAX):
-            for j in range(N_MAX):
-                out[f"Phi_lpv[{g},{i + 1},{j + 1}]"] = float(Phi[i, j])
-        for b, name in enumerate(VECTORS):
-            vec = row[n * n + b * n : n * n + (b + 1) * n]
-            for i in range(N_MAX):
-                out[f"{name}_lpv[{g},{i + 1}]"] = float(vec[i]) if i < n else 0.0
+    tables = [np.zeros(shape) for shape in lpv_table_shapes()]  # Phi_lpv, then VECTORS'
+    for g, row in enumerate(table):
+        tables[0][g, :n, :n] = row[: n * n].reshape(n, n)
+        for b in range(len(VECTORS)):
+            tables[1 + b][g, :n] = row[n * n + b * n : n * n + (b + 1) * n]
+    out["lpv_tables"] = pack(tables)
     return out
 
 

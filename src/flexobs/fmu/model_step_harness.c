@@ -67,7 +67,8 @@ int main(int argc, char **argv) {
     int n_in = 0, n_rows = 0, r, reps;
     long iters, it;
     double best = 1e300, empty = 1e300, times[64], checksum = 0.0;
-    char name[128], line[4096];
+    char name[128];
+    static char line[1 << 16]; /* a packed table (String) takes one line of ~35 kB */
     FILE *f;
     const char *err;
 
@@ -92,11 +93,23 @@ int main(int argc, char **argv) {
     while (fgets(line, sizeof line, f)) {
         double x;
         const FmuVariable *v;
-        if (sscanf(line, "%127s %lf", name, &x) != 2) continue;
+        if (sscanf(line, "%127s", name) != 1) continue;
         if (!(v = find(name))) {
             fprintf(stderr, "no variable %s\n", name);
             return 3;
         }
+        if (v->type == FMU_STRING) { /* "name" or "name VALUE": packed tables (fmu_packed.c) */
+            char *value = line + strlen(name);
+            value[strcspn(value, "\r\n")] = '\0';
+            while (*value == ' ') value++;
+            if (*value && strlen(value) + 1 != fmu_pack_chars(v)) {
+                fprintf(stderr, "%s: not a packed table of this model\n", name);
+                return 3;
+            }
+            fmu_pack_decode(v, value, m);
+            continue;
+        }
+        if (sscanf(line, "%127s %lf", name, &x) != 2) continue;
         set(m, v, x);
     }
     fclose(f);

@@ -148,6 +148,7 @@ def build_harness(model: str, out: Path) -> Path:
         str(fmus / model / "model.c"),
         str(gen / "model_vars.c"),
         str(fmus / "common" / "fmu_log.c"),  # fmu_msgf, the model's reason strings
+        str(fmus / "common" / "fmu_packed.c"),  # String parameters: the packed LPV tables
         "-lm",
         "-o",
         str(exe),
@@ -160,7 +161,7 @@ def build_harness(model: str, out: Path) -> Path:
 
 def time_model(
     exe: Path,
-    params: Mapping[str, float],
+    params: Mapping[str, float | str],
     inputs: Mapping[str, np.ndarray],
     tmp: Path,
     iters: int,
@@ -170,7 +171,9 @@ def time_model(
     """(min, median, empty-loop) ns per tick of the harness ``exe``; ``schedule``: per
     schedule update alone (a model with the clock ``schedule``)."""
     pfile, ifile = tmp / f"{exe.name}.params", tmp / f"{exe.name}.inputs"
-    pfile.write_text("".join(f"{k} {float(v)!r}\n" for k, v in params.items()))
+    pfile.write_text(
+        "".join(f"{k} {v if isinstance(v, str) else repr(float(v))}\n" for k, v in params.items())
+    )
     names = list(inputs)
     rows = np.column_stack([inputs[k] for k in names]) if names else np.zeros((1, 0))
     ifile.write_text(

@@ -18,6 +18,7 @@ designs themselves come from ``flexobs.design.lpv`` (offline, in Python).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
+from flexobs.packed import unpack
 from flexobs.reference.observer import Observer, ObserverState
 
 if TYPE_CHECKING:  # scipy-free at run time, like observer.py
@@ -37,6 +39,9 @@ __all__ = [
     "LPVObserverState",
     "INTERPOLATIONS",
     "VECTORS",
+    "LPV_TABLES",
+    "lpv_table_shapes",
+    "lpv_table_entries",
     "pack_order",
 ]
 
@@ -50,6 +55,28 @@ INTERPOLATIONS = ("linear", "nearest")
 
 #: the packed vectors after Phi, in table order
 VECTORS = ("Gamma1", "Gamma2", "Gamma_d", "Gamma_p", "L", "Gamma_w", "Gamma_v")
+
+
+#: the Observer FMU's LPV tables, in the order its String parameter ``lpv_tables`` packs them
+#: (fmus/observer/description.toml, flexobs.packed): Phi_lpv[g,i,j], then each vector's
+LPV_TABLES = ("Phi", *VECTORS)
+N_MAX = 7  # the Observer FMU's largest model
+
+
+def lpv_table_shapes() -> list[tuple[int, ...]]:
+    """The shapes of the packed tables: (33, 7, 7) for Phi_lpv, (33, 7) for each vector's."""
+    return [(POINTS_MAX, N_MAX, N_MAX)] + [(POINTS_MAX, N_MAX)] * len(VECTORS)
+
+
+def lpv_table_entries(text: str) -> dict[str, float]:
+    """The tables a value of ``lpv_tables`` carries, by entry: ``Phi_lpv[g,i,j]``,
+    ``Gamma1_lpv[g,i]``, ... (1-based); ParameterError if the value is refused, as the C FMU
+    refuses it (fmus/common/fmu_packed.c)."""
+    out: dict[str, float] = {}
+    for base, table in zip(LPV_TABLES, unpack(text, lpv_table_shapes(), "lpv_tables"), strict=True):
+        for index, x in zip(itertools.product(*map(range, table.shape)), table.flat, strict=True):
+            out[f"{base}_lpv[{','.join(str(i + 1) for i in index)}]"] = float(x)
+    return out
 
 
 def pack_order(n: int) -> list[str]:
@@ -139,9 +166,10 @@ class LPVObserver(Observer):
     def from_parameters(cls, v: Mapping[str, Any]) -> LPVObserver:
         """The LPV observer an Observer FMU runs with parameter values ``v`` (``lpv`` true;
         ``lpv_interpolation``, ``lpv_points``, ``lpv_q3_min``, ``lpv_q3_step``, ``Ntr3`` and the
-        tables ``Phi_lpv[g,i,j]``, ``Gamma1_lpv[g,i]``, ...), refused as the C FMU refuses
-        them; see ``Observer.from_parameters`` for why stored numbers, not a design."""
+        tables packed in ``lpv_tables``), refused as the C FMU refuses them; see
+        ``Observer.from_parameters`` for why stored numbers, not a design."""
         obs = super().from_parameters(v)
+        tables = lpv_table_entries(str(v["lpv_tables"]))
         assert isinstance(obs, cls)
         n = obs.n
         method = int(v["lpv_interpolation"])
@@ -160,14 +188,16 @@ class LPVObserver(Observer):
         for g in range(1, count + 1):
             for i in range(1, 8):
                 for j in range(1, 8):
-                    if (i > n or j > n) and float(v[f"Phi_lpv[{g},{i},{j}]"]) != 0.0:
+                    if (i > n or j > n) and float(tables[f"Phi_lpv[{g},{i},{j}]"]) != 0.0:
                         raise ParameterError(f"Phi_lpv[{g},{i},{j}] lies beyond n = {n}")
                 for b in VECTORS:
-                    if i > n and float(v[f"{b}_lpv[{g},{i}]"]) != 0.0:
+                    if i > n and float(tables[f"{b}_lpv[{g},{i}]"]) != 0.0:
                         raise ParameterError(f"{b}_lpv[{g},{i}] lies beyond n = {n}")
-            row = [float(v[f"Phi_lpv[{g},{i + 1},{j + 1}]"]) for i in range(n) for j in range(n)]
+            row = [
+                float(tables[f"Phi_lpv[{g},{i + 1},{j + 1}]"]) for i in range(n) for j in range(n)
+            ]
             for b in VECTORS:
-                row += [float(v[f"{b}_lpv[{g},{i + 1}]"]) for i in range(n)]
+                row += [float(tables[f"{b}_lpv[{g},{i + 1}]"]) for i in range(n)]
             table.append(row)
         obs.lpv, obs.method = None, INTERPOLATIONS[method]
         obs.grid = ScheduleGrid(float(v["lpv_q3_min"]), step, count)

@@ -18,7 +18,7 @@ from flexobs.outputs import write_atomic
 
 __all__ = ["read_ssv", "write_ssv"]
 
-Value = float | int | bool
+Value = float | int | bool | str  # str: a String parameter (the packed LPV tables)
 
 
 def write_ssv(path: str | Path, values: Mapping[str, Value], name: str) -> Path:
@@ -35,6 +35,8 @@ def write_ssv(path: str | Path, values: Mapping[str, Value], name: str) -> Path:
             etree.SubElement(el, f"{{{ssv}}}Boolean", value="true" if v else "false")
         elif isinstance(v, int):
             etree.SubElement(el, f"{{{ssv}}}Integer", value=str(v))
+        elif isinstance(v, str):
+            etree.SubElement(el, f"{{{ssv}}}String", value=v)
         else:
             etree.SubElement(el, f"{{{ssv}}}Real", value=repr(float(v)))
     data = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
@@ -43,7 +45,7 @@ def write_ssv(path: str | Path, values: Mapping[str, Value], name: str) -> Path:
 
 
 def read_ssv(path: str | Path | bytes) -> dict[str, Value]:
-    """Parameters of an .ssv file (or its bytes), schema-checked, as name -> float/int/bool."""
+    """Parameters of an .ssv file (or its bytes), schema-checked, as name -> float/int/bool/str."""
     where = "inline parameter set" if isinstance(path, bytes) else str(path)
     try:
         data = path if isinstance(path, bytes) else Path(path).read_bytes()
@@ -51,7 +53,7 @@ def read_ssv(path: str | Path | bytes) -> dict[str, Value]:
         raise SSPError(f"cannot read parameter values {path}: {exc.strerror}") from None
     out: dict[str, Value] = {}
     for name, pv in parse_ssv_bytes(data, where).values.items():
-        if not isinstance(pv.value, float | int | bool):
+        if not isinstance(pv.value, float | int | bool) and pv.type != "String":
             raise SSPError(f"{where}: parameter {name!r} is a {pv.type}, not a number")
         out[name] = pv.value
     return out

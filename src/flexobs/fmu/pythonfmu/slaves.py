@@ -23,12 +23,13 @@ import math
 import pickle
 from typing import Any
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 from flexobs import reference as ref
 from flexobs.constants import SUBSTEPS, TS
 from flexobs.model.params import PlantParams
 from flexobs.model.two_link import Axis3Motor, TwoLinkArm
+from flexobs.packed import unpack
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.reference.plant import PLANT_OPTIONS
 from flexobs.reference.two_axis_plant import TwoAxisPlant
@@ -89,7 +90,9 @@ class _ReferenceSlave(Fmi2Slave):
         self.spec = spec
         for var in spec.variables:
             self.v[var.name] = var.start if var.start is not None else _zero(var.type)
-            kind = {"Float64": Real, "Int32": Integer, "Boolean": Boolean}[var.type]
+            kind = {"Float64": Real, "Int32": Integer, "Boolean": Boolean, "String": String}[
+                var.type
+            ]
             extra: dict[str, Any] = {}
             if var.causality == "output":
                 extra["getter"] = self._output_getter(var.name)
@@ -125,6 +128,9 @@ class _ReferenceSlave(Fmi2Slave):
             if type_ == "Float64" and not math.isfinite(float(value)):
                 # refused like the C flavour: the call returns fmi2Error, the value is not taken
                 raise ValueError(f"{name} = {value} is not finite")
+            if type_ == "String":  # packed tables: refused as fmu_packed.c refuses them
+                var = self.spec.variable(name)
+                unpack(str(value), self.spec.packed_shapes(var), name)
             if causality == "parameter" and self.state is not None:
                 raise ValueError(f"parameter {name} cannot change after initialisation")
             self.v[name] = value
@@ -185,7 +191,7 @@ class _ReferenceSlave(Fmi2Slave):
 
 
 def _zero(type_: str) -> Any:
-    return {"Float64": 0.0, "Int32": 0, "Boolean": False}[type_]
+    return {"Float64": 0.0, "Int32": 0, "Boolean": False, "String": ""}[type_]
 
 
 class PlantSlave(_ReferenceSlave):
