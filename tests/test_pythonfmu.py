@@ -169,6 +169,8 @@ def test_non_finite_input_refused(built_fmus, bad):
         'Observer:{"n": 3}',
         'Observer:{"lpv": true, "lpv_q3_step": 0.0}',
         'Observer:{"lpv": true, "lpv_points": 34}',
+        'Observer:{"lpv_tables": "fxp1:00000000:AAAAAAAAAAA="}',
+        'Observer:{"lpv_tables": "3,234 scalars"}',
         'DisturbanceObserver:{"n_do": 12}',
         'Excitation:{"f_max": 2000.0}',
         'Plant:{"Jm3": 0.0}',
