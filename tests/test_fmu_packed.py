@@ -145,3 +145,75 @@ def test_a_string_must_pack_internal_doubles(tmp_path):
     (tmp_path / "description.toml").write_text(text)
     with pytest.raises(FMUError, match="packs 'scale': no \\[\\[internal\\]\\] double"):
         load_model(tmp_path)
+
+
+FMI3 = (3, FMI3_FIXED)
+
+
+def _array_vrs(u: Unzipped) -> list[int]:
+    return [u.vars["a"].valueReference, u.vars["b"].valueReference]
+
+
+@pytest.mark.parametrize("flavour", FMI3)
+def test_fmi3_sets_the_tables_as_arrays_with_one_call(unzipped, flavour):
+    """FMI 3 declares each packed array as a Float64 array (fixed <Dimension>s): one
+    fmi3SetFloat64 of all elements, row-major, sets the tables the String carries."""
+    u = unzipped[flavour]
+    assert [int(d.start) for d in u.vars["b"].dimensions] == [2, 2]
+    d = Driver(u, outputs=["y"])
+    d.fmu.setFloat64(_array_vrs(u), [*A, *B.ravel()])
+    d.initialize()
+    assert d.get(["table"]) == [pack([A, B])] and d.tick() == [weighted(A, B)]
+    d.set({"table": pack([2 * A, 3 * B])})  # and the String sets what the arrays read
+    assert d.fmu.getFloat64(_array_vrs(u), 7) == [*(2 * A), *(3 * B).ravel()]
+    d.free()
+
+
+@pytest.mark.parametrize("flavour", FMI3)
+def test_fmi3_arrays_refuse_a_wrong_count_and_a_non_finite_element(unzipped, flavour):
+    u = unzipped[flavour]
+    d = Driver(u, outputs=["y"])
+    with pytest.raises(FMICallException):
+        d.fmu.setFloat64(_array_vrs(u), [*A, *B.ravel(), 0.0])
+    assert any("differs from the 7 values of these 2 variables" in m for m in d.messages)
+    d.free()
+    d = Driver(u, outputs=["y"])
+    with pytest.raises(FMICallException):
+        d.fmu.setFloat64(_array_vrs(u), [*A, 1.0, np.nan, 2.0, 3.0])
+    assert any("for 'b'" in m and "not finite" in m for m in d.messages), d.messages
+    assert d.fmu.getFloat64(_array_vrs(u), 7) == [0.0] * 7  # nothing taken
+    d.free()
+
+
+def test_fmi2_declares_no_arrays(unzipped):
+    assert "a" not in unzipped[2].vars and "b" not in unzipped[2].vars
+
+
+@pytest.mark.parametrize("flavour", FMI3)
+def test_the_fmi3_observer_runs_the_same_bits_with_its_tables_set_as_arrays(
+    fmu, flavour, lpv_designs, two_axis_run
+):
+    """The product: the LPV Observer's 8 tables set as FMI 3 arrays (one fmi3SetFloat64) run
+    the bits of the same tables set as the packed String."""
+    from flexobs.design.fmu_parameters import lpv_observer_parameters
+    from flexobs.reference.lpv_observer import LPV_TABLES, lpv_table_shapes
+
+    _, run = two_axis_run
+    params = lpv_observer_parameters(lpv_designs["6K+coulomb"])
+    u = fmu("Observer", flavour)
+    names = [f"{b}_lpv" for b in LPV_TABLES]
+    tables = unpack(params["lpv_tables"], lpv_table_shapes())
+    runs = []
+    for as_arrays in (False, True):
+        d = Driver(u, outputs=["dq2_hat", "e"])
+        if as_arrays:
+            vrs = [u.vars[n].valueReference for n in names]
+            d.fmu.setFloat64(vrs, list(np.concatenate([t.ravel() for t in tables])))
+            d.initialize({k: v for k, v in params.items() if k != "lpv_tables"})
+            assert d.get(["lpv_tables"]) == [params["lpv_tables"]]
+        else:
+            d.initialize(params)
+        inputs = zip(run.Iref2[:500], run.q2m[:500], run.q3m[:500], strict=True)
+        runs.append([d.tick({"Iref2": a, "q2m": b, "q3m": c}) for a, b, c in inputs])
+        d.free()
+    assert runs[0] == runs[1]

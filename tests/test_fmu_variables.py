@@ -2,7 +2,7 @@
 (fmpy parses every one) or per step (benchmarks/importer_variables.py, docs/fmus.md: ecos ran
 the FMI 2 system 6.2x slower with the Observer's LPV tables as 3,234 scalars, 3,354 variables,
 than with them packed in one String, 121). Counted as the children of <ModelVariables>: an
-FMI 3 array would count once, FMI 3's `time` and clocks count too."""
+FMI 3 array counts once, FMI 3's `time` and clocks count too."""
 
 from __future__ import annotations
 

@@ -10,9 +10,20 @@
 
 #include <math.h> /* isfinite (a macro, no libm call) */
 
-static const FmuVariable *lookup(uint32_t vr) {
+static const FmuVariable *lookup(const FmuInstance *I, uint32_t vr) {
+#if MODEL_NUM_ARRAYS > 0 /* FMI 3: the packed tables as arrays */
+    if (I->fmi_version == 3 && vr >= MODEL_VR_ARRAYS && vr - MODEL_VR_ARRAYS < MODEL_NUM_ARRAYS)
+        return &fmu_arrays[vr - MODEL_VR_ARRAYS];
+#else
+    (void)I;
+#endif
     if (vr < MODEL_VR_FIRST || vr - MODEL_VR_FIRST >= MODEL_NUM_VARIABLES) return NULL;
     return &fmu_variables[vr - MODEL_VR_FIRST];
+}
+
+/* the values a variable takes in get and set: an FMI 3 array's elements, else 1 */
+static size_t elements(const FmuVariable *v) {
+    return v->type == FMU_FLOAT64 && v->packs ? v->packs[0].count : 1;
 }
 
 static const char *type_name(int type) {
@@ -49,19 +60,27 @@ static FmuStatus bad_reference(FmuInstance *I, const char *fn, uint32_t vr) {
 
 /* The checks of get and set on their arrays (none for nvr = 0: nothing is accessed). */
 static FmuStatus check_arrays(FmuInstance *I, const char *fn, const uint32_t vr[], size_t nvr,
-                              const void *values, size_t nvalues) {
+                              const void *values) {
     if (nvr == 0) return FMU_OK;
     if (!vr || !values) return fmu_fail(I, "%s: NULL valueReferences or values", fn);
-    if (nvalues != nvr)
+    return FMU_OK;
+}
+
+/* nValues against the values of the variables (total, counted while checking them) */
+static FmuStatus check_count(FmuInstance *I, const char *fn, size_t nvr, size_t total,
+                             size_t nvalues) {
+    if (nvalues == total) return FMU_OK;
+    if (total == nvr)
         return fmu_fail(I, "%s: nValues = %zu differs from nValueReferences = %zu (all variables "
                            "are scalars)", fn, nvalues, nvr);
-    return FMU_OK;
+    return fmu_fail(I, "%s: nValues = %zu differs from the %zu values of these %zu variables (an "
+                       "array has one per element)", fn, nvalues, total, nvr);
 }
 
 /* The variable of value reference vr if it is one of `type`; else NULL, the reason logged. */
 static const FmuVariable *typed_variable(FmuInstance *I, const char *fn, FmuType type,
                                          uint32_t vr) {
-    const FmuVariable *v = lookup(vr);
+    const FmuVariable *v = lookup(I, vr);
     if (!v) {
         bad_reference(I, fn, vr);
         return NULL;
@@ -107,9 +126,9 @@ static FmuStatus clocked_access(FmuInstance *I, const char *fn, const FmuVariabl
 
 FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t vr[], size_t nvr,
                   void *values, size_t nvalues) {
-    FmuStatus st = check_arrays(I, fn, vr, nvr, values, nvalues);
+    FmuStatus st = check_arrays(I, fn, vr, nvr, values);
     bool need_outputs = false;
-    size_t i;
+    size_t i, j, total = 0;
     if (st != FMU_OK || nvr == 0) return st;
     for (i = 0; i < nvr; i++) {
         const FmuVariable *v;
@@ -117,6 +136,7 @@ FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
             if (type != FMU_FLOAT64)
                 return fmu_fail(I, "%s: value reference %u is 'time', a Float64", fn,
                                 (unsigned)vr[i]);
+            total++;
             continue;
         }
         v = typed_variable(I, fn, type, vr[i]);
@@ -124,7 +144,10 @@ FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
         st = clocked_access(I, fn, v, false);
         if (st != FMU_OK) return st;
         if (is_calculated(v)) need_outputs = true;
+        total += elements(v);
     }
+    st = check_count(I, fn, nvr, total, nvalues);
+    if (st != FMU_OK) return st;
     if (type == FMU_STRING && !I->strings) {
         I->strings = (char *)I->alloc(MODEL_NUM_STRINGS, MODEL_STRING_CHARS);
         if (!I->strings) return fmu_fail(I, "%s: out of memory", fn);
@@ -137,29 +160,34 @@ FmuStatus fmu_get(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
         st = fmu_update_outputs(I, fn);
         if (st != FMU_OK) return st;
     }
-    for (i = 0; i < nvr; i++) {
+    for (i = j = 0; i < nvr; i++, j++) { /* j: the value of vr[i] (its first, for an array) */
         const FmuVariable *v;
         const void *p;
         if (I->fmi_version == 3 && vr[i] == MODEL_VR_TIME) {
-            ((double *)values)[i] = fmu_time(I);
+            ((double *)values)[j] = fmu_time(I);
             continue;
         }
-        v = lookup(vr[i]);
+        v = lookup(I, vr[i]);
         p = field_of(I, v);
+        if (elements(v) > 1) { /* an FMI 3 array of a packed table */
+            memcpy((double *)values + j, p, elements(v) * sizeof(double));
+            j += elements(v) - 1;
+            continue;
+        }
         switch (type) {
-        case FMU_FLOAT64: ((double *)values)[i] = *(const double *)p; break;
+        case FMU_FLOAT64: ((double *)values)[j] = *(const double *)p; break;
         case FMU_INT32:
-            if (I->fmi_version == 3) ((int32_t *)values)[i] = *(const int32_t *)p;
-            else ((int *)values)[i] = (int)*(const int32_t *)p;
+            if (I->fmi_version == 3) ((int32_t *)values)[j] = *(const int32_t *)p;
+            else ((int *)values)[j] = (int)*(const int32_t *)p;
             break;
         case FMU_BOOLEAN:
-            if (I->fmi_version == 3) ((bool *)values)[i] = *(const bool *)p;
-            else ((int *)values)[i] = *(const bool *)p ? 1 : 0;
+            if (I->fmi_version == 3) ((bool *)values)[j] = *(const bool *)p;
+            else ((int *)values)[j] = *(const bool *)p ? 1 : 0;
             break;
         case FMU_STRING: {
             char *out = I->strings + (size_t)v->slot * MODEL_STRING_CHARS;
             fmu_pack_encode(v, &I->s.model, out);
-            ((const char **)values)[i] = out;
+            ((const char **)values)[j] = out;
             break;
         }
         }
@@ -218,11 +246,17 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
     bool any_parameter = false;
     ModelData *target;
     const char *why;
-    size_t i;
-    FmuStatus st = check_arrays(I, fn, vr, nvr, values, nvalues);
+    size_t i, j, e;
+    FmuStatus st = check_arrays(I, fn, vr, nvr, values);
     if (st != FMU_OK || nvr == 0) return st;
+    for (i = j = 0; i < nvr; i++) { /* the count first: the values' indices depend on it */
+        const FmuVariable *v = lookup(I, vr[i]);
+        j += v ? elements(v) : 1;
+    }
+    st = check_count(I, fn, nvr, j, nvalues);
+    if (st != FMU_OK) return st;
     /* 1. check everything; take nothing if anything is refused */
-    for (i = 0; i < nvr; i++) {
+    for (i = j = 0; i < nvr; j += elements(lookup(I, vr[i])), i++) {
         const FmuVariable *v;
         if (I->fmi_version == 3 && vr[i] == MODEL_VR_TIME)
             return fmu_fail(I, "%s: 'time' (vr %u) is the independent variable and cannot be set",
@@ -248,9 +282,11 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
             if (st != FMU_OK) return st;
             break;
         }
-        why = type == FMU_STRING ? fmu_pack_check(I, v, ((const char *const *)values)[i])
-                                 : fmu_check_value(I, v, numeric_value(I, type, values, i));
-        if (why) return fmu_fail(I, "%s: %s; value not taken", fn, why);
+        for (e = 0; e < elements(v); e++) {
+            why = type == FMU_STRING ? fmu_pack_check(I, v, ((const char *const *)values)[j])
+                                     : fmu_check_value(I, v, numeric_value(I, type, values, j + e));
+            if (why) return fmu_fail(I, "%s: %s; value not taken", fn, why);
+        }
     }
     /* 2. a tunable parameter changed while running: let the model accept or refuse the new set */
     target = &I->s.model;
@@ -259,10 +295,13 @@ FmuStatus fmu_set(FmuInstance *I, const char *fn, FmuType type, const uint32_t v
         if (!target) return fmu_fail(I, "%s: out of memory", fn);
         memcpy(target, &I->s.model, sizeof *target);
     }
-    for (i = 0; i < nvr; i++) {
-        const FmuVariable *v = lookup(vr[i]);
-        if (type == FMU_STRING) fmu_pack_decode(v, ((const char *const *)values)[i], target);
-        else store_value(I, type, (char *)target + v->offset, values, i);
+    for (i = j = 0; i < nvr; j += elements(lookup(I, vr[i])), i++) {
+        const FmuVariable *v = lookup(I, vr[i]);
+        if (type == FMU_STRING) fmu_pack_decode(v, ((const char *const *)values)[j], target);
+        else if (elements(v) > 1) /* an FMI 3 array: its elements in row-major order */
+            memcpy((char *)target + v->offset, (const double *)values + j,
+                   elements(v) * sizeof(double));
+        else store_value(I, type, (char *)target + v->offset, values, j);
     }
     if (tunable_running) {
         I->msg.text[0] = '\0';

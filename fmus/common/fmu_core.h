@@ -48,6 +48,9 @@ typedef struct {
 } FmuVariable;
 
 FMU_HIDDEN extern const FmuVariable fmu_variables[MODEL_NUM_VARIABLES];
+/* FMI 3 only: Float64 array variables of packed tables (references MODEL_VR_ARRAYS...); an
+ * array's packs[0].count is its number of elements (a scalar's packs is NULL) */
+FMU_HIDDEN extern const FmuVariable fmu_arrays[MODEL_NUM_ARRAYS + 1];
 /* indices into fmu_variables of the Float64 outputs and locals (one spare entry: C has no
  * zero-length arrays) */
 FMU_HIDDEN extern const uint32_t fmu_calculated_f64[MODEL_NUM_CALCULATED_F64 + 1];

@@ -114,6 +114,9 @@ def c_header(spec: ModelSpec, token: str, fmi3_clocks: bool = True) -> str:
         f"#define MODEL_VR_FIRST {VR_FIRST}u",
         f"#define MODEL_FMI3_CLOCKS {int(fmi3_clocks)} /* FMI 3: input Clock tick (1), none (0) */",
         f"#define MODEL_NUM_STRINGS {len(_strings(spec))}u /* String parameters: packed tables */",
+        f"#define MODEL_NUM_ARRAYS {len(spec.fmi3_arrays)}u /* FMI 3 array variables of them */",
+        "#define MODEL_VR_ARRAYS "
+        f"{spec.fmi3_arrays[0].vr if spec.fmi3_arrays else 0}u /* the first one's reference */",
         "#define MODEL_STRING_CHARS "
         f"{max([1] + [_packed_chars(spec, v) for v in _strings(spec)])}u /* their longest value */",
     ]
@@ -192,7 +195,21 @@ def c_table(spec: ModelSpec) -> str:
             f"{'true' if v.clocked else 'false'}, {where}}},"
         )
     calculated = _calculated_f64(spec)
+    lines += ["};", ""]
+    for v in spec.fmi3_arrays:
+        count = math.prod(v.shape)
+        pack = f"{{offsetof(ModelData, {v.base}), {count}u}}"
+        lines.append(f"static const FmuPack array_{v.base}[] = {{{pack}}};")
+    lines.append("/* FMI 3 only: the packed tables as Float64 arrays (one spare entry) */")
+    lines.append("const FmuVariable fmu_arrays[MODEL_NUM_ARRAYS + 1] = {")
+    for v in spec.fmi3_arrays:
+        lines.append(
+            f"    {{{v.vr}u, {_c_string(v.name)}, FMU_FLOAT64, FMU_PARAMETER, "
+            f"FMU_{v.variability.upper()}, false, offsetof(ModelData, {v.base}), "
+            f"false, 0.0, false, 0.0, array_{v.base}, 1u, 0u}},"
+        )
     lines += [
+        "    {0u, NULL, 0, 0, 0, false, 0, false, 0.0, false, 0.0, NULL, 0u, 0u},",
         "};",
         "",
         "/* the Float64 outputs and locals, whose finiteness fmu_core.c checks after every",

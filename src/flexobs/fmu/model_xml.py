@@ -8,6 +8,7 @@ writes (:mod:`flexobs.fmu.pythonfmu.build`).
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from fractions import Fraction
@@ -256,6 +257,7 @@ def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
     fmi3_variables(variables, spec, clocks=clocks)
     if clocks and spec.schedule_ticks:
         _schedule_clock(variables, spec)
+    _fmi3_arrays(variables, spec)
     structure = ET.SubElement(root, "ModelStructure")
     for v in spec.outputs:
         deps = [by_name[d].vr for d in v.depends_on or ()]
@@ -268,6 +270,17 @@ def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
         deps = (by_name[d].vr for d in v.initial_depends_on or ())
         _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
     return _to_bytes(root)
+
+
+def _fmi3_arrays(variables: ET.Element, spec: ModelSpec) -> None:
+    """The packed tables as Float64 arrays (FMI 3.0 Sec. 2.4.7.6, fixed ``<Dimension>``s):
+    set with one fmi3SetFloat64 of the elements, row-major; the String carries the same."""
+    for v in spec.fmi3_arrays:
+        attrs = _variable_attributes(v, clocks=False)
+        attrs["start"] = " ".join(["0.0"] * math.prod(v.shape))
+        array = ET.SubElement(variables, "Float64", attrs)
+        for size in v.shape:
+            ET.SubElement(array, "Dimension", start=str(size))
 
 
 def _tick_clock(variables: ET.Element, spec: ModelSpec) -> None:

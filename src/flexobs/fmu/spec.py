@@ -14,6 +14,7 @@ The format is documented in ``fmus/README.md``.  This module reads and checks th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import sys
@@ -115,6 +116,36 @@ class ModelSpec:
         """The shapes of the arrays the String ``v`` packs, in order (flexobs.packed)."""
         fields = {f.name: f for f in self.fields}
         return tuple(fields[name].shape for name in v.packs)
+
+    @property
+    def fmi3_arrays(self) -> tuple[Variable, ...]:
+        """The Float64 array variables of the FMI 3 flavours: each array a String with
+        ``fmi3_arrays = true`` packs, with the String's variability, value references after
+        every other (after ``schedule``'s, if any), so that all other references stay those of
+        FMI 2. An FMI 3 importer sets a table with one fmi3SetFloat64 of its elements."""
+        fields = {f.name: f for f in self.fields}
+        vr = (self.schedule_vr or self.variables[-1].vr) + 1
+        out = []
+        for v in self.variables:
+            if not v.fmi3_arrays:
+                continue
+            for name in v.packs:
+                out.append(
+                    dataclasses.replace(
+                        v,
+                        name=name,
+                        base=name,
+                        vr=vr,
+                        type="Float64",
+                        start=0.0,
+                        description=fields[name].comment,
+                        packs=(name,),
+                        fmi3_arrays=False,
+                        shape=fields[name].shape,
+                    )
+                )
+                vr += 1
+        return tuple(out)
 
     @property
     def outputs(self) -> tuple[Variable, ...]:

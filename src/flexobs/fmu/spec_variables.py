@@ -58,6 +58,10 @@ class Variable:
     initial_depends_on: tuple[str, ...] | None
     #: a String: the [[internal]] double arrays it carries, in order (flexobs.packed)
     packs: tuple[str, ...] = ()
+    #: a String: FMI 3 also declares each packed array as a Float64 array variable
+    fmi3_arrays: bool = False
+    #: an FMI 3 array variable: its dimensions (``()``: a scalar)
+    shape: tuple[int, ...] = ()
 
     @property
     def c_field(self) -> str:
@@ -234,6 +238,7 @@ def parse_variables(
         "depends_on",
         "initial_depends_on",
         "packs",
+        "fmi3_arrays",
     }
     parameter_names = [
         e
@@ -458,6 +463,10 @@ def _packed_string(
     if not (isinstance(packs, list) and packs and all(isinstance(p, str) for p in packs)):
         errors.add(where, "a String needs packs = [names of [[internal]] double arrays]")
         ok = False
+    fmi3_arrays = raw.get("fmi3_arrays", False)
+    if not isinstance(fmi3_arrays, bool):
+        errors.add(where, "fmi3_arrays must be true or false")
+        ok = False
     description = raw.get("description", "")
     if not ok:
         return None
@@ -478,6 +487,7 @@ def _packed_string(
         depends_on=None,
         initial_depends_on=None,
         packs=tuple(packs),
+        fmi3_arrays=fmi3_arrays,
     )
 
 
