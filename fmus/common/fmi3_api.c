@@ -11,7 +11,7 @@
  *   the importer may change inputs; the tick itself always runs inside fmi3DoStep.
  *
  * Every fmi3* entry point: checks the instance and the state machine (which call is allowed in
- * which mode), then delegates to fmu_core.c.  Entry points this FMU does not support (Model
+ * which mode), then delegates to the core (fmu_*.c).  Entry points this FMU does not support (Model
  * Exchange, Scheduled Execution, derivatives, configuration mode, ...) return fmi3Error with a
  * logged reason.  Compiled with a model_vars.h that defines MODEL_NX, the same file is the
  * FMI 3.0 Model Exchange front end instead (fmu_core.h, "Model Exchange"); then the
@@ -217,7 +217,16 @@ NO_VARIABLES_GET(fmi3GetUInt16, fmi3UInt16, "UInt16")
 NO_VARIABLES_GET(fmi3GetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_GET(fmi3GetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_GET(fmi3GetUInt64, fmi3UInt64, "UInt64")
+#if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, fmi3String values[], size_t nValues) {
+    BEGIN("fmi3GetString", M_GET);
+    return (fmi3Status)fmu_get(I, FN, FMU_STRING, valueReferences, nValueReferences,
+                               (void *)values, nValues);
+}
+#else
 NO_VARIABLES_GET(fmi3GetString, fmi3String, "String")
+#endif
 NO_VARIABLES_SET(fmi3SetFloat32, fmi3Float32, "Float32")
 NO_VARIABLES_SET(fmi3SetInt8, fmi3Int8, "Int8")
 NO_VARIABLES_SET(fmi3SetUInt8, fmi3UInt8, "UInt8")
@@ -226,7 +235,16 @@ NO_VARIABLES_SET(fmi3SetUInt16, fmi3UInt16, "UInt16")
 NO_VARIABLES_SET(fmi3SetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_SET(fmi3SetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_SET(fmi3SetUInt64, fmi3UInt64, "UInt64")
+#if MODEL_NUM_STRINGS > 0
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, const fmi3String values[], size_t nValues) {
+    BEGIN("fmi3SetString", M_SET);
+    return (fmi3Status)fmu_set(I, FN, FMU_STRING, valueReferences, nValueReferences,
+                               (const void *)values, nValues);
+}
+#else
 NO_VARIABLES_SET(fmi3SetString, fmi3String, "String")
+#endif
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
@@ -617,51 +635,26 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
     return fmi3OK;
 }
 #else
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    UNSUPPORTED("fmi3EnterContinuousTimeMode (Model Exchange)");
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
-                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode,
-                                       fmi3Boolean *terminateSimulation) {
-    UNSUPPORTED("fmi3CompletedIntegratorStep (Model Exchange)");
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    UNSUPPORTED("fmi3SetTime (Model Exchange)");
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    UNSUPPORTED("fmi3SetContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetContinuousStateDerivatives (Model Exchange)");
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
-                                  size_t nEventIndicators) {
-    UNSUPPORTED("fmi3GetEventIndicators (Model Exchange)");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
-                                             size_t nContinuousStates) {
-    UNSUPPORTED("fmi3GetNominalsOfContinuousStates (Model Exchange)");
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    UNSUPPORTED("fmi3GetNumberOfEventIndicators (Model Exchange)");
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    UNSUPPORTED("fmi3GetNumberOfContinuousStates (Model Exchange)");
-}
+/* Co-Simulation: the Model Exchange entry points exist (an importer may look them up) and
+ * refuse every call */
+#define ME_ONLY(fn, params)                                                                     \
+    fmi3Status fn params { UNSUPPORTED(#fn " (Model Exchange)"); }
+ME_ONLY(fmi3EnterContinuousTimeMode, (fmi3Instance instance))
+ME_ONLY(fmi3CompletedIntegratorStep, (fmi3Instance instance,
+        fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *enterEventMode,
+        fmi3Boolean *terminateSimulation))
+ME_ONLY(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time))
+ME_ONLY(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[],
+        size_t nEventIndicators))
+ME_ONLY(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[],
+        size_t nContinuousStates))
+ME_ONLY(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t *nEventIndicators))
+ME_ONLY(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t *nContinuousStates))
+#undef ME_ONLY
 #endif

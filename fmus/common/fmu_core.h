@@ -1,10 +1,16 @@
 /*
  * flexobs FMU framework -- the FMI-version independent core.
  *
- * fmu_core.c owns the instance: mode (state machine), integer time, the tick clock, variable
- * access through the generated table, argument checks, logging and the FMU state.  The front
- * ends fmi3_api.c and fmi2_api.c translate the FMI C API onto it and check which calls are
- * allowed in which mode.  Nothing here knows a model; nothing here includes an FMI header.
+ * The core owns the instance: mode (state machine), integer time, the tick clock, variable
+ * access through the generated table, argument checks, logging and the FMU state, one file per
+ * concern: fmu_core.c (state machine, initialization, outputs), fmu_log.c (messages),
+ * fmu_time.c (time and the tick grid), fmu_registry.c (live instances: create, reset, free),
+ * fmu_access.c (get/set and value checks), fmu_step.c (clocks and stepping), fmu_state.c (FMU
+ * state and its validation), fmu_me.c (Model Exchange), fmu_packed.c (String parameters that
+ * carry double arrays); fmu_internal.h is what they share.
+ * The front ends fmi3_api.c and fmi2_api.c translate the FMI C API onto it and check which
+ * calls are allowed in which mode.  Nothing here knows a model; nothing here includes an FMI
+ * header.
  */
 #ifndef FMU_CORE_H
 #define FMU_CORE_H
@@ -13,9 +19,15 @@
 
 typedef enum { FMU_OK = 0, FMU_WARNING = 1, FMU_DISCARD = 2, FMU_ERROR = 3, FMU_FATAL = 4 } FmuStatus;
 
-typedef enum { FMU_FLOAT64 = 1, FMU_INT32 = 2, FMU_BOOLEAN = 3 } FmuType;
+typedef enum { FMU_FLOAT64 = 1, FMU_INT32 = 2, FMU_BOOLEAN = 3, FMU_STRING = 4 } FmuType;
 typedef enum { FMU_PARAMETER = 1, FMU_INPUT = 2, FMU_OUTPUT = 3, FMU_LOCAL = 4 } FmuCausality;
 typedef enum { FMU_FIXED = 1, FMU_TUNABLE = 2, FMU_DISCRETE = 3, FMU_CONTINUOUS = 4 } FmuVariability;
+
+/* One array a String parameter carries (fmu_packed.c): count doubles at offset in ModelData. */
+typedef struct {
+    size_t offset;
+    size_t count;
+} FmuPack;
 
 /* One scalar FMI variable; the table is generated from description.toml into model_vars.c. */
 typedef struct {
@@ -30,9 +42,15 @@ typedef struct {
     double min;
     bool has_max;
     double max;
+    const FmuPack *packs; /* a String: the arrays it carries (else NULL) */
+    uint32_t npacks;
+    uint32_t slot;        /* a String: its buffer for get, 0..MODEL_NUM_STRINGS-1 */
 } FmuVariable;
 
 FMU_HIDDEN extern const FmuVariable fmu_variables[MODEL_NUM_VARIABLES];
+/* FMI 3 only: Float64 array variables of packed tables (references MODEL_VR_ARRAYS...); an
+ * array's packs[0].count is its number of elements (a scalar's packs is NULL) */
+FMU_HIDDEN extern const FmuVariable fmu_arrays[MODEL_NUM_ARRAYS + 1];
 /* indices into fmu_variables of the Float64 outputs and locals (one spare entry: C has no
  * zero-length arrays) */
 FMU_HIDDEN extern const uint32_t fmu_calculated_f64[MODEL_NUM_CALCULATED_F64 + 1];
@@ -94,6 +112,7 @@ typedef struct FmuInstance {
     FmuAlloc alloc;
     FmuDealloc dealloc;
     FmuMsg msg;          /* scratch for model messages */
+    char *strings;       /* MODEL_NUM_STRINGS buffers of MODEL_STRING_CHARS: what get returns */
     char logbuf[1024];
 } FmuInstance;
 
@@ -105,7 +124,7 @@ FMU_HIDDEN FmuInstance *fmu_create(const char *fn, const char *name, const char 
  * twice is undefined in FMI: here it is harmless). */
 FMU_HIDDEN void fmu_destroy(void *handle);
 
-/* The registry of live instances (see fmu_core.c): slots in buckets by a hash of the address,
+/* The registry of live instances (see fmu_registry.c): slots in buckets by a hash of the address,
  * written under a lock by fmu_create and fmu_destroy, read without one by fmu_instance. */
 #define FMU_REG_BUCKETS 256 /* 16 kB per loaded FMU binary */
 #define FMU_REG_SLOTS 8     /* one cache line; more live instances in a bucket are spilled */
@@ -173,13 +192,22 @@ FMU_HIDDEN FmuStatus fmu_enter_initialization(FmuInstance *inst, const char *fn)
 FMU_HIDDEN FmuStatus fmu_exit_initialization(FmuInstance *inst, const char *fn);
 FMU_HIDDEN FmuStatus fmu_terminate(FmuInstance *inst, const char *fn);
 
-/* Variable access.  `values` is double[] (Float64), int32_t[] / int[] (Int32: FMI 3 / FMI 2) or
- * bool[] / int[] (Boolean: FMI 3 / FMI 2); nvalues must equal nvr (all variables are scalars).
+/* Variable access.  `values` is double[] (Float64), int32_t[] / int[] (Int32: FMI 3 / FMI 2),
+ * bool[] / int[] (Boolean: FMI 3 / FMI 2) or const char *[] (String; a get's strings stay valid
+ * until the next get); nvalues must equal nvr (all variables are scalars).
  * A set checks every value first and takes none if one is refused. */
 FMU_HIDDEN FmuStatus fmu_get(FmuInstance *inst, const char *fn, FmuType type, const uint32_t vr[],
                              size_t nvr, void *values, size_t nvalues);
 FMU_HIDDEN FmuStatus fmu_set(FmuInstance *inst, const char *fn, FmuType type, const uint32_t vr[],
                              size_t nvr, const void *values, size_t nvalues);
+
+/* Packed tables (fmu_packed.c, flexobs/packed.py): a String that carries double arrays.  The
+ * check gives NULL if s is a value of v (the reason in I->msg otherwise); decode writes it into
+ * m; encode writes m's arrays as v's value into out (MODEL_STRING_CHARS bytes). */
+FMU_HIDDEN const char *fmu_pack_check(FmuInstance *I, const FmuVariable *v, const char *s);
+FMU_HIDDEN void fmu_pack_decode(const FmuVariable *v, const char *s, ModelData *m);
+FMU_HIDDEN void fmu_pack_encode(const FmuVariable *v, const ModelData *m, char *out);
+FMU_HIDDEN size_t fmu_pack_chars(const FmuVariable *v); /* the encoding's length with NUL */
 
 /* FMI 3 clock and event handling (the input clock `tick`). */
 FMU_HIDDEN FmuStatus fmu_enter_event_mode(FmuInstance *inst, const char *fn);

@@ -8,6 +8,7 @@ writes (:mod:`flexobs.fmu.pythonfmu.build`).
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from fractions import Fraction
@@ -151,7 +152,9 @@ def _type_attributes(v: Variable) -> dict[str, str]:
         attrs["min"] = _xml_number(v.min)
     if v.max is not None:
         attrs["max"] = _xml_number(v.max)
-    if v.start is not None:
+    if isinstance(v.start, str):  # a String (packed tables): FMI 2's start attribute
+        attrs["start"] = v.start
+    elif v.start is not None:
         attrs["start"] = _xml_number(v.start)
     return attrs
 
@@ -193,7 +196,11 @@ def fmi3_variables(
         attrs.update(_type_attributes(v))
         if derivative and v.name in derivative:
             attrs["derivative"] = str(derivative[v.name])
-        ET.SubElement(variables, v.type, attrs)
+        if v.type == "String":  # FMI 3.0 Sec. 2.4.7.5: a String's start is a <Start> child
+            start = attrs.pop("start")
+            ET.SubElement(ET.SubElement(variables, v.type, attrs), "Start", value=start)
+        else:
+            ET.SubElement(variables, v.type, attrs)
 
 
 def fmi2_variables(
@@ -203,7 +210,12 @@ def fmi2_variables(
     state, referred to by 1-based index (FMI 2.0 Sec. 2.2.7)."""
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
     variables = ET.SubElement(root, "ModelVariables")
-    type_elements = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+    type_elements = {
+        "Float64": "Real",
+        "Int32": "Integer",
+        "Boolean": "Boolean",
+        "String": "String",
+    }
     for v in spec.variables:
         sv = ET.SubElement(variables, "ScalarVariable", _variable_attributes(v, clocks=False))
         attrs = _type_attributes(v)
@@ -245,6 +257,7 @@ def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
     fmi3_variables(variables, spec, clocks=clocks)
     if clocks and spec.schedule_ticks:
         _schedule_clock(variables, spec)
+    _fmi3_arrays(variables, spec)
     structure = ET.SubElement(root, "ModelStructure")
     for v in spec.outputs:
         deps = [by_name[d].vr for d in v.depends_on or ()]
@@ -257,6 +270,17 @@ def _fmi3(spec: ModelSpec, token: str, clocks: bool) -> bytes:
         deps = (by_name[d].vr for d in v.initial_depends_on or ())
         _unknown(structure, "InitialUnknown", "valueReference", v.vr, deps)
     return _to_bytes(root)
+
+
+def _fmi3_arrays(variables: ET.Element, spec: ModelSpec) -> None:
+    """The packed tables as Float64 arrays (FMI 3.0 Sec. 2.4.7.6, fixed ``<Dimension>``s):
+    set with one fmi3SetFloat64 of the elements, row-major; the String carries the same."""
+    for v in spec.fmi3_arrays:
+        attrs = _variable_attributes(v, clocks=False)
+        attrs["start"] = " ".join(["0.0"] * math.prod(v.shape))
+        array = ET.SubElement(variables, "Float64", attrs)
+        for size in v.shape:
+            ET.SubElement(array, "Dimension", start=str(size))
 
 
 def _tick_clock(variables: ET.Element, spec: ModelSpec) -> None:

@@ -23,12 +23,13 @@ import math
 import pickle
 from typing import Any
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 from flexobs import reference as ref
-from flexobs.constants import TS
+from flexobs.constants import SUBSTEPS, TS
 from flexobs.model.params import PlantParams
 from flexobs.model.two_link import Axis3Motor, TwoLinkArm
+from flexobs.packed import unpack
 from flexobs.reference.axis3_sweep import Axis3SweepConfig
 from flexobs.reference.plant import PLANT_OPTIONS
 from flexobs.reference.two_axis_plant import TwoAxisPlant
@@ -52,6 +53,12 @@ _VARIABILITY = {
 #: descriptions read once per process and folder (pythonfmu builds an instance per
 #: fmi2Instantiate).
 _SPECS: dict[str, Any] = {}
+
+
+def sliver_tolerance(t: float) -> float:
+    """The C framework's time tolerance at t (fmu_internal.h ``time_tol``): relative to t, at
+    most a quarter of the RK4 sub-step."""
+    return min(1e-9 * max(abs(t), TS), 0.25 * TS / SUBSTEPS)
 
 
 def _spec(resources: str | None, component: str) -> Any:
@@ -83,7 +90,9 @@ class _ReferenceSlave(Fmi2Slave):
         self.spec = spec
         for var in spec.variables:
             self.v[var.name] = var.start if var.start is not None else _zero(var.type)
-            kind = {"Float64": Real, "Int32": Integer, "Boolean": Boolean}[var.type]
+            kind = {"Float64": Real, "Int32": Integer, "Boolean": Boolean, "String": String}[
+                var.type
+            ]
             extra: dict[str, Any] = {}
             if var.causality == "output":
                 extra["getter"] = self._output_getter(var.name)
@@ -119,6 +128,9 @@ class _ReferenceSlave(Fmi2Slave):
             if type_ == "Float64" and not math.isfinite(float(value)):
                 # refused like the C flavour: the call returns fmi2Error, the value is not taken
                 raise ValueError(f"{name} = {value} is not finite")
+            if type_ == "String":  # packed tables: refused as fmu_packed.c refuses them
+                var = self.spec.variable(name)
+                unpack(str(value), self.spec.packed_shapes(var), name)
             if causality == "parameter" and self.state is not None:
                 raise ValueError(f"parameter {name} cannot change after initialisation")
             self.v[name] = value
@@ -139,10 +151,13 @@ class _ReferenceSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.state is None:
             raise RuntimeError("do_step before initialisation")
-        if abs(step_size - TS) > 1e-9 * TS:
-            raise ValueError(f"communication step {step_size} s must equal Ts = {TS} s")
         if abs(current_time - self.k * TS) > 1e-9 * max(1.0, current_time):
             raise ValueError(f"doStep at t = {current_time} s, expected {self.k * TS} s")
+        now = self.k * TS
+        if abs(current_time + step_size - now) <= sliver_tolerance(now):
+            return True  # a rounding remainder of an importer's t += h: no tick (issue 27)
+        if abs(step_size - TS) > 1e-9 * TS:
+            raise ValueError(f"communication step {step_size} s must equal Ts = {TS} s")
         self.tick()
         self.k += 1
         return True
@@ -176,7 +191,7 @@ class _ReferenceSlave(Fmi2Slave):
 
 
 def _zero(type_: str) -> Any:
-    return {"Float64": 0.0, "Int32": 0, "Boolean": False}[type_]
+    return {"Float64": 0.0, "Int32": 0, "Boolean": False, "String": ""}[type_]
 
 
 class PlantSlave(_ReferenceSlave):
