@@ -266,3 +266,169 @@ def test_a_platform_without_pyfunnel_s_binary_makes_a_tube_one_line(monkeypatch)
     t = np.arange(10.0)
     with pytest.raises(InputError, match="tube: pyfunnel cannot run here: No funnel library"):
         funnel(t, t, t, t, y_tol=1.0)
+
+
+VENDOR = """\
+[defaults]
+system = "{fmu}"
+stop_time = 0.1
+
+[[scenario]]
+name = "crashes"
+isolate = true
+set = {{ "Rate.fail_mode" = 1, "Rate.fail_at" = 0.05 }}
+criteria = ["max_abs(Rate.n) <= 49"]
+
+[[scenario]]
+name = "hangs"
+set = {{ "Rate.fail_mode" = 2, "Rate.fail_at" = 0.05 }}
+criteria = ["max_abs(Rate.n) <= 49"]
+{hang_timeout}
+[[scenario]]
+name = "fine"
+engine = "native"
+criteria = ["max_abs(Rate.n) <= 49"]
+"""
+
+
+def _check_process(*args: object) -> tuple[int, list[str], list[str], int]:
+    """(exit status, stdout lines, stderr lines, process group) of ``flexobs check ...`` in a
+    session of its own, so that the test sees whether anything of it is left running."""
+    import subprocess
+
+    with subprocess.Popen(
+        [sys.executable, "-m", "flexobs.cli", "check", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    ) as p:
+        out, err = p.communicate(timeout=120)
+    return p.returncode, out.splitlines(), err.strip().splitlines(), p.pid
+
+
+def _nothing_left(pgid: int) -> bool:
+    import os
+
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+@pytest.mark.parametrize("hang_timeout, limit", [("", 2), ("timeout = 1\n", 1)])
+def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(tmp_path, hang_timeout, limit):
+    """Each a one-line error naming the component, the FMI call and the simulated time (as
+    ``flexobs simulate --isolate``), exit 2; the other scenarios still run and report, the
+    JUnit XML has the errors; nothing is left running.  The scenario's own ``timeout`` wins
+    over ``--timeout``."""
+    import time
+
+    from cosim_fixtures.rate import build_rate_fmu
+
+    fmu = build_rate_fmu(tmp_path / "Rate.fmu", 0.002, stop_time=0.1)
+    f = tmp_path / "vendor.cosim.toml"
+    f.write_text(VENDOR.format(fmu=fmu, hang_timeout=hang_timeout))
+    junit = tmp_path / "r.xml"
+    t0 = time.monotonic()
+    code, out, err, pgid = _check_process(f, "--timeout", "2" if not hang_timeout else "30",
+                                          "--junit", junit)  # fmt: skip
+    assert time.monotonic() - t0 < 30
+    assert code == 2, (out, err)
+    assert err == [
+        "crashes: error: Rate: fmi2DoStep at t = 0.05 s crashed (SIGSEGV); the results up to "
+        "t = 0.05 s kept",
+        f"hangs: error: Rate: fmi2DoStep at t = 0.05 s had not returned when the --timeout of "
+        f"{limit} s ran out (stopped); the results up to t = 0.05 s kept",
+    ]
+    rows = {ln.split()[0]: ln.split()[1] for ln in out[1:4]}
+    assert rows == {"crashes": "ERROR", "hangs": "ERROR", "fine": "pass"}, out
+    assert "1 of 3 criteria passed, 2 scenario(s) could not run" in out
+    root = ET.parse(junit).getroot()
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("3", "0", "2")
+    assert _nothing_left(pgid)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+def test_the_scenario_s_isolate_and_timeout_keys_win_over_the_defaults(tmp_path, monkeypatch):
+    """The scenario's ``isolate = false`` wins over ``isolate=True`` (the run stays in this
+    process), ``isolate = true`` over ``isolate=False``; without any, no child."""
+    from cosim_fixtures.rate import build_rate_fmu
+
+    import flexobs.cosim.isolation as isolation
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.system import run_scenario_system
+
+    fmu = build_rate_fmu(tmp_path / "Rate.fmu", 0.002, stop_time=0.1)
+    calls: list[float | None] = []
+    real = isolation.run_isolated
+
+    def spy(master, stop_time, *, timeout, engine="python"):
+        calls.append(timeout)
+        return real(master, stop_time, timeout=timeout, engine=engine)
+
+    monkeypatch.setattr(isolation, "run_isolated", spy)
+    body = 'criteria = ["max_abs(Rate.n) <= 49"]\n'
+    plain = load_scenarios(_one(tmp_path, fmu, body, "plain"))[0]
+    off = load_scenarios(_one(tmp_path, fmu, "isolate = false\n" + body, "off"))[0]
+    on = load_scenarios(_one(tmp_path, fmu, "isolate = true\ntimeout = 5\n" + body, "on"))[0]
+    run_scenario_system(plain)
+    run_scenario_system(off, isolate=True, timeout=None)
+    assert calls == []
+    run_scenario_system(on, isolate=False, timeout=9.0)
+    run_scenario_system(plain, timeout=7.0)
+    assert calls == [5.0, 7.0]
+
+
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_an_isolated_run_equals_the_pooled_run_bit_for_bit(tmp_path, ssps, engine):
+    """Our system through the thread's instance pool (twice: the second run on reset
+    instances) and in a child process: the same bits."""
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.system import run_scenario_system
+
+    body = (
+        f'engine = "{engine}"\nvariant = "6L+coulomb+do"\nseed = 3\nrecord = ["Plant.dq2"]\n'
+        'criteria = ["max_abs(Observer.e) <= 1"]\n'
+    )
+    s = load_scenarios(_one(tmp_path, ssps["fmi2"], body))[0]
+    first = run_scenario_system(s)
+    pooled = run_scenario_system(s)
+    isolated = run_scenario_system(s, isolate=True, timeout=60)
+    assert set(isolated) == set(pooled) == {"time", "Plant.dq2", "Observer.e"}
+    for name in pooled:
+        assert pooled[name].size == 500, name
+        assert first[name].tobytes() == pooled[name].tobytes(), name
+        assert isolated[name].dtype == pooled[name].dtype, name
+        assert isolated[name].tobytes() == pooled[name].tobytes(), name
+
+
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("timeout = 0", "timeout must be the run's wall-clock bound in seconds (> 0"),
+        ("timeout = -1.5", "timeout must be"),
+        ("timeout = true", "timeout must be"),
+        ("timeout = nan", "timeout must be"),
+        ('isolate = "yes"', "isolate must be true or false"),
+        ("isolate = 1", "isolate must be true or false"),
+    ],
+)
+def test_bad_timeout_or_isolate_keys_are_one_line_at_their_line(tmp_path, ssps, line, message):
+    from flexobs.check.scenario import load_scenarios
+
+    f = _one(tmp_path, ssps["fmi2"], f'{line}\ncriteria = ["max_abs(Observer.e) <= 1"]\n')
+    with pytest.raises(InputError, match=r"x\.cosim\.toml:5: ") as e:
+        load_scenarios(f)
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "inf", "soon"])
+def test_a_bad_timeout_option_is_one_line_exit_2(project, capsys, value):
+    with pytest.raises(SystemExit) as e:
+        main(["check", str(project), "--timeout", value])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--timeout" in err[0], err

@@ -10,7 +10,10 @@ without Python, and fixtures for those written in Python.
   recorded signals; ``cosim.assert_fit(...)`` and ``cosim.assert_tube(...)`` fail with the
   value, the bound and where the worst sample is.
 * ``--cosim-update-golden`` writes the golden files of what runs; ``--cosim-artifacts DIR``
-  keeps each failure's PNG and CSV (:mod:`flexobs.check.artifacts`).  The measured value and
+  keeps each failure's PNG and CSV (:mod:`flexobs.check.artifacts`); ``--cosim-timeout S``
+  and ``--cosim-isolate`` run the scenarios without their own ``timeout``/``isolate`` keys in
+  a child process (:func:`flexobs.cosim.isolation.run_isolated`): a crash or hang is an error
+  of that scenario's items, the others still run.  The measured value and
   the bound are each item's ``user_properties``, so ``--junitxml`` carries them.
 
 Under pytest-xdist each worker runs the scenarios of the items it gets; ``--dist loadfile``
@@ -47,6 +50,34 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         default=None,
         help="keep a PNG and a CSV of every failed co-simulation criterion in DIR",
     )
+    group.addoption(
+        "--cosim-timeout",
+        metavar="SECONDS",
+        type=_positive_seconds,
+        default=None,
+        help="bound each scenario's run in wall-clock time (in a child process); a scenario's "
+        "'timeout' key wins",
+    )
+    group.addoption(
+        "--cosim-isolate",
+        action="store_true",
+        help="run each scenario's FMUs in a child process (a crash or hang is an error of that "
+        "scenario's tests); a scenario's 'isolate' key wins",
+    )
+
+
+def _positive_seconds(text: str) -> float:
+    """A finite number of seconds > 0 (``--cosim-timeout``)."""
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number of seconds > 0")
+    return value
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
@@ -101,7 +132,12 @@ class CosimScenario(pytest.Collector):
             from flexobs.check.session import run_one
 
             update = self.config.getoption("cosim_update_golden")
-            self._result = run_one(self.scenario, update_golden=update)
+            self._result = run_one(
+                self.scenario,
+                update_golden=update,
+                timeout=self.config.getoption("cosim_timeout"),
+                isolate=self.config.getoption("cosim_isolate"),
+            )
         return self._result
 
 
@@ -116,11 +152,18 @@ class CosimItem(pytest.Item):
     def criterion(self) -> Any:
         return self.parent.scenario.criteria[self.index]  # type: ignore[attr-defined]
 
-    def runtest(self) -> None:
+    def setup(self) -> None:
+        """The scenario's run: one that could not run (an FMU error, a crash or a hang) is an
+        error of each of its items, not a failure, as in ``flexobs check``'s JUnit XML."""
         parent: CosimScenario = self.parent  # type: ignore[assignment]
         r = parent.result()
         if r.error is not None:
-            raise CosimFailure(f"{parent.scenario.where}: scenario {r.scenario.name!r}: {r.error}")
+            where = f"{parent.scenario.where}: scenario {r.scenario.name!r}"
+            pytest.fail(f"{where} could not run: {r.error}", pytrace=False)
+
+    def runtest(self) -> None:
+        parent: CosimScenario = self.parent  # type: ignore[assignment]
+        r = parent.result()
         c, o = r.outcomes[self.index]
         self.user_properties.extend(
             [("value", o.value), ("bound", o.bound), ("worst_time", o.worst_time)]

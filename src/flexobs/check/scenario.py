@@ -49,6 +49,8 @@ SCENARIO_KEYS: dict[str, str] = {
     "input": "a CSV file whose columns 'Component.variable' drive those endpoints",
     "record": "a list of 'Component.variable' names",
     "engine": f"one of {', '.join(ENGINES)}",
+    "timeout": "the run's wall-clock bound in seconds (> 0; the run goes to a child process)",
+    "isolate": "true or false: run the FMUs in a child process",
     "criteria": "a list of criterion strings",
 }
 _OUR_SYSTEM = ("variant", "params", "excitation", "seed")
@@ -77,6 +79,9 @@ class Scenario:
     record: tuple[str, ...] = ()
     engine: str = "python"
     criteria: tuple[Criterion, ...] = ()
+    #: None: not in the file (``flexobs check --timeout/--isolate`` decide)
+    timeout: float | None = None
+    isolate: bool | None = None
 
     @property
     def where(self) -> str:
@@ -282,6 +287,10 @@ def _scenario(
     engine = string("engine") or "python"
     if engine not in ENGINES:
         raise InputError(f"{where('engine')}: {unknown_name('engine', engine, ENGINES)}")
+    timeout = number("timeout", 0.0, strict=True) if "timeout" in merged else None
+    isolate = merged.get("isolate")
+    if isolate is not None and not isinstance(isolate, bool):
+        raise bad("isolate")
     texts = merged.get("criteria", [])
     if not isinstance(texts, list) or not all(isinstance(c, str) for c in texts):
         raise bad("criteria")
@@ -316,6 +325,8 @@ def _scenario(
         record=tuple(record),
         engine=engine,
         criteria=tuple(criteria),
+        timeout=timeout,
+        isolate=isolate,
     )
 
 

@@ -4,7 +4,8 @@ Everything that can be checked before a run is (the files, the systems' names, t
 files), so a typo costs no co-simulation.  The runs go to ``workers`` threads; each thread
 keeps its loaded .ssp and FMU instances between runs (:mod:`flexobs.batch.worker`), and the
 native engine's tick loop runs outside the GIL, so threads use the cores.  A run that cannot
-run (a refused parameter, an FMU error) is that scenario's error, not the check's end.
+run (a refused parameter, an FMU error) is that scenario's error, not the check's end; so is
+an FMU that crashes or hangs in a run isolated in a child process (``timeout``, ``isolate``).
 """
 
 from __future__ import annotations
@@ -93,9 +94,16 @@ def _check_golden(c: Criterion, golden: Golden, variables: dict[str, set[str]]) 
                 raise InputError(f"{c.where}: the golden file {c.golden} has {n!r}: not a variable")
 
 
-def run_one(s: Scenario, update_golden: bool = False) -> ScenarioResult:
+def run_one(
+    s: Scenario,
+    update_golden: bool = False,
+    *,
+    timeout: float | None = None,
+    isolate: bool = False,
+) -> ScenarioResult:
     """Run one scenario and evaluate its criteria (``update_golden``: write its golden files
-    from this run first)."""
+    from this run first; ``timeout``, ``isolate``: for a scenario without those keys, a run in
+    a child process, :func:`~flexobs.check.system.run_scenario_system`)."""
     r = ScenarioResult(s)
     t0 = time.perf_counter()
     try:
@@ -104,7 +112,7 @@ def run_one(s: Scenario, update_golden: bool = False) -> ScenarioResult:
             for c in s.criteria:
                 if c.kind == "bit_equal" and not c.signals and c.golden is not None:
                     also.extend(n for n in read_golden(c.golden).signals if n != "time")
-        r.signals = run_scenario_system(s, also)
+        r.signals = run_scenario_system(s, also, timeout=timeout, isolate=isolate)
         if update_golden and s.goldens():
             digest = system_digest(s.system)
             for g in s.goldens():
@@ -127,20 +135,26 @@ def run_check(
     *,
     workers: int = 1,
     update_golden: bool = False,
+    timeout: float | None = None,
+    isolate: bool = False,
     on_result: Callable[[ScenarioResult], None] | None = None,
 ) -> list[ScenarioResult]:
-    """Run ``scenarios`` on ``workers`` threads; the results in the scenarios' order."""
+    """Run ``scenarios`` on ``workers`` threads; the results in the scenarios' order
+    (``timeout``, ``isolate``: :func:`run_one`'s)."""
     if workers < 1:
         raise InputError(f"workers {workers} must be >= 1")
     results: list[ScenarioResult] = []
     if workers == 1 or len(scenarios) == 1:
         for s in scenarios:
-            results.append(run_one(s, update_golden))
+            results.append(run_one(s, update_golden, timeout=timeout, isolate=isolate))
             if on_result is not None:
                 on_result(results[-1])
         return results
     with ThreadPoolExecutor(max_workers=min(workers, len(scenarios))) as pool:
-        futures = [pool.submit(run_one, s, update_golden) for s in scenarios]
+        futures = [
+            pool.submit(run_one, s, update_golden, timeout=timeout, isolate=isolate)
+            for s in scenarios
+        ]
         for f in futures:
             results.append(f.result())
             if on_result is not None:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from flexobs.check.scenario import Scenario
-from flexobs.errors import InputError, SSPError, unknown_name
+from flexobs.errors import FlexobsError, InputError, SSPError, unknown_name
 
 __all__ = ["check_names", "run_scenario_system", "system_digest"]
 
@@ -132,10 +132,17 @@ def _input_columns(s: Scenario) -> list[str]:
     return columns
 
 
-def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.ndarray]:
+def run_scenario_system(
+    s: Scenario, also: Sequence[str] = (), *, timeout: float | None = None, isolate: bool = False
+) -> dict[str, np.ndarray]:
     """Run ``s``'s system from ``start_time`` to ``stop_time`` and return ``{"time": t_k, name:
     samples}`` for :meth:`Scenario.signals` and ``also`` (an .fmu runs as a one-component
-    system, :func:`flexobs.cosim.system.single_fmu_ssp`)."""
+    system, :func:`flexobs.cosim.system.single_fmu_ssp`).
+
+    ``timeout`` (s) and ``isolate`` are the defaults of a scenario without its own keys: with
+    either, the ticks run in a child process (:func:`flexobs.cosim.isolation.run_isolated`,
+    issue 24 part 6), the same bits; a crash or hang there is a :class:`FlexobsError` naming
+    the component, the FMI call and the simulated time."""
     from flexobs.batch.worker import loaded_system
     from flexobs.cosim import Master
     from flexobs.cosim.timebase import time_base
@@ -179,6 +186,16 @@ def run_scenario_system(s: Scenario, also: Sequence[str] = ()) -> dict[str, np.n
         )
     except SSPError as exc:
         raise SSPError(f"{s.where}: scenario {s.name!r}: {exc}") from None
+    timeout = s.timeout if s.timeout is not None else timeout
+    isolate = s.isolate if s.isolate is not None else isolate
     with master as m:
-        raw = m.run(s.stop_time, engine=s.engine)
+        if timeout is not None or isolate:
+            from flexobs.cosim.isolation import run_isolated
+
+            iso = run_isolated(m, s.stop_time, timeout=timeout, engine=s.engine)
+            if iso.failure is not None:
+                raise FlexobsError(iso.failure)
+            raw = iso.results
+        else:
+            raw = m.run(s.stop_time, engine=s.engine)
     return {"time": raw["time"], **{n: raw[n] for n in names}}

@@ -10,6 +10,8 @@ import argparse
 import math
 import sys
 
+from flexobs.cli.types import positive_float
+
 __all__ = ["register"]
 
 
@@ -45,7 +47,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
                 print(f"{r.scenario.name}: wrote {p}")
 
     results = run_check(
-        scenarios, workers=args.workers, update_golden=args.update_golden, on_result=report
+        scenarios,
+        workers=args.workers,
+        update_golden=args.update_golden,
+        timeout=args.timeout,
+        isolate=args.isolate,
+        on_result=report,
     )
     head = ("scenario", "result", "value", "bound", "criterion")
     widths = [max(len(x[i]) for x in (head, *rows)) for i in range(len(head))]
@@ -88,6 +95,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--update-golden",
         action="store_true",
         help="write the golden files of the scenarios run (all, or those of --only) first",
+    )
+    p.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=None,
+        metavar="SECONDS",
+        help="bound each run's wall-clock time (it goes to a child process); a scenario's "
+        "'timeout' key wins",
+    )
+    p.add_argument(
+        "--isolate",
+        action="store_true",
+        help="run each scenario's FMUs in a child process: a crash or hang is that scenario's "
+        "error; a scenario's 'isolate' key wins",
     )
     p.add_argument(
         "--only", action="append", metavar="NAME", help="run only this scenario (repeatable)"
