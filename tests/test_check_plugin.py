@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -126,3 +127,54 @@ def test_under_xdist_each_worker_runs_what_it_gets(project):
     r.assert_outcomes(passed=2, failed=1)
     r = project.runpytest_subprocess("-n", "2", "-p", "no:cacheprovider")  # items split
     r.assert_outcomes(passed=2, failed=1)
+
+
+VENDOR = """\
+[defaults]
+system = "{fmu}"
+stop_time = 0.1
+criteria = ["max_abs(Rate.n) <= 49"]
+
+[[scenario]]
+name = "crashes"
+set = {{ "Rate.fail_mode" = 1, "Rate.fail_at" = 0.05 }}
+
+[[scenario]]
+name = "hangs"
+timeout = 1
+set = {{ "Rate.fail_mode" = 2, "Rate.fail_at" = 0.05 }}
+
+[[scenario]]
+name = "fine"
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+def test_a_crashing_or_hanging_vendor_fmu_is_an_error_item_and_the_others_run(pytester):
+    """--cosim-isolate (the crash) and the scenario's own timeout (the hang): each an error
+    item with the one line of ``flexobs simulate --isolate``; the fine scenario passes."""
+    from cosim_fixtures.rate import build_rate_fmu
+
+    fmu = build_rate_fmu(pytester.path / "Rate.fmu", 0.002, stop_time=0.1)
+    pytester.makefile(".cosim.toml", test_vendor=VENDOR.format(fmu=fmu))
+    r = pytester.runpytest_subprocess("-q", "--cosim-isolate", "-p", "no:cacheprovider")
+    r.assert_outcomes(passed=1, errors=2)
+    r.stdout.fnmatch_lines(
+        [
+            "*test_vendor.cosim.toml:6: scenario 'crashes' could not run: Rate: fmi2DoStep at "
+            "t = 0.05 s crashed (SIGSEGV); the results up to t = 0.05 s kept",
+            "*test_vendor.cosim.toml:10: scenario 'hangs' could not run: Rate: fmi2DoStep at "
+            "t = 0.05 s had not returned when the --timeout of 1 s ran out (stopped)*",
+        ]
+    )
+    assert "Traceback" not in r.stdout.str()
+    assert "Fatal Python error" not in r.stderr.str()  # no faulthandler dump from the child
+    # --cosim-timeout bounds the hang as well; a bad value is pytest's usage error
+    f = pytester.path / "test_vendor.cosim.toml"
+    f.write_text(f.read_text().replace("timeout = 1\n", ""))
+    r = pytester.runpytest_subprocess("-q", "--cosim-timeout", "1", "-k", "hangs")
+    r.assert_outcomes(errors=1)
+    r.stdout.fnmatch_lines(["*had not returned when the --timeout of 1 s ran out*"])
+    r = pytester.runpytest_subprocess("-q", "--cosim-timeout", "0")
+    assert r.ret == pytest.ExitCode.USAGE_ERROR
+    r.stderr.fnmatch_lines(["*--cosim-timeout*must be a finite number of seconds > 0*"])

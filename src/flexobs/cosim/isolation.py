@@ -16,6 +16,7 @@ Needs ``os.fork`` (Linux, macOS).
 
 from __future__ import annotations
 
+import faulthandler
 import mmap
 import os
 import shutil
@@ -121,6 +122,9 @@ def _child(
     scratch: str,
 ) -> None:  # pragma: no cover - runs in the forked child, which leaves by os._exit
     state, text = _FAILED, ""
+    # the parent reports a crash in one line; faulthandler (on under pytest, or -X
+    # faulthandler) would add a dump of this child's Python stack to the same stderr
+    faulthandler.disable()
     try:
         tempfile.tempdir = scratch  # the FMUs unpack here; the parent removes it
         master.pool = None
