@@ -5,7 +5,8 @@ vs a sweep of the same 20 runs; goal: check <= sweep + 1 s.
 Both are timed as a user runs them, from process start to exit (`flexobs check FILE --workers
 W` against `flexobs sweep SPEC --workers W` into a fresh results table), on the same FMI 2.0
 .ssp (built here for this platform), interleaved over repeats; the medians and their
-difference are printed side by side.
+difference are printed side by side, and the cost of ``--isolate`` (each run in a forked child,
+FMUs instantiated afresh there instead of reused from the thread's pool) as a ratio.
 
     python benchmarks/check.py [--runs 20] [--workers 2] [--reps 3]
 """
@@ -82,25 +83,29 @@ def main() -> None:
         check_cmd = [flexobs, "check", str(scen), "--workers", w]
         timed(check_cmd)  # warm: the native loop compiled, the designs' .ssv read once
         one_cmd = [flexobs, "check", str(scen), "--workers", "1"]
-        check_s, sweep_s, one_s = [], [], []
+        iso_cmd = [*check_cmd, "--isolate"]
+        check_s, sweep_s, one_s, iso_s = [], [], [], []
         for rep in range(args.reps):
             table = tmp / f"sweep{rep}.parquet"
             sweep_cmd = [flexobs, "sweep", str(spec), "--workers", w, "--out", str(table)]
             sweep_s.append(timed(sweep_cmd))
             check_s.append(timed(check_cmd))
             one_s.append(timed(one_cmd))
+            iso_s.append(timed(iso_cmd))
             shutil.rmtree(tmp / "dask-scratch-space", ignore_errors=True)
         c, s = statistics.median(check_s), statistics.median(sweep_s)
         print(f"{args.runs} runs of 2 s, {args.workers} workers, {args.reps} repeats (medians)")
-        print(f"{'':28}{'wall s':>8}  repeats")
+        print(f"{'':38}{'wall s':>8}  repeats")
         for label, xs in (
             (f"flexobs check --workers {w}", check_s),
             (f"flexobs sweep --workers {w}", sweep_s),
             ("flexobs check --workers 1", one_s),
+            (f"flexobs check --workers {w} --isolate", iso_s),
         ):
-            print(f"{label:28}{statistics.median(xs):8.2f}  {' '.join(f'{x:.2f}' for x in xs)}")
+            print(f"{label:38}{statistics.median(xs):8.2f}  {' '.join(f'{x:.2f}' for x in xs)}")
         verdict = "met" if c <= s + 1.0 else "missed"
         print(f"check - sweep = {c - s:+.2f} s (goal <= +1 s: {verdict})")
+        print(f"check --isolate / check = {statistics.median(iso_s) / c:.2f}")
 
 
 if __name__ == "__main__":

@@ -318,12 +318,14 @@ def _nothing_left(pgid: int) -> bool:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
-@pytest.mark.parametrize("hang_timeout, limit", [("", 2), ("timeout = 1\n", 1)])
-def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(tmp_path, hang_timeout, limit):
+@pytest.mark.parametrize("hang_timeout, limit, workers", [("", 2, "1"), ("timeout = 1\n", 1, "2")])
+def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(
+    tmp_path, hang_timeout, limit, workers
+):
     """Each a one-line error naming the component, the FMI call and the simulated time (as
     ``flexobs simulate --isolate``), exit 2; the other scenarios still run and report, the
     JUnit XML has the errors; nothing is left running.  The scenario's own ``timeout`` wins
-    over ``--timeout``."""
+    over ``--timeout``; so with ``--workers 2`` (children forked from a process with threads)."""
     import time
 
     from cosim_fixtures.rate import build_rate_fmu
@@ -334,7 +336,7 @@ def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(tmp_path, hang
     junit = tmp_path / "r.xml"
     t0 = time.monotonic()
     code, out, err, pgid = _check_process(f, "--timeout", "2" if not hang_timeout else "30",
-                                          "--junit", junit)  # fmt: skip
+                                          "--junit", junit, "--workers", workers)  # fmt: skip
     assert time.monotonic() - t0 < 30
     assert code == 2, (out, err)
     assert err == [

@@ -6,10 +6,11 @@ its FMU instances kept between runs and reset, as sweeps do
 (:func:`flexobs.batch.worker.loaded_system`).  The parameter sources of a run are applied in
 this order, each after the SSD's own bindings: our system's options (``params``, ``variant``,
 ``excitation``, ``seed``: the same .ssv files and designs as ``flexobs simulate``), the
-scenario's ``parameters`` files, then its ``set`` values.  A single .fmu needs the
-one-component wrapper of the generic ``flexobs simulate`` (issue 24), which this flexobs does
-not have yet: it is refused with one line.  ``step_sizes`` are passed to the master only if it
-takes them; today's master has one tick, so they must then all be equal (the tick).
+scenario's ``parameters`` files, then its ``set`` values.  A single .fmu runs as the
+one-component system of the generic ``flexobs simulate`` (issue 24).  A scenario with
+``timeout`` or ``isolate`` runs its ticks in a forked child
+(:func:`flexobs.cosim.isolation.run_isolated`): the same bits, and a crash or hang there is
+one line.
 """
 
 from __future__ import annotations
