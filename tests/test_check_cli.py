@@ -434,3 +434,21 @@ def test_a_bad_timeout_option_is_one_line_exit_2(project, capsys, value):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--timeout" in err[0], err
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+def test_an_fmu_error_in_an_isolated_scenario_is_the_in_process_message(tmp_path):
+    from cosim_fixtures.rate import build_rate_fmu
+
+    from flexobs.check.scenario import load_scenarios
+    from flexobs.check.session import run_one
+
+    fmu = build_rate_fmu(tmp_path / "Rate.fmu", 0.002, stop_time=0.1)
+    body = (
+        'set = { "Rate.fail_mode" = 4, "Rate.fail_at" = 0.05 }\n'
+        'criteria = ["max_abs(Rate.n) <= 49"]\n'
+    )
+    s = load_scenarios(_one(tmp_path, fmu, body))[0]
+    here, there = run_one(s), run_one(s, isolate=True)
+    assert here.error is not None and "fail_mode 4: refused" in here.error
+    assert there.error == here.error and there.outcomes == []

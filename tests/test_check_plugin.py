@@ -178,3 +178,34 @@ def test_a_crashing_or_hanging_vendor_fmu_is_an_error_item_and_the_others_run(py
     r = pytester.runpytest_subprocess("-q", "--cosim-timeout", "0")
     assert r.ret == pytest.ExitCode.USAGE_ERROR
     r.stderr.fnmatch_lines(["*--cosim-timeout*must be a finite number of seconds > 0*"])
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
+def test_the_cosim_fixture_honours_cosim_isolate_and_the_timeout_keyword(pytester):
+    from cosim_fixtures.rate import build_rate_fmu
+
+    fmu = build_rate_fmu(pytester.path / "Rate.fmu", 0.002, stop_time=0.1)
+    crash = '{"Rate.fail_mode": 1, "Rate.fail_at": 0.05}'
+    hang = '{"Rate.fail_mode": 2, "Rate.fail_at": 0.05}'
+    pytester.makepyfile(
+        test_py=f"""
+def test_crash(cosim):
+    cosim.run("{fmu}", stop_time=0.1, record=["Rate.n"], set={crash})
+
+def test_hang(cosim):
+    cosim.run("{fmu}", stop_time=0.1, record=["Rate.n"], set={hang}, timeout=1)
+
+def test_fine(cosim):
+    s = cosim.run("{fmu}", stop_time=0.1, record=["Rate.n"])
+    assert s["Rate.n"].tolist() == list(range(50))
+"""
+    )
+    r = pytester.runpytest_subprocess("-q", "--cosim-isolate", "-p", "no:cacheprovider")
+    r.assert_outcomes(passed=1, failed=2)
+    r.stdout.fnmatch_lines(
+        [
+            "*FlexobsError: Rate: fmi2DoStep at t = 0.05 s crashed (SIGSEGV)*",
+            "*FlexobsError: Rate: fmi2DoStep at t = 0.05 s had not returned when the --timeout "
+            "of 1 s ran out*",
+        ],
+    )

@@ -192,6 +192,8 @@ class Cosim:
     def __init__(self, config: pytest.Config, node: pytest.Item) -> None:
         self.update_golden: bool = config.getoption("cosim_update_golden")
         self.artifacts: str | None = config.getoption("cosim_artifacts")
+        self.timeout: float | None = config.getoption("cosim_timeout")
+        self.isolate: bool = config.getoption("cosim_isolate")
         self.node = node
         self.base = Path(str(node.path)).parent
         self._system: Path | None = None  # of the last run, for a golden's header
@@ -205,8 +207,10 @@ class Cosim:
         **options: Any,
     ) -> dict[str, Any]:
         """Run ``system`` (an .ssp) with the scenario file's keys as keywords (``variant``,
-        ``seed``, ``parameters``, ``set``, ``input``, ``engine``, ...); ``{"time": ..., name:
-        samples}`` of ``record``."""
+        ``seed``, ``parameters``, ``set``, ``input``, ``engine``, ``timeout``, ``isolate``,
+        ...; ``--cosim-timeout``/``--cosim-isolate`` where not given); ``{"time": ..., name:
+        samples}`` of ``record``.  A run that crashes or hangs in its child raises
+        :class:`~flexobs.errors.FlexobsError` with the one line."""
         from flexobs.check.scenario import scenario_from_mapping
         from flexobs.check.system import check_names, run_scenario_system, system_variables
 
@@ -217,7 +221,7 @@ class Cosim:
         )
         check_names(s, system_variables(s))
         self._system = s.system
-        return run_scenario_system(s)
+        return run_scenario_system(s, timeout=self.timeout, isolate=self.isolate)
 
     def _check(self, text: str, signals: Mapping[str, Any], golden: Any = None) -> Any:
         from flexobs.check.criteria import evaluate, parse_criterion
