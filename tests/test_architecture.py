@@ -23,39 +23,28 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _module_level_imports(path: Path, name: str, modules: dict[str, Path]) -> set[str]:
-    """flexobs modules imported when ``name`` is imported (not those imported inside
-    functions or only for type checking)."""
+def _imports(path: Path, name: str, modules: dict[str, Path]) -> set[str]:
+    """flexobs modules ``name`` imports anywhere: at module level, inside functions and
+    classes, under ``if TYPE_CHECKING`` (every Import/ImportFrom node at any depth), since a
+    cycle through a function-level import is still a cycle of the design."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    tree = ast.parse(path.read_text())
     found: set[str] = set()
-
-    def visit(body: list[ast.stmt]) -> None:
-        for node in body:
-            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-                continue
-            if isinstance(node, ast.Import):
-                found.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:
-                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
-                    base = ".".join(up + ([base] if base else []))
-                for a in node.names:  # `from pkg import module` imports that module
-                    found.add(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base)
-            elif isinstance(node, (ast.If, ast.Try)):
-                visit(node.body)
-                visit(getattr(node, "orelse", []))
-                for h in getattr(node, "handlers", []):
-                    visit(h.body)
-
-    visit(tree.body)
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            for a in node.names:  # `from pkg import module` imports that module
+                found.add(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base)
     return {m for m in found if m in modules and m != name}
 
 
 def _graph() -> dict[str, set[str]]:
     modules = _modules()
-    return {n: _module_level_imports(p, n, modules) for n, p in modules.items()}
+    return {n: _imports(p, n, modules) for n, p in modules.items()}
 
 
 def test_no_import_cycle():
@@ -64,6 +53,19 @@ def test_no_import_cycle():
         tuple(graphlib.TopologicalSorter(graph).static_order())
     except graphlib.CycleError as exc:
         raise AssertionError(f"import cycle: {' -> '.join(exc.args[1])}") from None
+
+
+def test_imports_inside_functions_and_type_checking_count(tmp_path):
+    """The graph sees what a module-level scan misses: a cycle through a function's import."""
+    src = tmp_path / "a.py"
+    src.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    from flexobs import b\n"
+        "def f():\n    from flexobs.c import g\n"
+        "class K:\n    def m(self):\n        import flexobs.d\n"
+    )
+    modules = {f"flexobs.{m}": src for m in "abcd"}
+    assert _imports(src, "flexobs.a", modules) == {"flexobs.b", "flexobs.c", "flexobs.d"}
 
 
 def test_no_module_over_700_lines():

@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from flexobs.cli import types
+from flexobs.cli.command import load_g, run_command
 from flexobs.constants import FIT_START
-from flexobs.errors import FlexobsError, InputError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -26,18 +26,6 @@ def _complex_list(z: np.ndarray) -> list[list[float]]:
     return [[float(np.real(v)), float(np.imag(v))] for v in np.sort_complex(np.asarray(z))]
 
 
-def _load_g(path: str) -> np.ndarray:
-    import numpy as np
-
-    try:
-        G = np.array(json.loads(Path(path).read_text()), dtype=float)
-    except (OSError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot read the Kalman G matrix from {path}: {exc}") from None
-    if G.ndim != 2:
-        raise InputError(f"{path}: G must be a JSON list of rows (a 2-D matrix)")
-    return G
-
-
 def _design_from_args(args: argparse.Namespace, variant: str):
     from flexobs.design import design_observer
     from flexobs.ssp.parameters import get_params
@@ -49,7 +37,7 @@ def _design_from_args(args: argparse.Namespace, variant: str):
         params,
         poles_hz=args.poles_hz,
         preset=preset,
-        kalman_G=_load_g(args.kalman_g) if args.kalman_g else None,
+        kalman_G=load_g(args.kalman_g) if args.kalman_g else None,
         encoder_bits=args.encoder_bits,
         noise_std=args.noise_std,
         do_order=args.do_order,
@@ -290,48 +278,6 @@ def build_parser() -> argparse.ArgumentParser:
     cli_sim.register(sub)
     cli_batch.register(sub)
     return parser
-
-
-def one_line(exc: BaseException) -> str:
-    """An error's message as one line: a multi-line message (an FMU's error with its log, a
-    list of description problems) keeps its first line and its last detail."""
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    if not lines:
-        return type(exc).__name__
-    if len(lines) == 1:
-        return lines[0]
-    return f"{lines[0].rstrip(':')}: {lines[-1]}" + (
-        f" (+{len(lines) - 2} more lines)" if len(lines) > 2 else ""
-    )
-
-
-def check_outputs(args: argparse.Namespace) -> None:
-    """Check every output path the command will write, before it runs (``set_defaults(
-    outputs={dest: "file" | "plot" | "folder"})``): one line and exit status 2, not a traceback
-    after the run."""
-    from flexobs.outputs import check_output
-
-    for dest, kind in getattr(args, "outputs", {}).items():
-        value = getattr(args, dest, None)
-        if value is not None:
-            flag = "--" + dest.replace("_", "-")
-            check_output(value, flag, folder=kind == "folder", plot=kind == "plot")
-
-
-def run_command(args: argparse.Namespace) -> int:
-    """Run the parsed command: its exit status; a FlexobsError is one line on stderr and exit
-    status 2, an interrupt (Ctrl-C) one line and exit status 130."""
-    try:
-        check_outputs(args)
-        return int(args.func(args) or 0)
-    except FlexobsError as exc:
-        print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("flexobs: error: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # pragma: no cover
-        return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

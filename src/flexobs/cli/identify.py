@@ -394,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone entry point; errors as in ``flexobs.cli``: one line, exit status 2."""
-    from flexobs.cli.app import run_command
+    from flexobs.cli.command import run_command
 
     return run_command(build_parser().parse_args(argv))
 

@@ -81,9 +81,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     G0 = None
     if args.start_g:
-        from flexobs.cli.app import _load_g
+        from flexobs.cli.command import load_g
 
-        G0 = _load_g(args.start_g)
+        G0 = load_g(args.start_g)
     columns = [args.current, args.position] + ([args.gyro] if args.gyro else [])
     if len(set(columns)) != len(columns):
         raise InputError(f"the current, position and gyro columns must differ: {columns}")

@@ -29,7 +29,7 @@ from flexobs.model.discretize import DiscreteModel, zoh_integrals
 from flexobs.model.params import PlantParams
 from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3, Axis3Motor, TwoLinkArm, params_at_q3
 from flexobs.model.variants import Variant
-from flexobs.reference.lpv_observer import ScheduleGrid
+from flexobs.reference.schedule import ScheduleGrid
 
 __all__ = [
     "LPVDesign",

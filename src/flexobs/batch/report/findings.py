@@ -11,7 +11,7 @@ import numpy as np
 
 from flexobs.batch.report.tables import TABLE7_ORDER, summarise
 
-__all__ = ["Finding", "simulation_findings", "robot_findings", "cost_findings"]
+__all__ = ["Finding", "findings_md", "simulation_findings", "robot_findings", "cost_findings"]
 
 
 # ------------------------------------------------------------------------------- findings
@@ -22,6 +22,13 @@ class Finding:
     name: str
     passed: bool
     detail: str
+
+
+def findings_md(findings: Sequence[Finding]) -> str:
+    """The findings as a Markdown list, one line each: PASS or DIFFERS, name, numbers."""
+    return "\n".join(
+        f"- {'PASS' if f.passed else 'DIFFERS'}: {f.name} — {f.detail}" for f in findings
+    )
 
 
 def simulation_findings(rows: Sequence[Mapping[str, Any]]) -> list[Finding]:

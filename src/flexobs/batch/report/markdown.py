@@ -27,7 +27,6 @@ import contextlib
 import os
 import shutil
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +41,7 @@ from flexobs.batch.report.figures import (
 from flexobs.batch.report.findings import (
     Finding,
     cost_findings,
+    findings_md,
     robot_findings,
     simulation_findings,
 )
@@ -68,12 +68,6 @@ class ReportResult:
     outcomes: dict[str, Any]
     findings: dict[str, list[Finding]] = field(default_factory=dict)
     seconds: float = 0.0
-
-
-def _findings_md(findings: Sequence[Finding]) -> str:
-    return "\n".join(
-        f"- {'PASS' if f.passed else 'DIFFERS'}: {f.name} — {f.detail}" for f in findings
-    )
 
 
 def make_report(
@@ -247,7 +241,7 @@ def _markdown(
         "",
         "Paper's findings, checked:",
         "",
-        _findings_md(findings["simulation"]),
+        findings_md(findings["simulation"]),
         "",
         "## Robot (paper Sec. 7): Tables 10-13",
         "",
@@ -271,7 +265,7 @@ def _markdown(
     lines += [
         "Paper's statements, checked:",
         "",
-        _findings_md(findings["robot"]),
+        findings_md(findings["robot"]),
         "",
         "## Table 1: computational burden of one observer tick",
         "",
@@ -279,7 +273,7 @@ def _markdown(
         "",
         "Paper's labels, checked:",
         "",
-        _findings_md(findings["cost"]),
+        findings_md(findings["cost"]),
         "",
         "## Beyond the paper: both axes moving (its future work 1)",
         "",
@@ -292,7 +286,7 @@ def _markdown(
         "",
         "Expected results, checked:",
         "",
-        _findings_md(findings["two-axis"]),
+        findings_md(findings["two-axis"]),
         "",
         "## Figures",
         "",

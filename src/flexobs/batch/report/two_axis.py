@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from flexobs.batch.report.findings import Finding
+from flexobs.batch.report.findings import Finding, findings_md
 from flexobs.batch.report.tables import _md_table
 from flexobs.constants import FIT_START, TS
 from flexobs.model.metrics import fit_percent
@@ -402,11 +402,9 @@ def fig_two_axis(out: Path, traces: Traces, variant: str = "6K+coulomb", seed: i
 if __name__ == "__main__":  # python -m flexobs.batch.report.two_axis SSP [STOP_TIME]
     import sys
 
-    from flexobs.batch.report.markdown import _findings_md
-
     _ssp = sys.argv[1] if len(sys.argv) > 1 else "build/flexobs-fmi3.ssp"
     _stop = float(sys.argv[2]) if len(sys.argv) > 2 else 4.0
     _traces = ssp_traces(_ssp, stop_time=_stop)
     print(two_axis_markdown(_traces))
     print()
-    print(_findings_md(two_axis_findings(_traces, lambda v, s: coriolis_reason(v, s, _stop))))
+    print(findings_md(two_axis_findings(_traces, lambda v, s: coriolis_reason(v, s, _stop))))
