@@ -155,8 +155,8 @@ def test_demo_builds_runs_the_ssp_and_writes(tmp_path, capsys):
         == 0
     )
     assert (tmp_path / "out" / "demo_dq2.png").stat().st_size > 10_000
-    assert (tmp_path / "build" / "flexobs-fmi3.ssp").is_file()
-    assert (tmp_path / "build" / "flexobs-fmi3-fixed.ssp").is_file()
+    # only what it runs (issue 28): the FMI 3 system, no other flavour
+    assert sorted(p.name for p in (tmp_path / "build").iterdir()) == ["flexobs-fmi3.ssp", "fmi3"]
     out = capsys.readouterr().out
     assert "through our master" in out and "6L" in out
 

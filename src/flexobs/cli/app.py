@@ -164,18 +164,19 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: build what is missing, co-simulate the default SSP through our master,
-    and print the reference's Table 7 analogue beside it."""
+    """The main job: build what it runs if missing (the FMI 3 system for this platform; the
+    whole product is ``flexobs build``), co-simulate it through our master, and print the
+    reference's Table 7 analogue beside it."""
     from flexobs.cli.sim import plot_signals
-    from flexobs.ssp.product import build_all
+    from flexobs.ssp.product import build_demo
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
     from flexobs.ssp.system import DEFAULT_VARIANT
 
     t0 = time.perf_counter()
-    ssps = build_all(args.build_dir, pythonfmu=False)
-    print(f"FMUs and SSPs in {args.build_dir}/ ({time.perf_counter() - t0:.1f} s)")
+    ssp = build_demo(args.build_dir)
+    print(f"{ssp} and its FMUs ({time.perf_counter() - t0:.1f} s)")
     r = simulate_ssp(
-        ssps["fmi3"],
+        ssp,
         variant=DEFAULT_VARIANT,
         params=args.params,
         stop_time=args.stop_time,
@@ -183,7 +184,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     title = (
-        f"{ssps['fmi3'].name} through our master: {r.variant}, plant {args.params}, "
+        f"{ssp.name} through our master: {r.variant}, plant {args.params}, "
         f"excitation {args.excitation}, seed {args.seed}, {args.stop_time:g} s"
     )
     print(title)

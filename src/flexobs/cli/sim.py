@@ -16,7 +16,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from flexobs.ssp.product import build_all
 
     cross = False if args.host_only else None
-    for flavour, path in build_all(args.out, pythonfmu=not args.no_pythonfmu, cross=cross).items():
+    built = build_all(args.out, pythonfmu=not args.no_pythonfmu, cross=cross, jobs=args.jobs)
+    for flavour, path in built.items():
         print(f"{flavour:<20} {path}")
     from flexobs.cosim.native import build_native
 
@@ -117,6 +118,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--host-only",
         action="store_true",
         help="binaries for this platform only, with the system compiler (no zig cross builds)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=types.jobs,
+        metavar="N",
+        help="compilations at once (default: one per CPU; 1: one after the other)",
     )
     p.set_defaults(func=_cmd_build, outputs={"out": "folder"})
 

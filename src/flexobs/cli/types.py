@@ -11,6 +11,7 @@ __all__ = [
     "ENCODER_BITS_MAX",
     "seed",
     "encoder_bits",
+    "jobs",
     "finite_float",
     "add_coulomb_options",
 ]
@@ -40,6 +41,11 @@ def seed(text: str) -> int:
 def encoder_bits(text: str) -> int:
     """Encoder resolution in bits: an integer in 0..40 (0 = ideal encoder)."""
     return _integer(text, "encoder bits", 0, ENCODER_BITS_MAX)
+
+
+def jobs(text: str) -> int:
+    """How many compilations at once: an integer in 1..1024."""
+    return _integer(text, "jobs", 1, 1024)
 
 
 def finite_float(text: str) -> float:

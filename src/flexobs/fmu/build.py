@@ -75,6 +75,7 @@ __all__ = [
     "Target",
     "binary_cache_dir",
     "build_fmus",
+    "cs_plans",
     "cross_available",
     "common_dir",
     "discover_models",
@@ -542,6 +543,7 @@ def build_fmus(
     fmi_versions: Sequence[int | str] = (3, 2, FMI3_FIXED),
     force: bool = False,
     cross: bool | None = None,
+    jobs: int | None = None,
 ) -> dict[str, dict[int | str, Path]]:
     """Builds ``out_dir/<flavour folder>/<Name>.fmu`` per model and flavour.
 
@@ -558,6 +560,7 @@ def build_fmus(
             with ``zig cc`` (the ziglang package); ``False``: for this platform only, with the
             system compiler (``$CC``, default gcc); ``None`` (default): ``True`` if ziglang is
             installed.
+        jobs: compilations at once (:func:`execute_plans`); ``None``: one per CPU.
 
     Returns:
         ``{model name: {flavour key: path of the .fmu}}``.
@@ -566,6 +569,15 @@ def build_fmus(
         FMUError: an invalid description (all problems listed), a missing file, a missing
             ziglang with ``cross=True``, or a compiler error (with the compiler's message).
     """
+    return execute_plans(out_dir, cs_plans(models, fmi_versions), force, cross, jobs)
+
+
+def cs_plans(
+    models: Iterable[str | os.PathLike[str]] | None = None,
+    fmi_versions: Sequence[int | str] = (3, 2, FMI3_FIXED),
+) -> list[FlavourPlan]:
+    """What :func:`build_fmus` builds (its arguments), for :func:`execute_plans`: the
+    Co-Simulation flavours of each model, checked descriptions, nothing compiled yet."""
     versions = tuple(dict.fromkeys(fmi_versions))
     if not versions or any(v not in FLAVOURS for v in versions):
         raise FMUError(
@@ -590,7 +602,7 @@ def build_fmus(
             plans.append(
                 FlavourPlan(spec, v, flavour.fmi_version, generated, flavour.folder, describe)
             )
-    return execute_plans(out_dir, plans, force=force, cross=cross)
+    return plans
 
 
 class FlavourPlan(NamedTuple):
@@ -604,14 +616,35 @@ class FlavourPlan(NamedTuple):
     describe: Callable[[Sequence[str]], bytes]  #: modelDescription.xml from the C file names
 
 
+def _kept_portable(args: tuple, work: Path, f: FlavourPlan) -> Path | None:
+    """The FMU of ``f`` if a portable build made it and it is up to date, else None (also when
+    zig fails: the host build that follows then reports any problem of the description)."""
+    try:
+        plan = _plan(*args, True, work, f.folder, f.describe)
+    except FMUError:
+        return None
+    return plan if isinstance(plan, Path) else None
+
+
 def execute_plans(
     out_dir: str | os.PathLike[str],
     flavours: Sequence[FlavourPlan],
     force: bool = False,
     cross: bool | None = None,
+    jobs: int | None = None,
+    keep_portable: bool = False,
 ) -> dict[str, dict[int | str, Path]]:
-    """Compiles (in parallel) and packages the FMUs of ``flavours`` that are not up to date;
-    ``{model name: {key: path}}``.  Shared by every flavour (CS, Model Exchange)."""
+    """Compiles and packages the FMUs of ``flavours`` that are not up to date;
+    ``{model name: {key: path}}``.  Shared by every flavour (CS, Model Exchange).
+
+    The compilations are independent: they run in a pool of ``jobs`` threads (each waits on
+    its compiler's process), by default one per CPU; every output is the same byte for byte
+    whatever ``jobs`` is, since each compile writes its own file and the packaging runs after
+    all of them, in the flavours' order. ``keep_portable`` (with ``cross=False``): an FMU that
+    a portable build made and that is up to date is kept as it is (it also runs here), rather
+    than replaced by a host-only one."""
+    if jobs is not None and not (isinstance(jobs, int) and 1 <= jobs <= 1024):
+        raise FMUError(f"jobs = {jobs!r} must be an integer in 1..1024")
     cross = cross_available() if cross is None else bool(cross)
     if cross and not cross_available():
         raise FMUError(
@@ -619,21 +652,27 @@ def execute_plans(
             "build_fmus(..., cross=False) builds for this platform only"
         )
     out = Path(out_dir)
+    for field in ("key", "folder"):  # two plans of one FMU would overwrite each other
+        names = [(f.spec.name, getattr(f, field)) for f in flavours]
+        if len(set(names)) < len(names):
+            raise FMUError(f"a model is planned twice under one {field}: {names}")
     results: dict[str, dict[int | str, Path]] = {}
     with ExitStack() as stack:
         work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="flexobs-build-")))
         plans: list[tuple[str, int | str, _Plan | Path]] = []
+        portable = keep_portable and not cross and not force and cross_available()
         for f in flavours:
             results.setdefault(f.spec.name, {})
-            plan = _plan(
-                f.spec, f.fmi_version, f.generated, out, force, cross, work, f.folder, f.describe
-            )
+            args = (f.spec, f.fmi_version, f.generated, out, force)
+            plan = _kept_portable(args, work / "portable", f) if portable else None
+            if plan is None:
+                plan = _plan(*args, cross, work, f.folder, f.describe)
             plans.append((f.spec.name, f.key, plan))
-        jobs = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
-        if jobs:
-            workers = max(1, min(len(jobs), os.cpu_count() or 1, 8))
+        compiles = [job for *_, plan in plans if isinstance(plan, _Plan) for job in plan.compiles]
+        if compiles:
+            workers = min(len(compiles), jobs or os.cpu_count() or 1)
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for future in [pool.submit(job.run) for job in jobs]:
+                for future in [pool.submit(job.run) for job in compiles]:
                     future.result()  # the first failure, in build order
         for name, v, plan in plans:
             results[name][v] = _package(plan) if isinstance(plan, _Plan) else plan

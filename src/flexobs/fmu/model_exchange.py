@@ -35,7 +35,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["ME_FILE", "ME_FOLDERS", "MESpec", "build_me_fmus", "load_me", "me_models"]
+__all__ = ["ME_FILE", "ME_FOLDERS", "MESpec", "build_me_fmus", "load_me", "me_models", "me_plans"]
 
 #: the file beside description.toml that makes a model a Model Exchange FMU too
 ME_FILE = "model_exchange.toml"
@@ -310,9 +310,17 @@ def build_me_fmus(
     fmi_versions: Sequence[int] = (2, 3),
     force: bool = False,
     cross: bool | None = None,
+    jobs: int | None = None,
 ) -> dict[str, dict[int, Path]]:
     """Builds ``out_dir/fmi2-me/<Name>.fmu`` and ``out_dir/fmi3-me/<Name>.fmu`` for every model
     with a ``model_exchange.toml`` (arguments as :func:`flexobs.fmu.build.build_fmus`)."""
+    return _build.execute_plans(out_dir, me_plans(models, fmi_versions), force, cross, jobs)
+
+
+def me_plans(
+    models: Iterable[str | os.PathLike[str]] | None = None, fmi_versions: Sequence[int] = (2, 3)
+) -> list[_build.FlavourPlan]:
+    """What :func:`build_me_fmus` builds, for :func:`flexobs.fmu.build.execute_plans`."""
     dirs = me_models() if models is None else _build._resolve_models(models)
     plans = []
     for directory in dirs:
@@ -332,4 +340,4 @@ def build_me_fmus(
                     ),
                 )
             )
-    return _build.execute_plans(out_dir, plans, force=force, cross=cross)
+    return plans

@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import os
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from flexobs.data import shipped_folder
-from flexobs.fmu.build import build_fmus
-from flexobs.fmu.model_exchange import build_me_fmus
+from flexobs.fmu.build import cs_plans, execute_plans
+from flexobs.fmu.model_exchange import ME_FOLDERS, me_plans
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
 from flexobs.ssp.system import package_ssp
 
-__all__ = ["build_all", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
+__all__ = ["build_all", "build_demo", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
 
 #: the Co-Simulation flavours compiled from C (flexobs.fmu.build.FLAVOURS' folders)
 NATIVE_FLAVOURS = ("fmi3", "fmi2", "fmi3-fixed")
@@ -43,36 +44,57 @@ def build_all(
     pythonfmu: bool = True,
     force: bool = False,
     cross: bool | None = None,
+    jobs: int | None = None,
 ) -> dict[str, Path]:
     """Build every FMU and package the SSPs; returns ``{flavour: .ssp path}`` (the two-axis
     systems as ``two-axis-<flavour>``).
 
     ``cross``: None = binaries for Linux (glibc 2.17), Windows and macOS when ziglang is
     installed, True = require it, False = the host platform only, with the system compiler.
+    ``jobs``: compilations and SSP archives at once (None: one per CPU; 1: one after the
+    other); the files written are the same byte for byte whatever it is.
     """
     out = Path(out_dir)
-    build_fmus(out, force=force, cross=cross)
-    _me_system(out, build_me_fmus(out, force=force, cross=cross)["Plant"][2])
+    # one pool for the Co-Simulation and the Model Exchange compilations: no core idles
+    # between the two
+    me = [plan._replace(key=plan.folder) for plan in me_plans()]  # keys apart from CS's 2, 3
+    built = execute_plans(out, [*cs_plans(), *me], force, cross, jobs)
+    _me_system(out, built["Plant"][ME_FOLDERS[2]])
     flavours = [*NATIVE_FLAVOURS, "me"]
     if pythonfmu:
         build_pythonfmus(out, force=force)
         flavours.append("pythonfmu")
-    result = {}
-    jobs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
-    jobs += [
+    packs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
+    packs += [
         (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}")
         for f in flavours
         if f != "me"
     ]
-    for name, flavour, ssd, key in jobs:
-        target = out / name
-        sources = [p for p in (out / flavour).glob("*.fmu")]
-        sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
-        newest = max(p.stat().st_mtime for p in sources)
-        if force or not target.is_file() or target.stat().st_mtime < newest:
-            package_ssp(target, out / flavour, ssp_folder(), ssd)
-        result[key] = target
-    return result
+    workers = min(len(packs), jobs or os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib runs without the GIL
+        futures = [pool.submit(_package_if_stale, out, *p[:3], force) for p in packs]
+        return {p[3]: f.result() for p, f in zip(packs, futures, strict=True)}
+
+
+def build_demo(out_dir: str | os.PathLike[str] = "build") -> Path:
+    """What ``flexobs demo`` runs, and only that: ``DIR/fmi3/*.fmu`` for this platform with the
+    system compiler (an up-to-date portable one from ``flexobs build`` is kept) and
+    ``DIR/flexobs-fmi3.ssp``; cached like :func:`build_all`."""
+    out = Path(out_dir)
+    execute_plans(out, cs_plans(fmi_versions=(3,)), cross=False, keep_portable=True)
+    return _package_if_stale(out, "flexobs-fmi3.ssp", "fmi3", "SystemStructure.ssd", False)
+
+
+def _package_if_stale(out: Path, name: str, flavour: str, ssd: str, force: bool) -> Path:
+    """``out/name``: the SSP of ``out/flavour``'s FMUs, repackaged when one of its inputs is
+    newer than it."""
+    target = out / name
+    sources = [p for p in (out / flavour).glob("*.fmu")]
+    sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
+    newest = max(p.stat().st_mtime for p in sources)
+    if force or not target.is_file() or target.stat().st_mtime < newest:
+        package_ssp(target, out / flavour, ssp_folder(), ssd)
+    return target
 
 
 def _me_system(out: Path, me_plant: Path) -> None:

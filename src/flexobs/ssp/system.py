@@ -336,13 +336,16 @@ def package_ssp(
         raise DesignError(f"cannot package {ssp_path.name}: missing FMU(s) {missing} in {fmu_dir}")
     from flexobs.outputs import write_atomic
 
+    members = [(ssp_folder / ssd, "SystemStructure.ssd")]
+    members += [(f, f"resources/{f.name}") for f in sorted(ssp_folder.glob("*.ssv"))]
+    members += [(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu") for n in COMPONENT_NAMES]
+
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.write(ssp_folder / ssd, "SystemStructure.ssd")
-            for f in sorted(ssp_folder.glob("*.ssv")):
-                z.write(f, f"resources/{f.name}")
-            for n in COMPONENT_NAMES:
-                z.write(fmu_dir / f"{n}.fmu", f"resources/{n}.fmu")
+            for path, name in members:  # a fixed date: the same inputs, the same archive
+                info = zipfile.ZipInfo(name, (1980, 1, 1, 0, 0, 0))
+                info.compress_type, info.external_attr = zipfile.ZIP_DEFLATED, 0o644 << 16
+                z.writestr(info, path.read_bytes())
 
     return write_atomic(ssp_path, write)
 

@@ -1,0 +1,111 @@
+"""The first minute (issue 28): `flexobs demo` and `flexobs build` from an empty cache.
+
+Each run is a whole process with its own fresh folders: FLEXOBS_CACHE_DIR (so no compiled
+binary is reused), the build and the output folder. Prints
+
+* `flexobs demo`: wall time per run, and the part its build took (the "(x s)" it prints);
+  goal <= 15 s on a 2-core machine, co-simulation and table included;
+* `flexobs build` with `--jobs 1` (one compilation after the other) and with its default pool
+  (one per CPU), alternated in the same run so that both see the same machine; wall and CPU
+  time of each and the ratio pool/serial (goal <= 0.60 on 2 cores);
+
+with the load average before and after, since a shared machine's load moves the figures.
+zig keeps its own cache of each target's C runtime (~/.cache/zig); `--cold-zig` points it at a
+fresh folder too (a machine that never cross-compiled).
+
+    python benchmarks/build.py [--reps N] [--demo-reps M] [--host-only] [--cold-zig]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def run(argv: list[str], cold_zig: bool) -> tuple[float, float, str]:
+    """(wall [s], CPU of the process and its children [s], stdout) of ``argv`` run in a fresh
+    folder with a fresh FLEXOBS_CACHE_DIR."""
+    with tempfile.TemporaryDirectory(prefix="flexobs-bench-") as tmp:
+        env = {**os.environ, "FLEXOBS_CACHE_DIR": f"{tmp}/cache"}
+        env.pop("FLEXOBS_BUILD_CACHE", None)
+        if cold_zig:
+            env["ZIG_GLOBAL_CACHE_DIR"] = env["ZIG_LOCAL_CACHE_DIR"] = f"{tmp}/zig"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(argv, cwd=tmp, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        sys.exit(f"{' '.join(argv)} failed ({proc.returncode}): {proc.stderr.strip()[-500:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stdout
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=2, help="runs of each build (2)")
+    ap.add_argument("--demo-reps", type=int, default=3, help="runs of the demo (3)")
+    ap.add_argument("--host-only", action="store_true", help="flexobs build --host-only")
+    ap.add_argument("--cold-zig", action="store_true", help="zig's own cache empty as well")
+    args = ap.parse_args()
+    exe = shutil.which("flexobs")
+    if exe is None:
+        print("flexobs is not on PATH: install the package first", file=sys.stderr)
+        return 2
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    print(f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {exe}")
+    print(f"load average before: {load()}")
+
+    demo = [exe, "demo", "--build-dir", "build", "--out-dir", "out"]
+    walls, builds = [], []
+    for i in range(args.demo_reps):
+        wall, cpu_s, out = run(demo, args.cold_zig)
+        part = re.search(r"and its FMUs \(([\d.]+) s\)", out)
+        walls.append(wall)
+        builds.append(float(part.group(1)) if part else float("nan"))
+        print(f"demo run {i + 1}: {wall:6.1f} s wall ({cpu_s:5.1f} s CPU), build {builds[-1]} s")
+    print(
+        f"flexobs demo, empty cache: median {statistics.median(walls):.1f} s "
+        f"(its build {statistics.median(builds):.1f} s); goal <= 15 s"
+    )
+
+    build = [exe, "build", "--out", "b"] + (["--host-only"] if args.host_only else [])
+    serial, pool = [], []
+    for i in range(args.reps):  # alternated: both see the same minutes of the machine
+        serial.append(run([*build, "--jobs", "1"], args.cold_zig)[:2])
+        pool.append(run(build, args.cold_zig)[:2])
+        print(
+            f"build run {i + 1}: serial {serial[-1][0]:6.1f} s wall ({serial[-1][1]:5.1f} s CPU)"
+            f"   pool {pool[-1][0]:6.1f} s wall ({pool[-1][1]:5.1f} s CPU)"
+        )
+    s = statistics.median(w for w, _ in serial)
+    p = statistics.median(w for w, _ in pool)
+    print(
+        f"flexobs build{' --host-only' if args.host_only else ''}, empty cache: "
+        f"serial {s:.1f} s, pool of {os.cpu_count()} {p:.1f} s: pool/serial = {p / s:.2f} "
+        "(goal <= 0.60)"
+    )
+    print(f"load average after: {load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
