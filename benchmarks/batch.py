@@ -50,6 +50,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from machine import cpu_model
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # no BLAS threads spinning on the other core
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -314,13 +316,7 @@ def main() -> int:
     build = ROOT / "build"
     build_all(build, pythonfmu=False)
     ssp = build / "flexobs-fmi3.ssp"
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    print(f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+    print(f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"load average {os.getloadavg()[0]:.1f} at start")  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="flexobs-bench-"))
     procs: list[subprocess.Popen] = []

@@ -30,6 +30,8 @@ import sys
 import tempfile
 import time
 
+from machine import cpu_model, load_average
+
 
 def run(argv: list[str], cold_zig: bool) -> tuple[float, float, str]:
     """(wall [s], CPU of the process and its children [s], stdout) of ``argv`` run in a fresh
@@ -50,10 +52,6 @@ def run(argv: list[str], cold_zig: bool) -> tuple[float, float, str]:
     return wall, cpu, proc.stdout
 
 
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=2, help="runs of each build (2)")
@@ -65,14 +63,8 @@ def main() -> int:
     if exe is None:
         print("flexobs is not on PATH: install the package first", file=sys.stderr)
         return 2
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    print(f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {exe}")
-    print(f"load average before: {load()}")
+    print(f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {exe}")
+    print(f"load average before: {load_average()}")
 
     demo = [exe, "demo", "--build-dir", "build", "--out-dir", "out"]
     walls, builds = [], []
@@ -103,7 +95,7 @@ def main() -> int:
         f"serial {s:.1f} s, pool of {os.cpu_count()} {p:.1f} s: pool/serial = {p / s:.2f} "
         "(goal <= 0.60)"
     )
-    print(f"load average after: {load()}")
+    print(f"load average after: {load_average()}")
     return 0
 
 

@@ -19,6 +19,8 @@ import subprocess
 import sys
 import time
 
+from machine import cpu_model, load_average
+
 COMMANDS = (
     [],
     ["build"],
@@ -53,14 +55,8 @@ def main() -> int:
     if exe is None:
         print("flexobs is not on PATH: install the package first", file=sys.stderr)
         return 2
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    print(f"CPU: {cpu}; {os.cpu_count()} logical cores; Python {platform.python_version()}")
-    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"CPU: {cpu_model()}; {os.cpu_count()} logical cores; Python {platform.python_version()}")
+    print(f"load average at start: {load_average()}")
     print(f"median of {args.runs} runs, whole-process wall time")
     base = wall([sys.executable, "-c", "pass"], args.runs)
     heavy = wall([sys.executable, "-c", "import numpy, fmpy"], args.runs)
