@@ -23,14 +23,13 @@ import os
 import platform
 import re
 import resource
-import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-from machine import cpu_model, load_average
+from machine import cpu_model, flexobs_command, load_average
 
 
 def run(argv: list[str], cold_zig: bool) -> tuple[float, float, str]:
@@ -59,10 +58,7 @@ def main() -> int:
     ap.add_argument("--host-only", action="store_true", help="flexobs build --host-only")
     ap.add_argument("--cold-zig", action="store_true", help="zig's own cache empty as well")
     args = ap.parse_args()
-    exe = shutil.which("flexobs")
-    if exe is None:
-        print("flexobs is not on PATH: install the package first", file=sys.stderr)
-        return 2
+    exe = flexobs_command()
     print(f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {exe}")
     print(f"load average before: {load_average()}")
 

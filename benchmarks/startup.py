@@ -13,13 +13,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import shutil
 import statistics
 import subprocess
 import sys
 import time
 
-from machine import cpu_model, load_average
+from machine import cpu_model, flexobs_command, load_average
 
 COMMANDS = (
     [],
@@ -51,10 +50,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7)
     args = ap.parse_args()
-    exe = shutil.which("flexobs")
-    if exe is None:
-        print("flexobs is not on PATH: install the package first", file=sys.stderr)
-        return 2
+    exe = flexobs_command()
     print(f"CPU: {cpu_model()}; {os.cpu_count()} logical cores; Python {platform.python_version()}")
     print(f"load average at start: {load_average()}")
     print(f"median of {args.runs} runs, whole-process wall time")

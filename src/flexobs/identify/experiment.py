@@ -31,7 +31,7 @@ import numpy as np
 from flexobs.constants import TS
 from flexobs.cosim.csvlog import read_csv_columns, write_csv_columns
 from flexobs.errors import ParameterError
-from flexobs.model.params import NOMINAL, PlantParams
+from flexobs.model.params import NOMINAL, PlantParams, check_bounds, check_speeds
 from flexobs.reference import Plant, run_position_loop
 from flexobs.reference.profile import Piece, sample_profile, stroke_pieces
 
@@ -91,18 +91,9 @@ class FrictionExperimentConfig:
                 f"axis {self.axis} is not supported: the plant brakes axis 3's motor (ARCHITECTURE "
                 "Sec. 3), so only --axis 2 can run the friction experiment"
             )
-        speeds = tuple(float(s) for s in self.speeds)
-        if not speeds or any(not (math.isfinite(s) and s > 0) for s in speeds):
-            raise ParameterError(f"experiment speeds must be positive rad/s, got {self.speeds}")
-        object.__setattr__(self, "speeds", speeds)
-        for name in ("stroke", "hold", "accel", "bandwidth_hz", "damping"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"experiment parameter {name}={v} must be > 0")
-        for name in ("dwell", "settle", "noise_std"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"experiment parameter {name}={v} must be >= 0")
+        object.__setattr__(self, "speeds", check_speeds(self.speeds, "experiment"))
+        positive = ("stroke", "hold", "accel", "bandwidth_hz", "damping")
+        check_bounds(self, "experiment", ("dwell", "settle", "noise_std"), positive)
         for name in ("g_sin22", "g_cos22"):
             if not math.isfinite(getattr(self, name)):
                 raise ParameterError(f"experiment parameter {name} must be finite")

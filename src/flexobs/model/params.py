@@ -33,7 +33,13 @@ __all__ = [
     "PARAM_NAMES",
     "coerce_finite_fields",
     "check_bounds",
+    "check_seed",
+    "check_speeds",
+    "SEED_MAX",
 ]
+
+#: seeds are the FMUs' Int32 parameter ``seed``: integers in 0..2**31-1 everywhere
+SEED_MAX = 2**31 - 1
 
 
 def coerce_finite_fields(obj: object) -> None:
@@ -62,6 +68,25 @@ def check_bounds(
         v = getattr(obj, name)
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{what} parameter {name}={v} must be > 0")
+
+
+def check_seed(seed: object, what: str) -> None:
+    """ParameterError naming ``what`` unless ``seed`` is an integer in 0..SEED_MAX."""
+    ok = isinstance(seed, (int, float)) and math.isfinite(seed) and int(seed) == seed
+    if not (ok and 0 <= seed <= SEED_MAX):  # type: ignore[operator]
+        raise ParameterError(f"{what} seed={seed} must be an integer in 0..{SEED_MAX} (Int32)")
+
+
+def check_speeds(speeds: Iterable[float], what: str) -> tuple[float, ...]:
+    """The speeds [rad/s] of a back-and-forth profile as floats; ParameterError naming
+    ``what`` unless there is at least one and each is finite and > 0."""
+    try:
+        out = tuple(float(s) for s in speeds)
+    except (TypeError, ValueError):
+        out = ()
+    if not out or any(not (math.isfinite(s) and s > 0) for s in out):
+        raise ParameterError(f"{what} speeds must be positive rad/s, got {speeds}")
+    return out
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import numpy as np
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
-from flexobs.model.params import check_bounds
+from flexobs.model.params import check_bounds, check_seed
 from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3
 from flexobs.reference import rng
 from flexobs.reference.profile import feed_forward_current
@@ -56,8 +56,7 @@ class Axis3SweepConfig:
             raise ParameterError(
                 f"axis-3 sweep amplitude {self.amplitude} rad must stay below 90 deg"
             )
-        if not (int(self.seed) == self.seed and 0 <= self.seed <= 2**31 - 1):
-            raise ParameterError(f"axis-3 sweep seed={self.seed} must be an integer in 0..2^31-1")
+        check_seed(self.seed, "axis-3 sweep")
 
 
 class Axis3Sweep:

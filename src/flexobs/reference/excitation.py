@@ -11,7 +11,7 @@ import numpy as np
 
 from flexobs.constants import TS
 from flexobs.errors import ParameterError
-from flexobs.model.params import NOMINAL, check_bounds
+from flexobs.model.params import NOMINAL, check_bounds, check_seed, check_speeds
 from flexobs.reference import fxmath, rng
 from flexobs.reference.axis3_sweep import Axis3Sweep, Axis3SweepConfig
 from flexobs.reference.profile import feed_forward_current, sample_profile, stroke_pieces
@@ -56,17 +56,11 @@ class ExcitationConfig:
             raise ParameterError(
                 f"the multisine needs 1..256 components (the FMU's range), not {self.n_components}"
             )
-        if not (int(self.seed) == self.seed and 0 <= self.seed <= 2**31 - 1):
-            raise ParameterError(
-                f"excitation seed={self.seed} must be an integer in 0..{2**31 - 1} (the FMU's "
-                f"Int32)"
-            )
+        check_seed(self.seed, "excitation")
         nonneg = ("rms", "noise_rms", "J_ff", "beta_m_ff", "beta_c_ff", "hold", "dwell")
         check_bounds(self, "excitation", nonneg, ("accel", "Ntr_ff", "Kt_ff"))
-        if self.kind == "slow" and (
-            not self.speeds or any(not (math.isfinite(s) and s > 0) for s in self.speeds)
-        ):
-            raise ParameterError(f"slow profile speeds must be positive, got {self.speeds}")
+        if self.kind == "slow":
+            check_speeds(self.speeds, "slow profile")
 
 
 #: multisine ticks per block (fmus/excitation/model.c BLOCK): Excitation.current

@@ -13,11 +13,8 @@ import numpy as np
 
 from flexobs.constants import DELAY, SUBSTEPS, TS
 from flexobs.errors import ParameterError
-from flexobs.model.params import NOMINAL, PlantParams
+from flexobs.model.params import NOMINAL, PlantParams, check_seed
 from flexobs.reference import fxmath, rng
-
-#: the FMUs' Int32 parameters (seed) hold at most this
-INT32_MAX = 2**31 - 1
 
 #: the Plant's keyword options beyond the physical set: the Plant FMU's other parameters
 PLANT_OPTIONS: tuple[str, ...] = (
@@ -97,8 +94,7 @@ class Plant:
             )
         if not (0 <= encoder_bits <= 40 and int(encoder_bits) == encoder_bits):
             raise ParameterError(f"encoder_bits={encoder_bits} must be an integer in 0..40")
-        if not (int(seed) == seed and 0 <= seed <= INT32_MAX):
-            raise ParameterError(f"seed={seed} must be an integer in 0..{INT32_MAX} (Int32)")
+        check_seed(seed, "plant")
         if not (math.isfinite(noise_std) and noise_std >= 0):
             raise ParameterError(f"noise_std={noise_std} must be >= 0")
         if not (math.isfinite(torque_noise_std) and torque_noise_std >= 0):
