@@ -1,7 +1,16 @@
+import math
+
 import pytest
 
 from flexobs.errors import ParameterError
-from flexobs.model.params import IDENTIFIED, NOMINAL, PARAM_NAMES, PlantParams
+from flexobs.model.params import (
+    IDENTIFIED,
+    NOMINAL,
+    PARAM_NAMES,
+    PlantParams,
+    check_seed,
+    check_speeds,
+)
 from flexobs.ssp.parameters import get_params
 
 
@@ -52,3 +61,27 @@ def test_json_file(tmp_path):
     f.write_text("[1, 2]")
     with pytest.raises(ParameterError):
         get_params(str(f))
+
+
+@pytest.mark.parametrize("seed", [-1, 2**31, 1.5, math.nan, math.inf, "3"])
+def test_a_seed_outside_the_fmus_int32_is_refused(seed):
+    with pytest.raises(
+        ParameterError, match=r"plant seed=.* must be an integer in 0\.\.2147483647"
+    ):
+        check_seed(seed, "plant")
+
+
+def test_seeds_at_both_ends_pass():
+    check_seed(0, "plant")
+    check_seed(2**31 - 1, "plant")
+    check_seed(7.0, "plant")
+
+
+@pytest.mark.parametrize("speeds", [(), (0.1, 0.0), (math.nan,), (-0.2,), ("x",)])
+def test_speeds_must_be_positive(speeds):
+    with pytest.raises(ParameterError, match="slow profile speeds must be positive"):
+        check_speeds(speeds, "slow profile")
+
+
+def test_speeds_become_floats():
+    assert check_speeds([1, 0.5], "experiment") == (1.0, 0.5)
