@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -101,3 +102,19 @@ def test_the_pool_is_sized_by_the_cpu_count(monkeypatch, tmp_path):
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     execute_plans(tmp_path, cs_plans([COUNTER], (3, 2)), cross=False)
     assert seen == [2]
+
+
+def test_pythonfmu_builds_beside_the_compilations(serial, tmp_path):
+    """With the pool, the pythonfmu flavour is built while the compilers run (here: none, the
+    native FMUs being up to date): its four FMUs and two SSPs appear, the rest stays as it was."""
+    out = tmp_path / "build"
+    shutil.copytree(serial, out)  # copy2: the dates too, so that nothing is stale
+    before = _files(out)
+    ssps = build_all(out, pythonfmu=True, cross=False)
+    after = _files(out)
+    assert {n: after[n] for n in before} == before
+    new = sorted(set(after) - set(before))
+    assert [n for n in new if n.endswith(".fmu")] == [
+        f"pythonfmu/{c}.fmu" for c in ("DisturbanceObserver", "Excitation", "Observer", "Plant")
+    ]
+    assert ssps["pythonfmu"].is_file() and ssps["two-axis-pythonfmu"].is_file()

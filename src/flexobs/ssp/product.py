@@ -58,12 +58,17 @@ def build_all(
     # one pool for the Co-Simulation and the Model Exchange compilations: no core idles
     # between the two
     me = [plan._replace(key=plan.folder) for plan in me_plans()]  # keys apart from CS's 2, 3
-    built = execute_plans(out, [*cs_plans(), *me], force, cross, jobs)
-    _me_system(out, built["Plant"][ME_FOLDERS[2]])
-    flavours = [*NATIVE_FLAVOURS, "me"]
-    if pythonfmu:
+    with ThreadPoolExecutor(max_workers=1) as beside:
+        # pythonfmu's builds (a Python process each, no compiler) run beside the compilations,
+        # unless jobs = 1 asks for one thing after the other
+        py = beside.submit(build_pythonfmus, out, force=force) if pythonfmu and jobs != 1 else None
+        built = execute_plans(out, [*cs_plans(), *me], force, cross, jobs)
+        if py is not None:
+            py.result()
+    if pythonfmu and py is None:
         build_pythonfmus(out, force=force)
-        flavours.append("pythonfmu")
+    _me_system(out, built["Plant"][ME_FOLDERS[2]])
+    flavours = [*NATIVE_FLAVOURS, "me", *(["pythonfmu"] if pythonfmu else [])]
     packs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
     packs += [
         (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}")
