@@ -14,7 +14,7 @@ from flexobs.design.disturbance import DO_STATES_MAX
 from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
 from flexobs.errors import DesignError
 from flexobs.model.two_link import NOMINAL_MOTOR3
-from flexobs.reference.lpv_observer import INTERPOLATIONS, POINTS_MAX, VECTORS, ScheduleGrid
+from flexobs.reference.schedule import INTERPOLATIONS, POINTS_MAX, VECTORS, ScheduleGrid
 
 __all__ = [
     "N_MAX",

@@ -3,7 +3,7 @@
 At each grid angle q3 the one-axis parameter set is frozen at M22(q3), M23(q3) of the two-link
 arm (``flexobs.model.two_link.params_at_q3``) and the variant is designed exactly as today:
 Luenberger by the same pole rule, Kalman by the DARE with the same G and R. The designs are packed
-as one table row per grid point (``flexobs.reference.lpv_observer.pack_order``), the parameter
+as one table row per grid point (``flexobs.reference.schedule.pack_order``), the parameter
 tables an Observer FMU interpolates; ``interpolation_error`` measures the interpolated matrices
 against an exact re-design between the grid points.
 
