@@ -9,11 +9,14 @@ binary is reused), the build and the output folder. Prints
   (one per CPU), alternated in the same run so that both see the same machine; wall and CPU
   time of each and the ratio pool/serial (goal <= 0.60 on 2 cores);
 
-with the load average before and after, since a shared machine's load moves the figures.
+and, with `--compiles`, the compilations alone (every Co-Simulation and Model Exchange plan
+of `flexobs build` through `execute_plans`, the binary cache off), serial and in the pool, in a
+process of their own each; with the load average before and after, since a shared machine's
+load moves the figures.
 zig keeps its own cache of each target's C runtime (~/.cache/zig); `--cold-zig` points it at a
 fresh folder too (a machine that never cross-compiled).
 
-    python benchmarks/build.py [--reps N] [--demo-reps M] [--host-only] [--cold-zig]
+    python benchmarks/build.py [--reps N] [--demo-reps M] [--host-only] [--cold-zig] [--compiles]
 """
 
 from __future__ import annotations
@@ -51,13 +54,32 @@ def run(argv: list[str], cold_zig: bool) -> tuple[float, float, str]:
     return wall, cpu, proc.stdout
 
 
+def compile_only(jobs: int | None, cross: bool) -> int:
+    """(In its own process.) Every compilation of `flexobs build`, nothing else; prints the
+    wall time [s]."""
+    os.environ["FLEXOBS_BUILD_CACHE"] = "0"
+    from flexobs.fmu.build import cs_plans, execute_plans
+    from flexobs.fmu.model_exchange import me_plans
+
+    me = [p._replace(key=p.folder) for p in me_plans()]  # as build_all does
+    with tempfile.TemporaryDirectory(prefix="flexobs-bench-") as tmp:
+        t0 = time.perf_counter()
+        execute_plans(tmp, [*cs_plans(), *me], cross=cross, jobs=jobs)
+        print(f"{time.perf_counter() - t0:.2f}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=2, help="runs of each build (2)")
     ap.add_argument("--demo-reps", type=int, default=3, help="runs of the demo (3)")
     ap.add_argument("--host-only", action="store_true", help="flexobs build --host-only")
     ap.add_argument("--cold-zig", action="store_true", help="zig's own cache empty as well")
+    ap.add_argument("--compiles", action="store_true", help="also the compilations alone")
+    ap.add_argument("--compile-run", type=int, help=argparse.SUPPRESS)  # 0: the pool
     args = ap.parse_args()
+    if args.compile_run is not None:
+        return compile_only(args.compile_run or None, not args.host_only)
     exe = flexobs_command()
     print(f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {exe}")
     print(f"load average before: {load_average()}")
@@ -70,10 +92,11 @@ def main() -> int:
         walls.append(wall)
         builds.append(float(part.group(1)) if part else float("nan"))
         print(f"demo run {i + 1}: {wall:6.1f} s wall ({cpu_s:5.1f} s CPU), build {builds[-1]} s")
-    print(
-        f"flexobs demo, empty cache: median {statistics.median(walls):.1f} s "
-        f"(its build {statistics.median(builds):.1f} s); goal <= 15 s"
-    )
+    if walls:  # --demo-reps 0: the builds only
+        print(
+            f"flexobs demo, empty cache: median {statistics.median(walls):.1f} s "
+            f"(its build {statistics.median(builds):.1f} s); goal <= 15 s"
+        )
 
     build = [exe, "build", "--out", "b"] + (["--host-only"] if args.host_only else [])
     serial, pool = [], []
@@ -91,6 +114,16 @@ def main() -> int:
         f"serial {s:.1f} s, pool of {os.cpu_count()} {p:.1f} s: pool/serial = {p / s:.2f} "
         "(goal <= 0.60)"
     )
+    if args.compiles:
+        me = [sys.executable, os.path.abspath(__file__)]
+        me += ["--host-only"] if args.host_only else []
+        one, pool = [], []
+        for i in range(args.reps):
+            one.append(float(run([*me, "--compile-run", "1"], args.cold_zig)[2]))
+            pool.append(float(run([*me, "--compile-run", "0"], args.cold_zig)[2]))
+            print(f"compiles only, run {i + 1}: serial {one[-1]:6.1f} s  pool {pool[-1]:6.1f} s")
+        s1, p1 = statistics.median(one), statistics.median(pool)
+        print(f"compilations alone: serial {s1:.1f} s, pool {p1:.1f} s: pool/serial {p1 / s1:.2f}")
     print(f"load average after: {load_average()}")
     return 0
 
