@@ -12,7 +12,7 @@ a median over interleaved repeats, and each ratio compares figures of the same m
    >= 90 %);
 3. the same with 4-s runs on workers started by dask's CLI (`dask scheduler`, `dask worker
    ... --nthreads 1`; one cluster of 1 worker and one of 2, already running, the other one
-   stopped (SIGSTOP) while one is measured, as a user would have only one; with README's
+   stopped (SIGSTOP) while one is measured, as a user would have only one; with docs/sweeps.md's
    DASK_ environment, `--dask-defaults` without);
 
 beside 2 and 3, the machine's own scaling of the same runs without dask, interleaved with the
@@ -174,7 +174,7 @@ def start_cli_cluster(
     folder: Path, n_workers: int, quiet_cli: bool
 ) -> tuple[str, list[subprocess.Popen]]:
     """A `dask scheduler` and `dask worker --nthreads 1` processes, each worker in its own
-    folder; with ``quiet_cli`` the environment of README's commands (dask's dashboard-only
+    folder; with ``quiet_cli`` the environment of docs/sweeps.md's commands (dask's dashboard-only
     polling off: ``flexobs.batch.runner.quiet_dask_environ``)."""
     dask = Path(sys.executable).with_name("dask")
     folder.mkdir(parents=True)
@@ -305,7 +305,7 @@ def main() -> int:
     ap.add_argument(
         "--dask-defaults",
         action="store_true",
-        help="start the CLI cluster with dask's default settings, not README's environment",
+        help="start the CLI cluster with dask's default settings, not docs/sweeps.md's environment",
     )
     ap.add_argument("--plain-worker", nargs=2, metavar=("N", "STOP"), help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -376,7 +376,7 @@ def main() -> int:
                 cli_cpus[w].append(cpu)
         loop4 = statistics.median(loops4)
         c1, c2 = statistics.median(cli[1]), statistics.median(cli[2])
-        env = "dask's defaults" if args.dask_defaults else "README's DASK_ environment"
+        env = "dask's defaults" if args.dask_defaults else "docs/sweeps.md's DASK_ environment"
         print(f"\n4-s runs ({len(four.runs)} per sweep; workers started by `dask worker "
               f"--nthreads 1`, already running, {env}; medians of {args.reps} "
               "interleaved)")  # fmt: skip
