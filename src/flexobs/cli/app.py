@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from flexobs.cli import types
+from flexobs.cli.command import design_options, run_command
 from flexobs.constants import FIT_START
-from flexobs.errors import FlexobsError, InfrastructureError, InputError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -24,32 +24,6 @@ def _complex_list(z: np.ndarray) -> list[list[float]]:
     import numpy as np
 
     return [[float(np.real(v)), float(np.imag(v))] for v in np.sort_complex(np.asarray(z))]
-
-
-def _load_g(path: str) -> np.ndarray:
-    import numpy as np
-
-    try:
-        G = np.array(json.loads(Path(path).read_text()), dtype=float)
-    except (OSError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot read the Kalman G matrix from {path}: {exc}") from None
-    if G.ndim != 2:
-        raise InputError(f"{path}: G must be a JSON list of rows (a 2-D matrix)")
-    return G
-
-
-def design_options(args: argparse.Namespace) -> dict:
-    """The keyword arguments of ``design_observer`` that ``_add_design_options`` parsed."""
-    preset = args.preset or ("identified" if args.params == "identified" else "simulation")
-    return dict(
-        poles_hz=args.poles_hz,
-        preset=preset,
-        kalman_G=_load_g(args.kalman_g) if args.kalman_g else None,
-        encoder_bits=args.encoder_bits,
-        noise_std=args.noise_std,
-        do_order=args.do_order,
-        do_pole_hz=args.do_pole_hz,
-    )
 
 
 def _design_from_args(args: argparse.Namespace, variant: str):
@@ -178,18 +152,19 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: build what is missing, co-simulate the default SSP through our master,
-    and print the reference's Table 7 analogue beside it."""
+    """The main job: build what it runs if missing (the FMI 3 system for this platform; the
+    whole product is ``flexobs build``), co-simulate it through our master, and print the
+    reference's Table 7 analogue beside it."""
     from flexobs.cli.sim import plot_signals
-    from flexobs.ssp.product import build_all
+    from flexobs.ssp.product import build_demo
     from flexobs.ssp.simulation import simulate_ssp, write_signals_csv
     from flexobs.ssp.system import DEFAULT_VARIANT
 
     t0 = time.perf_counter()
-    ssps = build_all(args.build_dir, pythonfmu=False)
-    print(f"FMUs and SSPs in {args.build_dir}/ ({time.perf_counter() - t0:.1f} s)")
+    ssp = build_demo(args.build_dir)
+    print(f"{ssp} and its FMUs ({time.perf_counter() - t0:.1f} s)")
     r = simulate_ssp(
-        ssps["fmi3"],
+        ssp,
         variant=DEFAULT_VARIANT,
         params=args.params,
         stop_time=args.stop_time,
@@ -197,7 +172,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     title = (
-        f"{ssps['fmi3'].name} through our master: {r.variant}, plant {args.params}, "
+        f"{ssp.name} through our master: {r.variant}, plant {args.params}, "
         f"excitation {args.excitation}, seed {args.seed}, {args.stop_time:g} s"
     )
     print(title)
@@ -296,64 +271,6 @@ def build_parser() -> argparse.ArgumentParser:
     cli_check.register(sub)
     cli_export_c.register(sub, _add_design_options)
     return parser
-
-
-def one_line(exc: BaseException) -> str:
-    """An error's message as one line: a multi-line message (an FMU's error with its log, a
-    list of description problems) keeps its first line and its last detail."""
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    if not lines:
-        return type(exc).__name__
-    if len(lines) == 1:
-        return lines[0]
-    return f"{lines[0].rstrip(':')}: {lines[-1]}" + (
-        f" (+{len(lines) - 2} more lines)" if len(lines) > 2 else ""
-    )
-
-
-def check_outputs(args: argparse.Namespace) -> None:
-    """Check every output path the command will write, before it runs (``set_defaults(
-    outputs={dest: "file" | "plot" | "folder"})``): one line and exit status 2, not a traceback
-    after the run."""
-    from flexobs.outputs import check_output
-
-    for dest, kind in getattr(args, "outputs", {}).items():
-        value = getattr(args, dest, None)
-        if value is not None:
-            flag = "--" + dest.replace("_", "-")
-            check_output(value, flag, folder=kind == "folder", plot=kind == "plot")
-
-
-def run_command(args: argparse.Namespace) -> int:
-    """Run the parsed command: its exit status; a FlexobsError is one line on stderr and exit
-    status 2, an interrupt (Ctrl-C) one line and exit status 130."""
-    import warnings
-
-    # warnings (numpy's RuntimeWarnings, dask's) are held back: a failing command prints its
-    # one line alone, a successful one its warnings after, one line each (issue 26)
-    with warnings.catch_warnings(record=True) as caught:  # the filters as they are
-        try:
-            check_outputs(args)
-            status = int(args.func(args) or 0)
-        except InfrastructureError as exc:  # a sweep stopped by its machinery: rerun resumes
-            print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
-            return 1
-        except FlexobsError as exc:
-            print(f"flexobs: error: {one_line(exc)}", file=sys.stderr)
-            return 2
-        except MemoryError:
-            print("flexobs: error: out of memory (the run needs more than this process may "
-                  "use)", file=sys.stderr)  # fmt: skip
-            return 2
-        except KeyboardInterrupt:
-            print("flexobs: error: interrupted", file=sys.stderr)
-            return 130
-        except BrokenPipeError:  # pragma: no cover
-            return 0
-    if status == 0:  # after exit 1 (runs that errored) the one line says what counts
-        for message in dict.fromkeys(one_line(w.message) for w in caught):
-            print(f"flexobs: warning: {message}", file=sys.stderr)
-    return status
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -54,7 +54,7 @@ def provenance(args: argparse.Namespace, variant: str) -> list[str]:
 
 
 def _design(args: argparse.Namespace, variant: str):
-    from flexobs.cli.app import design_options
+    from flexobs.cli.command import design_options
     from flexobs.export import design_export
     from flexobs.ssp.parameters import get_params
 

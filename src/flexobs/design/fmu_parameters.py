@@ -15,8 +15,9 @@ from flexobs.design.lpv import DEFAULT_SPAN, DEFAULT_STEP, LPVDesign
 from flexobs.errors import DesignError
 from flexobs.model.two_link import NOMINAL_MOTOR3
 from flexobs.packed import pack
-from flexobs.reference.lpv_observer import (
+from flexobs.reference.schedule import (
     INTERPOLATIONS,
+    N_MAX,
     POINTS_MAX,
     VECTORS,
     ScheduleGrid,
@@ -34,8 +35,7 @@ __all__ = [
 ]
 
 #: Largest observer order and largest DO order (n + m <= 9: m <= 2 on every model, m = 3 on
-#: n <= 6; the 7-state DO is infeasible anyway).
-N_MAX = 7
+#: n <= 6; the 7-state DO is infeasible anyway); N_MAX is the schedule's table layout's.
 N_DO_MAX = DO_STATES_MAX
 #: Largest LPV grid the Observer FMU holds (fmus/observer/model.c GMAX, description.toml)
 LPV_POINTS_MAX = POINTS_MAX

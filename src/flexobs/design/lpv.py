@@ -3,7 +3,7 @@
 At each grid angle q3 the one-axis parameter set is frozen at M22(q3), M23(q3) of the two-link
 arm (``flexobs.model.two_link.params_at_q3``) and the variant is designed exactly as today:
 Luenberger by the same pole rule, Kalman by the DARE with the same G and R. The designs are packed
-as one table row per grid point (``flexobs.reference.lpv_observer.pack_order``), the parameter
+as one table row per grid point (``flexobs.reference.schedule.pack_order``), the parameter
 tables an Observer FMU interpolates; ``interpolation_error`` measures the interpolated matrices
 against an exact re-design between the grid points.
 
@@ -29,7 +29,7 @@ from flexobs.model.discretize import DiscreteModel, zoh_integrals
 from flexobs.model.params import PlantParams
 from flexobs.model.two_link import NOMINAL_ARM, NOMINAL_MOTOR3, Axis3Motor, TwoLinkArm, params_at_q3
 from flexobs.model.variants import Variant
-from flexobs.reference.lpv_observer import ScheduleGrid
+from flexobs.reference.schedule import ScheduleGrid
 
 __all__ = [
     "LPVDesign",

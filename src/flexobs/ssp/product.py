@@ -15,16 +15,17 @@ from __future__ import annotations
 
 import os
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from flexobs.data import shipped_folder
-from flexobs.fmu.build import build_fmus
-from flexobs.fmu.model_exchange import build_me_fmus
+from flexobs.fmu.build import cs_plans, execute_plans
+from flexobs.fmu.model_exchange import ME_FOLDERS, me_plans
 from flexobs.fmu.pythonfmu.build import build_pythonfmus
 from flexobs.ssp.ssp2 import package_ssp2
 from flexobs.ssp.system import package_ssp
 
-__all__ = ["build_all", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
+__all__ = ["build_all", "build_demo", "COSIM_FLAVOURS", "FLAVOURS", "NATIVE_FLAVOURS", "ssp_folder"]
 
 #: the Co-Simulation flavours compiled from C (flexobs.fmu.build.FLAVOURS' folders)
 NATIVE_FLAVOURS = ("fmi3", "fmi2", "fmi3-fixed")
@@ -45,43 +46,67 @@ def build_all(
     pythonfmu: bool = True,
     force: bool = False,
     cross: bool | None = None,
+    jobs: int | None = None,
 ) -> dict[str, Path]:
     """Build every FMU and package the SSPs; returns ``{flavour: .ssp path}`` (the two-axis
     systems as ``two-axis-<flavour>``, the SSP 2.0 one as ``fmi3-ssp2``).
 
     ``cross``: None = binaries for Linux (glibc 2.17), Windows and macOS when ziglang is
     installed, True = require it, False = the host platform only, with the system compiler.
+    ``jobs``: compilations and SSP archives at once (None: one per CPU; 1: one after the
+    other); the files written are the same byte for byte whatever it is.
     """
     out = Path(out_dir)
-    build_fmus(out, force=force, cross=cross)
-    _me_system(out, build_me_fmus(out, force=force, cross=cross)["Plant"][2])
-    flavours = [*NATIVE_FLAVOURS, "me"]
-    if pythonfmu:
+    # one pool for the Co-Simulation and the Model Exchange compilations: no core idles
+    # between the two
+    me = [plan._replace(key=plan.folder) for plan in me_plans()]  # keys apart from CS's 2, 3
+    with ThreadPoolExecutor(max_workers=1) as beside:
+        # pythonfmu's builds (a Python process each, no compiler) run beside the compilations,
+        # unless jobs = 1 asks for one thing after the other
+        py = beside.submit(build_pythonfmus, out, force=force) if pythonfmu and jobs != 1 else None
+        built = execute_plans(out, [*cs_plans(), *me], force, cross, jobs)
+        if py is not None:
+            py.result()
+    if pythonfmu and py is None:
         build_pythonfmus(out, force=force)
-        flavours.append("pythonfmu")
-    result = {}
-    jobs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
-    jobs += [
+    _me_system(out, built["Plant"][ME_FOLDERS[2]])
+    flavours = [*NATIVE_FLAVOURS, "me", *(["pythonfmu"] if pythonfmu else [])]
+    packs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
+    packs += [
         (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}")
         for f in flavours
         if f != "me"
     ]
+    # the FMI 3 system once more as SSP 2.0, its clock connections stated (ssp.ssp2)
+    packs.append(("flexobs-fmi3-ssp2.ssp", "fmi3", "SystemStructure.ssd", "fmi3-ssp2"))
+    workers = min(len(packs), jobs or os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib runs without the GIL
+        futures = [pool.submit(_package_if_stale, out, *p[:3], force) for p in packs]
+        return {p[3]: f.result() for p, f in zip(packs, futures, strict=True)}
 
-    def newest_of(flavour: str, ssd: str = "SystemStructure.ssd") -> float:
-        sources = [p for p in (out / flavour).glob("*.fmu")]
-        sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
-        return max(p.stat().st_mtime for p in sources)
 
-    for name, flavour, ssd, key in jobs:
-        target = out / name
-        if force or not target.is_file() or target.stat().st_mtime < newest_of(flavour, ssd):
+def build_demo(out_dir: str | os.PathLike[str] = "build") -> Path:
+    """What ``flexobs demo`` runs, and only that: ``DIR/fmi3/*.fmu`` for this platform with the
+    system compiler (an up-to-date portable one from ``flexobs build`` is kept) and
+    ``DIR/flexobs-fmi3.ssp``; cached like :func:`build_all`."""
+    out = Path(out_dir)
+    execute_plans(out, cs_plans(fmi_versions=(3,)), cross=False, keep_portable=True)
+    return _package_if_stale(out, "flexobs-fmi3.ssp", "fmi3", "SystemStructure.ssd", False)
+
+
+def _package_if_stale(out: Path, name: str, flavour: str, ssd: str, force: bool) -> Path:
+    """``out/name``: the SSP of ``out/flavour``'s FMUs, repackaged when one of its inputs is
+    newer than it."""
+    target = out / name
+    sources = [p for p in (out / flavour).glob("*.fmu")]
+    sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
+    newest = max(p.stat().st_mtime for p in sources)
+    if force or not target.is_file() or target.stat().st_mtime < newest:
+        if name.endswith("-ssp2.ssp"):
+            package_ssp2(target, out / flavour, ssp_folder())
+        else:
             package_ssp(target, out / flavour, ssp_folder(), ssd)
-        result[key] = target
-    target = out / "flexobs-fmi3-ssp2.ssp"
-    if force or not target.is_file() or target.stat().st_mtime < newest_of("fmi3"):
-        package_ssp2(target, out / "fmi3", ssp_folder())
-    result["fmi3-ssp2"] = target
-    return result
+    return target
 
 
 def _me_system(out: Path, me_plant: Path) -> None:
