@@ -20,20 +20,14 @@ from __future__ import annotations
 import math
 import tempfile
 import threading
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flexobs.errors import InputError
 
-if TYPE_CHECKING:
-    from flexobs.check.criteria import Criterion, Outcome
-    from flexobs.check.golden import Golden
-
-__all__ = ["Tube", "funnel", "tube_outcome"]
+__all__ = ["Tube", "funnel"]
 
 #: one funnel at a time per process: the C library is not thread-safe (two threads comparing at
 #: once corrupted the heap: "double free or corruption", measured with --workers 2)
@@ -119,63 +113,3 @@ def funnel(
 def _read(path: Path) -> tuple[np.ndarray, np.ndarray]:
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return data[:, 0].copy(), data[:, 1].copy()
-
-
-def tube_outcome(
-    c: Criterion,
-    signals: Mapping[str, np.ndarray],
-    golden: Golden,
-    window: tuple[float, float],
-) -> Outcome:
-    """A ``tube`` criterion: every signal inside the tube around its golden curve."""
-    from flexobs.check.criteria import Outcome, label, signal_value
-
-    ref = golden.signals
-    tol = {k: c.options.get(k, 0.0) for k in ("x_tol", "y_tol", "x_rtol", "y_rtol")}
-    worst: tuple[float, str, float] | None = None  # (error, signal, time)
-    outside = total = 0
-    for s in c.signals:
-        names = [n for _, n in s]
-        missing = [n for n in names if n not in ref]
-        if missing:
-            raise InputError(
-                f"{c.where}: tube: the golden file {golden.path} has no {', '.join(missing)}"
-            )
-        span = _span_problem(ref["time"], signals["time"], window, tol["x_tol"])
-        if span:
-            return Outcome(False, math.inf, 0.0, f"{label(s)}: {span}")
-        tube = funnel(
-            ref["time"],
-            signal_value(s, ref),
-            signals["time"],
-            signal_value(s, signals),
-            window=window,
-            **tol,
-        )
-        outside += tube.outside
-        total += tube.x.size
-        k = tube.worst
-        if worst is None or tube.errors[k] > worst[0]:
-            worst = (float(tube.errors[k]), label(s), float(tube.x[k]))
-    assert worst is not None
-    if outside == 0:
-        return Outcome(True, 0.0, 0.0, f"all {total} samples inside the tube")
-    msg = (
-        f"{outside} of {total} samples outside the tube, the worst {worst[0]:.4g} outside "
-        f"({worst[1]} at t = {worst[2]:.6g} s)"
-    )
-    return Outcome(False, worst[0], 0.0, msg, worst[2])
-
-
-def _span_problem(
-    t_ref: np.ndarray, t: np.ndarray, window: tuple[float, float], x_tol: float
-) -> str | None:
-    """Does the run cover the golden's time span in the window (to x_tol or a sample)?"""
-    a, b = max(t_ref[0], window[0]), min(t_ref[-1], window[1])
-    slack = max(x_tol, float(np.max(np.diff(t_ref))) if t_ref.size > 1 else 0.0)
-    if t[0] > a + slack or t[-1] < b - slack:
-        return (
-            f"the run covers [{t[0]:g}, {t[-1]:g}] s, the golden [{a:g}, {b:g}] s: "
-            "rerun with the golden's stop time or update the golden"
-        )
-    return None
