@@ -27,34 +27,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import platform  # noqa: E402
-import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 from flexobs.constants import TS  # noqa: E402
 from flexobs.errors import DesignError  # noqa: E402
 from flexobs.export import default_prefix, design_export, export_c  # noqa: E402
+from flexobs.export.cost import time_exports  # noqa: E402
 from flexobs.export.float32 import grid_variants  # noqa: E402
-from flexobs.export.runner import STRICT_FLAGS, build, time_steps  # noqa: E402
-from flexobs.export.vectors import scenario  # noqa: E402
-from flexobs.fmu.step_cost import (  # noqa: E402
-    lpv_mac_count,
-    lpv_step_costs,
-    mac_count,
-    observer_step_costs,
-)
+from flexobs.export.runner import STRICT_FLAGS  # noqa: E402
+from flexobs.fmu.step_cost import lpv_step_costs, observer_step_costs  # noqa: E402
 from flexobs.model.params import NOMINAL  # noqa: E402
-from flexobs.reference.lpv_observer import SCHEDULE_TICKS  # noqa: E402
 from flexobs.toolchain import find_compiler  # noqa: E402
-
-
-def macs(d) -> float:
-    """Multiply-adds per step of export ``d`` (observer + DO; +lpv with its schedule's share)."""
-    do = d.n_do * d.n_do + 2 * d.n_do
-    if d.lpv is None:
-        return sum(mac_count(d.source))
-    lpv, _ = d.source
-    schedule, tick = lpv_mac_count(lpv.designs[0])
-    return tick + schedule / SCHEDULE_TICKS + do
 
 
 def fmu_costs(designs, iterations: int, reps: int) -> dict[str, float]:
@@ -84,7 +66,6 @@ def main() -> None:
     cc = find_compiler()
     print(f"{platform.machine()} {platform.processor() or ''} {cc.version.splitlines()[0]}")
     print(f"flags: {' '.join(STRICT_FLAGS)}; {args.iterations} steps per build")
-    inputs = {lpv: scenario(NOMINAL, lpv, 2.0).inputs() for lpv in (False, True)}
     exports = []
     for d in designs:
         p = default_prefix(d.variant)
@@ -98,23 +79,19 @@ def main() -> None:
     )
     print(f"ns per step; Ts = {budget:.0f} ns")
     print(head)
+    costs = time_exports(exports, NOMINAL, args.iterations, cc.path)
     timer = 0.0
-    with tempfile.TemporaryDirectory(prefix="flexobs-bench-") as tmp:
-        binary = build(exports, Path(tmp), cc.path)
-        for i in range(0, len(exports), 2):
-            e64, e32 = exports[i], exports[i + 1]
-            d = e64.design
-            rows = inputs[d.lpv is not None]
-            a = time_steps(binary, e64.prefix, rows, args.iterations)
-            b = time_steps(binary, e32.prefix, rows, args.iterations)
-            timer = a.timer
-            key = str(d.variant.without_do()) if d.lpv is not None else str(d.variant)
-            f = fmu.get(key, float("nan"))
-            print(
-                f"{str(d.variant):<20}{macs(d):>5.0f}{a.mean:>13.1f}{a.median:>5.0f}"
-                f"{a.p999:>7.0f}{a.max:>9.0f}{b.mean:>14.1f}{b.median:>5.0f}{b.p999:>7.0f}"
-                f"{b.max:>9.0f}{f:>10.1f} {max(a.max, b.max) / budget:>8.1%}"
-            )
+    for i in range(0, len(costs), 2):
+        a, b = costs[i].times, costs[i + 1].times
+        d = exports[i].design
+        timer = a.timer
+        key = str(d.variant.without_do()) if d.lpv is not None else str(d.variant)
+        f = fmu.get(key, float("nan"))
+        print(
+            f"{str(d.variant):<20}{costs[i].mac:>5.0f}{a.mean:>13.1f}{a.median:>5.0f}"
+            f"{a.p999:>7.0f}{a.max:>9.0f}{b.mean:>14.1f}{b.median:>5.0f}{b.p999:>7.0f}"
+            f"{b.max:>9.0f}{f:>10.1f} {max(a.max, b.max) / budget:>8.1%}"
+        )
     print(f"timer: {timer:.0f} ns per empty timed interval (inside the medians and maxima)")
     print("FMU model: observer + DO model code per tick (mean, best of the repetitions); LPV +do:")
     print("the scheduled observer's alone (the DO's n_do^2 + 2 n_do MACs not included)")
