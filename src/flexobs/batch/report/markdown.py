@@ -76,6 +76,36 @@ def _findings_md(findings: Sequence[Finding]) -> str:
     )
 
 
+def _export_costs(variants: Sequence[str], quick: bool) -> tuple[dict[str, Any], str, str]:
+    """The exported C library's cost per variant for Table 1 (``flexobs.export.cost``, issue 29
+    item 4), what its columns say without a C compiler, and the table note's sentence."""
+    from flexobs.errors import FMUError
+    from flexobs.export.cost import BENCH_SECONDS, export_step_costs
+    from flexobs.export.runner import STRICT_FLAGS
+    from flexobs.model.params import NOMINAL
+    from flexobs.toolchain import find_compiler
+
+    iterations = 100_000 if quick else 1_000_000
+    try:
+        cc = find_compiler()
+    except FMUError:
+        return {}, "no C compiler", "export-c columns: no C compiler found (set CC)."
+    costs = export_step_costs(variants, NOMINAL, iterations, cc.path)
+    if not costs:
+        return {}, "not measured", "export-c columns: no variant to export."
+    return (
+        {c.variant: c for c in costs},
+        "not measured",
+        f"export-c columns: the generated library's NAME_step (`flexobs export-c`, double, "
+        f"{cc.version.splitlines()[0]}, {' '.join(STRICT_FLAGS[:2])}), median and maximum of "
+        f"{iterations} steps timed one by one over {BENCH_SECONDS:g} s of the default scenario, "
+        f"cycled (each includes the clock's own {max(c.times.timer for c in costs):.0f} ns, the "
+        "median of an empty timed interval; the maximum on a shared machine is its "
+        "scheduler's preemption, not the code); its MAC as export counts it; benchmarks/"
+        "export_c.py measures 10^6 steps and float32.",
+    )
+
+
 def make_report(
     out: str | os.PathLike[str] = "report",
     *,
@@ -165,6 +195,8 @@ def make_report(
         "MAC read off the C code (Coulomb: +1 and ~10 for fx_atan). The 5- and 7-state DO "
         "variants are infeasible and left out."
     )
+    exported, missing, export_note = _export_costs([c.variant for c in costs], quick)
+    cost_note += " " + export_note
     from flexobs.batch.report.two_axis import (
         coriolis_reason,
         fig_two_axis,
@@ -197,7 +229,7 @@ def make_report(
         "cost": cost_findings(costs),
         "two-axis": two_axis_findings(traces, lambda v, s: coriolis_reason(v, s, two_stop)),
     }
-    table1 = table1_markdown(costs, cost_note)
+    table1 = table1_markdown(costs, cost_note, exported, missing)
     md = _markdown(
         specs, outcomes, figures, findings, table1, two_md, out, quick, time.perf_counter() - t0
     )

@@ -219,12 +219,22 @@ def robot_markdown(rows: Sequence[Mapping[str, Any]], trajectory: str, kind: str
     )
 
 
-def table1_markdown(costs: Sequence[Any], note: str = "") -> str:
+def table1_markdown(
+    costs: Sequence[Any],
+    note: str = "",
+    exported: Mapping[str, Any] | None = None,
+    missing: str = "not measured",
+) -> str:
     """Table 1's "computational complexity" made quantitative: per variant the multiply-adds
     and the C nanoseconds of one observer (+ DO) tick (``flexobs.fmu.step_cost``) beside the
-    paper's label."""
-    body = [
-        [
+    paper's label, and the generated C library's (``flexobs export-c``, ``exported``: variant ->
+    ``flexobs.export.cost.ExportCost``) MACs, median and largest step and that step's share of
+    Ts; a variant without one says ``missing`` (e.g. no C compiler)."""
+    exported = exported or {}
+    body = []
+    for c in costs:
+        e = exported.get(c.variant)
+        line = [
             f"{c.n}-state",
             PAPER_TABLE1.get(c.n, ""),
             c.variant,
@@ -233,7 +243,15 @@ def table1_markdown(costs: Sequence[Any], note: str = "") -> str:
             f"{c.ns_observer:.0f} + {c.ns_do:.0f} = {c.ns:.0f}",
             f"{100 * c.share_of_ts:.3f} %",
         ]
-        for c in costs
-    ]
+        if e is None:
+            line += [missing] * 3
+        else:
+            line += [
+                f"{e.mac:.0f}",
+                f"{e.times.median:.0f} / {e.times.max:.0f}",
+                f"{100 * e.share_of_ts:.3f} %",
+            ]
+        body.append(line)
     header = ["model", "paper (Table 1)", "variant", "n_do", "MAC obs + DO", "ns obs + DO", "of Ts"]
+    header += ["export-c MAC", "export-c ns median / max", "export-c max of Ts"]
     return _md_table(header, body) + (f"\n\n{note}" if note else "")
