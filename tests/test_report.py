@@ -46,6 +46,17 @@ def test_quick_report_writes_figures_and_tables(quick_report):
     # Table 1 (issue 17): measured per feasible variant, the paper's labels checked
     assert "## Table 1" in md and "| 4-state | Low | 4L |" in md
     assert all(f.passed for f in quick_report.findings["cost"])
+    # issue 29 item 4: the exported C library beside the FMU model code, 10^5 steps in --quick
+    table1 = md.split("## Table 1:")[1].split("\n## ")[0]
+    rows = [r.split(" | ") for r in table1.splitlines() if r.startswith("| ") and "-state" in r]
+    assert len(rows) == 18  # 6 x 4 variants less the six infeasible 5/7-state DO ones
+    for r in rows:
+        assert len(r) == 10, r
+        assert r[7] == r[4].rsplit("= ", 1)[1]  # export's MAC count = the FMU model code's
+        median, mx = (float(x) for x in r[8].split(" / "))
+        share = float(r[9].removesuffix(" % |"))
+        assert 0 < median <= mx and share == pytest.approx(100 * mx * 1e-9 / 400e-6, abs=6e-4)
+    assert "median and maximum of 100000 steps timed one by one" in table1
     # beyond the paper (issue 18): the two-axis table per variant and seed, its statements
     assert "## Beyond the paper: both axes moving" in md
     for v in ("4L+coulomb", "6L+coulomb", "6K+coulomb"):
@@ -125,6 +136,18 @@ def test_cost_findings_and_table1():
     assert "5L 55 MAC" in found[0].detail and "6L 72 MAC" in found[0].detail
     md = table1_markdown(costs)
     assert "| 6-state | Higher" in md and "72 + 63 = 135" in md and "0.024 %" in md
+    assert md.count("| not measured | not measured | not measured |") == 4
+    from flexobs.export.cost import ExportCost
+    from flexobs.export.runner import StepTimes
+
+    exported = {
+        "6L+do": ExportCost("6L+do", "double", 135.0, 1000, StepTimes(50, 4000, 20, 34, 80))
+    }
+    md = table1_markdown(costs, "", exported, "no C compiler")
+    assert (
+        "| 6L+do | 7 | 72 + 63 = 135 | 40 + 55 = 95 | 0.024 % | 135 | 50 / 4000 | 1.000 % |" in md
+    )
+    assert md.count("| no C compiler | no C compiler | no C compiler |") == 3
     slow = [*costs[:2], StepCost("6L", 6, 0, 50, 0, 5e6, 0.0)]
     assert [f.passed for f in cost_findings(slow)] == [False, False]
 

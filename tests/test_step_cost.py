@@ -41,3 +41,36 @@ def test_lpv_schedule_update_is_counted_and_timed():
         assert math.isfinite(c.ns_schedule) and c.ns_schedule > 0 and c.ns_tick > 0
         assert 0 < c.share_of_ts < 1
     assert costs[0].mac_schedule == 16 + 28
+
+
+def test_export_step_costs_beside_the_fmu_model_code():
+    """Issue 29 item 4: the exported library's MACs are export's own count, equal to the FMU
+    model code's for a fixed design; its steps are timed (median <= p99.9 <= max, all > 0)."""
+    from flexobs.export import design_export
+    from flexobs.export.cost import export_macs, export_step_costs
+    from flexobs.fmu.step_cost import lpv_mac_count
+    from flexobs.reference.lpv_observer import SCHEDULE_TICKS
+    from flexobs.toolchain import find_compiler
+
+    variants = ["4L", "6K+coulomb+do", "5L+do", "6L+do+lpv"]
+    costs = export_step_costs(variants, NOMINAL, 3000, find_compiler().path)
+    assert [c.variant for c in costs] == ["4L", "6K+coulomb+do", "6L+do+lpv"]  # 5L+do refused
+    for c in costs:
+        assert c.real == "double" and c.iterations == 3000
+        assert c.mac == export_macs(design_export(c.variant, NOMINAL))
+        t = c.times
+        assert 0 < t.median <= t.p999 <= t.max and t.mean > 0 and t.timer >= 0
+        assert c.share_of_ts == t.max * 1e-9 / 400e-6
+    fmu = {c.variant: c.mac for c in observer_step_costs(["4L", "6K+coulomb+do"], iterations=10)}
+    assert [c.mac for c in costs[:2]] == [fmu["4L"], fmu["6K+coulomb+do"]] == [40, 146]
+    # +do+lpv: the tick, 1/25 of a linear schedule update, and the DO (n_do = 7: 49 + 14)
+    schedule, tick = lpv_mac_count(design_observer("6L", NOMINAL))
+    assert costs[2].mac == tick + schedule / SCHEDULE_TICKS + 63 == 72 + 2 * 6 + 2 + 78 / 25 + 63
+
+
+def test_export_step_costs_in_float32():
+    from flexobs.export.cost import export_step_costs
+    from flexobs.toolchain import find_compiler
+
+    (c,) = export_step_costs(["6L+coulomb"], NOMINAL, 1000, find_compiler().path, real="float")
+    assert c.real == "float" and c.mac == 72 + 1 + ATAN_MAC and 0 < c.times.median <= c.times.max
