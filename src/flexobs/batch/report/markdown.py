@@ -15,10 +15,11 @@ the output folder, so a second report reuses them), makes the figures:
   model driven by the measured motor motion, Sec. 7);
 
 measures Table 1's computational burden (MACs and C ns per observer tick,
-``flexobs.fmu.step_cost``), runs the two-axis scenario beyond the paper (``two_axis``: the q0
-design against the LPV design while axis 3 sweeps, with its figure), and writes ``report.md``
-with every table next to the paper's numbers and the paper's qualitative findings checked on
-ours; a robot statement that differs says why, with numbers (``diagnosis``).
+``flexobs.fmu.step_cost``; the same for the exported C library, ``flexobs.export.cost``),
+runs the two-axis scenario beyond the paper (``two_axis``: the q0 design against the LPV
+design while axis 3 sweeps, with its figure), and writes ``report.md`` with every table next
+to the paper's numbers and the paper's qualitative findings checked on ours; a robot
+statement that differs says why, with numbers (``diagnosis``).
 """
 
 from __future__ import annotations
