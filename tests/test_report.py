@@ -152,6 +152,18 @@ def test_cost_findings_and_table1():
     assert [f.passed for f in cost_findings(slow)] == [False, False]
 
 
+def test_table1_export_columns_without_a_c_compiler(monkeypatch):
+    from flexobs.batch.report.markdown import _export_costs
+    from flexobs.errors import FMUError
+
+    def no_compiler():
+        raise FMUError("no C compiler found (gcc or cc or clang): install one or set CC")
+
+    monkeypatch.setattr("flexobs.toolchain.find_compiler", no_compiler)
+    exported, missing, note = _export_costs(["4L", "6K+coulomb+do"], quick=True)
+    assert exported == {} and missing == "no C compiler" and "no C compiler found" in note
+
+
 def test_robot_finding_every_paper_row_above_80():
     from flexobs.batch.report.findings import robot_findings
 

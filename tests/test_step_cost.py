@@ -74,3 +74,14 @@ def test_export_step_costs_in_float32():
 
     (c,) = export_step_costs(["6L+coulomb"], NOMINAL, 1000, find_compiler().path, real="float")
     assert c.real == "float" and c.mac == 72 + 1 + ATAN_MAC and 0 < c.times.median <= c.times.max
+
+
+def test_export_step_costs_refuse_an_iteration_count_out_of_range():
+    import pytest
+
+    from flexobs.export.cost import export_step_costs
+    from flexobs.export.runner import MAX_ITERS
+
+    for bad in (0, MAX_ITERS + 1):
+        with pytest.raises(ValueError, match="iterations must be 1"):
+            export_step_costs(["4L"], NOMINAL, bad, "cc")

@@ -19,7 +19,7 @@ import numpy as np
 from flexobs.constants import TS
 from flexobs.errors import DesignError
 from flexobs.export import ExportDesign, ExportedC, default_prefix, design_export, export_c
-from flexobs.export.runner import StepTimes, build, time_steps
+from flexobs.export.runner import MAX_ITERS, StepTimes, build, time_steps
 from flexobs.export.vectors import scenario
 from flexobs.model.params import PlantParams
 
@@ -64,6 +64,8 @@ def time_exports(
 ) -> list[ExportCost]:
     """Build ``exports`` into one runner with ``cc`` and time ``iterations`` steps of each, in
     order, over the default scenario on ``params`` (module docstring)."""
+    if not 1 <= iterations <= MAX_ITERS:  # the runner's times[] holds MAX_ITERS; 0 streams
+        raise ValueError(f"iterations must be 1..{MAX_ITERS}, not {iterations}")
     inputs: dict[bool, np.ndarray] = {}
     out = []
     with tempfile.TemporaryDirectory(prefix="flexobs-exportcost-") as tmp:

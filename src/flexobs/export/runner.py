@@ -32,6 +32,7 @@ __all__ = [
     "time_steps",
     "StepTimes",
     "MAX_BENCH_ROWS",
+    "MAX_ITERS",
 ]
 
 #: the warning flags issue 29 names, every warning an error; ISO C99 also turns gcc's
@@ -48,7 +49,8 @@ STRICT_FLAGS = (
 )
 #: input rows the timing mode holds (cycled over its iterations)
 MAX_BENCH_ROWS = 100_000
-_MAX_ITERS = 10_000_000
+#: timed steps the timing mode holds (its times[])
+MAX_ITERS = 10_000_000
 
 
 def _run_function(e: ExportedC) -> str:
@@ -124,7 +126,7 @@ def runner_source(exports: Sequence[ExportedC]) -> str:
         + includes
         + f"""
 #define MAX_ROWS {MAX_BENCH_ROWS}
-#define MAX_ITERS {_MAX_ITERS}
+#define MAX_ITERS {MAX_ITERS}
 static double rows[MAX_ROWS][4];
 static double times[MAX_ITERS];
 static volatile double sink;
