@@ -138,61 +138,38 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* ---- getters and setters ------------------------------------------------------------------ */
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
-    BEGIN("fmi2GetReal", M_GET);
-    return (fmi2Status)fmu_get(I, FN, FMU_FLOAT64, vr, nvr, value, nvr);
-}
+/* One body for every fmi2Get<Type>/fmi2Set<Type>: the state check, then the core's call. */
+#define GETTER(fname, ctype, ...)                                                               \
+    fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,                \
+                     ctype value[]) {                                                           \
+        BEGIN(#fname, M_GET);                                                                   \
+        return (fmi2Status)__VA_ARGS__;                                                         \
+    }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    BEGIN("fmi2GetInteger", M_GET);
-    return (fmi2Status)fmu_get(I, FN, FMU_INT32, vr, nvr, value, nvr);
-}
+#define SETTER(fname, ctype, ...)                                                               \
+    fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,                \
+                     const ctype value[]) {                                                     \
+        BEGIN(#fname, M_SET);                                                                   \
+        return (fmi2Status)__VA_ARGS__;                                                         \
+    }
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    BEGIN("fmi2GetBoolean", M_GET);
-    return (fmi2Status)fmu_get(I, FN, FMU_BOOLEAN, vr, nvr, value, nvr);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[]) {
-    BEGIN("fmi2GetString", M_GET);
+GETTER(fmi2GetReal, fmi2Real, fmu_get(I, FN, FMU_FLOAT64, vr, nvr, value, nvr))
+GETTER(fmi2GetInteger, fmi2Integer, fmu_get(I, FN, FMU_INT32, vr, nvr, value, nvr))
+GETTER(fmi2GetBoolean, fmi2Boolean, fmu_get(I, FN, FMU_BOOLEAN, vr, nvr, value, nvr))
 #if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
-    return (fmi2Status)fmu_get(I, FN, FMU_STRING, vr, nvr, (void *)value, nvr);
+GETTER(fmi2GetString, fmi2String, fmu_get(I, FN, FMU_STRING, vr, nvr, (void *)value, nvr))
 #else
-    return (fmi2Status)fmu_no_variables_of_type(I, FN, "String", vr, nvr);
+GETTER(fmi2GetString, fmi2String, fmu_no_variables_of_type(I, FN, "String", vr, nvr))
 #endif
-}
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
-    BEGIN("fmi2SetReal", M_SET);
-    return (fmi2Status)fmu_set(I, FN, FMU_FLOAT64, vr, nvr, value, nvr);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    BEGIN("fmi2SetInteger", M_SET);
-    return (fmi2Status)fmu_set(I, FN, FMU_INT32, vr, nvr, value, nvr);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
-    BEGIN("fmi2SetBoolean", M_SET);
-    return (fmi2Status)fmu_set(I, FN, FMU_BOOLEAN, vr, nvr, value, nvr);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
-    BEGIN("fmi2SetString", M_SET);
+SETTER(fmi2SetReal, fmi2Real, fmu_set(I, FN, FMU_FLOAT64, vr, nvr, value, nvr))
+SETTER(fmi2SetInteger, fmi2Integer, fmu_set(I, FN, FMU_INT32, vr, nvr, value, nvr))
+SETTER(fmi2SetBoolean, fmi2Boolean, fmu_set(I, FN, FMU_BOOLEAN, vr, nvr, value, nvr))
 #if MODEL_NUM_STRINGS > 0
-    return (fmi2Status)fmu_set(I, FN, FMU_STRING, vr, nvr, (const void *)value, nvr);
+SETTER(fmi2SetString, fmi2String, fmu_set(I, FN, FMU_STRING, vr, nvr, (const void *)value, nvr))
 #else
-    return (fmi2Status)fmu_no_variables_of_type(I, FN, "String", vr, nvr);
+SETTER(fmi2SetString, fmi2String, fmu_no_variables_of_type(I, FN, "String", vr, nvr))
 #endif
-}
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
 
