@@ -193,21 +193,37 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 /* ---- getters and setters ------------------------------------------------------------------ */
 
-#define NO_VARIABLES_GET(fname, ctype, tname)                                                   \
-    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
-                     size_t nValueReferences, ctype values[], size_t nValues) {                  \
-        BEGIN(#fname, M_GET);                                                                   \
-        return (fmi3Status)fmu_no_variables_of_type(I, FN, tname, valueReferences,              \
-                                                    nValueReferences);                          \
+/* One body for every fmi3Get<Type>/fmi3Set<Type>: the state check, then the core's call.  The
+ * name comes stringized by the caller, before fmi3Functions.h's prefix could expand it. */
+#define GETTER(fname, name, ctype, ...)                                                            \
+    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],            \
+                     size_t nValueReferences, ctype values[], size_t nValues) {                    \
+        BEGIN(name, M_GET);                                                                        \
+        return (fmi3Status)__VA_ARGS__;                                                            \
     }
 
-#define NO_VARIABLES_SET(fname, ctype, tname)                                                   \
-    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
-                     size_t nValueReferences, const ctype values[], size_t nValues) {            \
-        BEGIN(#fname, M_SET);                                                                   \
-        return (fmi3Status)fmu_no_variables_of_type(I, FN, tname, valueReferences,              \
-                                                    nValueReferences);                          \
+#define SETTER(fname, name, ctype, ...)                                                            \
+    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],            \
+                     size_t nValueReferences, const ctype values[], size_t nValues) {              \
+        BEGIN(name, M_SET);                                                                        \
+        return (fmi3Status)__VA_ARGS__;                                                            \
     }
+
+/* Types this FMU has no variables of: every call with a value reference fails, and says so. */
+#define NO_VARIABLES_GET(fname, ctype, tname)                                                      \
+    GETTER(fname, #fname, ctype,                                                                   \
+           fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
+#define NO_VARIABLES_SET(fname, ctype, tname)                                                      \
+    SETTER(fname, #fname, ctype,                                                                   \
+           fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
+
+/* Types it has variables of: the core's typed table access (fmu_packed.c). */
+#define TYPED_GET(fname, ctype, type)                                                              \
+    GETTER(fname, #fname, ctype,                                                                   \
+           fmu_get(I, FN, type, valueReferences, nValueReferences, (void *)values, nValues))
+#define TYPED_SET(fname, ctype, type)                                                              \
+    SETTER(fname, #fname, ctype,                                                                   \
+           fmu_set(I, FN, type, valueReferences, nValueReferences, (const void *)values, nValues))
 
 NO_VARIABLES_GET(fmi3GetFloat32, fmi3Float32, "Float32")
 NO_VARIABLES_GET(fmi3GetInt8, fmi3Int8, "Int8")
@@ -218,12 +234,7 @@ NO_VARIABLES_GET(fmi3GetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_GET(fmi3GetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_GET(fmi3GetUInt64, fmi3UInt64, "UInt64")
 #if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                         size_t nValueReferences, fmi3String values[], size_t nValues) {
-    BEGIN("fmi3GetString", M_GET);
-    return (fmi3Status)fmu_get(I, FN, FMU_STRING, valueReferences, nValueReferences,
-                               (void *)values, nValues);
-}
+TYPED_GET(fmi3GetString, fmi3String, FMU_STRING)
 #else
 NO_VARIABLES_GET(fmi3GetString, fmi3String, "String")
 #endif
@@ -236,36 +247,17 @@ NO_VARIABLES_SET(fmi3SetUInt32, fmi3UInt32, "UInt32")
 NO_VARIABLES_SET(fmi3SetInt64, fmi3Int64, "Int64")
 NO_VARIABLES_SET(fmi3SetUInt64, fmi3UInt64, "UInt64")
 #if MODEL_NUM_STRINGS > 0
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                         size_t nValueReferences, const fmi3String values[], size_t nValues) {
-    BEGIN("fmi3SetString", M_SET);
-    return (fmi3Status)fmu_set(I, FN, FMU_STRING, valueReferences, nValueReferences,
-                               (const void *)values, nValues);
-}
+TYPED_SET(fmi3SetString, fmi3String, FMU_STRING)
 #else
 NO_VARIABLES_SET(fmi3SetString, fmi3String, "String")
 #endif
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3GetFloat64", M_GET);
-    return (fmi3Status)fmu_get(I, FN, FMU_FLOAT64, valueReferences, nValueReferences, values,
-                               nValues);
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3GetInt32", M_GET);
-    return (fmi3Status)fmu_get(I, FN, FMU_INT32, valueReferences, nValueReferences, values,
-                               nValues);
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3GetBoolean", M_GET);
-    return (fmi3Status)fmu_get(I, FN, FMU_BOOLEAN, valueReferences, nValueReferences, values,
-                               nValues);
-}
+TYPED_GET(fmi3GetFloat64, fmi3Float64, FMU_FLOAT64)
+TYPED_GET(fmi3GetInt32, fmi3Int32, FMU_INT32)
+TYPED_GET(fmi3GetBoolean, fmi3Boolean, FMU_BOOLEAN)
+TYPED_SET(fmi3SetFloat64, fmi3Float64, FMU_FLOAT64)
+TYPED_SET(fmi3SetInt32, fmi3Int32, FMU_INT32)
+TYPED_SET(fmi3SetBoolean, fmi3Boolean, FMU_BOOLEAN)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[],
@@ -273,27 +265,6 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     BEGIN("fmi3GetBinary", M_GET);
     return (fmi3Status)fmu_no_variables_of_type(I, FN, "Binary", valueReferences,
                                                 nValueReferences);
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3SetFloat64", M_SET);
-    return (fmi3Status)fmu_set(I, FN, FMU_FLOAT64, valueReferences, nValueReferences, values,
-                               nValues);
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3SetInt32", M_SET);
-    return (fmi3Status)fmu_set(I, FN, FMU_INT32, valueReferences, nValueReferences, values,
-                               nValues);
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3SetBoolean", M_SET);
-    return (fmi3Status)fmu_set(I, FN, FMU_BOOLEAN, valueReferences, nValueReferences, values,
-                               nValues);
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
