@@ -29,6 +29,17 @@ def two_axis_run():
 
 
 @pytest.fixture(scope="session")
+def friction_log_csv(tmp_path_factory):
+    """The CSV log of the default 5-speed friction experiment (nominal plant, 20-bit encoder,
+    Sec. 5.3), run once per session for the identification tests and the identify CLI's."""
+    from flexobs.identify.experiment import run_friction_experiment, write_csv
+
+    path = tmp_path_factory.mktemp("friction") / "friction_experiment_nominal.csv"
+    write_csv(path, run_friction_experiment(NOMINAL).columns())
+    return path
+
+
+@pytest.fixture(scope="session")
 def lpv_designs():
     """The LPV designs (default grid, nominal parameters) of 4L, 6L and 6K with Coulomb
     compensation, designed once per session."""

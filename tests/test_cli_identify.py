@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from flexobs.cli import identify as cli_identify
-from flexobs.identify.experiment import run_friction_experiment, write_csv
+from flexobs.identify.experiment import write_csv
 from flexobs.model.discretize import TS
 from flexobs.model.params import NOMINAL
 
@@ -25,13 +25,9 @@ TRUTH = {
 
 
 @pytest.fixture(scope="session")
-def log_csv(tmp_path_factory) -> Path:
-    """The default 5-speed experiment, generated once per session (shared with test_friction
-    through pytest's per-session base directory)."""
-    path = tmp_path_factory.getbasetemp() / "friction_experiment_nominal.csv"
-    if not path.exists():
-        write_csv(path, run_friction_experiment(NOMINAL).columns())
-    return path
+def log_csv(friction_log_csv: Path) -> Path:
+    """The default 5-speed experiment's CSV log (conftest.py, shared with test_friction)."""
+    return friction_log_csv
 
 
 def run(argv, capsys) -> tuple[int, str, str]:

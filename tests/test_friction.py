@@ -15,7 +15,6 @@ from flexobs.identify.experiment import (
     read_csv,
     reference_profile,
     run_friction_experiment,
-    write_csv,
 )
 from flexobs.identify.friction import friction_torque, identify
 from flexobs.identify.signals import detect_segments, filtered_kinematics, least_squares
@@ -31,18 +30,9 @@ TOL = 0.03  # the acceptance: 3 %
 # ------------------------------------------------------------------------------- fixtures
 
 
-def _session_log(tmp_path_factory) -> dict[str, np.ndarray]:
-    """The default 5-speed experiment (nominal plant, 20-bit encoder), generated once per test
-    session: the CSV in pytest's per-session base directory is shared by the test modules."""
-    path = tmp_path_factory.getbasetemp() / "friction_experiment_nominal.csv"
-    if not path.exists():
-        write_csv(path, run_friction_experiment(NOMINAL).columns())
-    return read_csv(path, ["time", "q2m", "Iref2", "dq2m", "tau_f"])
-
-
 @pytest.fixture(scope="session")
-def plant_log(tmp_path_factory) -> dict[str, np.ndarray]:
-    return _session_log(tmp_path_factory)
+def plant_log(friction_log_csv) -> dict[str, np.ndarray]:
+    return read_csv(friction_log_csv, ["time", "q2m", "Iref2", "dq2m", "tau_f"])
 
 
 def synthetic_log(
