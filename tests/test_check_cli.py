@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_session import cli, nothing_left
 
 from flexobs.check.golden import read_golden
 from flexobs.cli import main
@@ -291,32 +292,6 @@ criteria = ["max_abs(Rate.n) <= 49"]
 """
 
 
-def _check_process(*args: object) -> tuple[int, list[str], list[str], int]:
-    """(exit status, stdout lines, stderr lines, process group) of ``flexobs check ...`` in a
-    session of its own, so that the test sees whether anything of it is left running."""
-    import subprocess
-
-    with subprocess.Popen(
-        [sys.executable, "-m", "flexobs.cli", "check", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    ) as p:
-        out, err = p.communicate(timeout=120)
-    return p.returncode, out.splitlines(), err.strip().splitlines(), p.pid
-
-
-def _nothing_left(pgid: int) -> bool:
-    import os
-
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 @pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
 @pytest.mark.parametrize("hang_timeout, limit, workers", [("", 2, "1"), ("timeout = 1\n", 1, "2")])
 def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(
@@ -335,7 +310,7 @@ def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(
     f.write_text(VENDOR.format(fmu=fmu, hang_timeout=hang_timeout))
     junit = tmp_path / "r.xml"
     t0 = time.monotonic()
-    code, out, err, pgid = _check_process(f, "--timeout", "2" if not hang_timeout else "30",
+    code, out, err, pgid = cli("check", f, "--timeout", "2" if not hang_timeout else "30",
                                           "--junit", junit, "--workers", workers)  # fmt: skip
     assert time.monotonic() - t0 < 30
     assert code == 2, (out, err)
@@ -350,7 +325,7 @@ def test_a_crashing_or_hanging_vendor_fmu_is_its_scenario_s_error(
     assert "1 of 3 criteria passed, 2 scenario(s) could not run" in out
     root = ET.parse(junit).getroot()
     assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("3", "0", "2")
-    assert _nothing_left(pgid)
+    assert nothing_left(pgid)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")

@@ -8,7 +8,6 @@ running."""
 from __future__ import annotations
 
 import inspect
-import os
 import signal
 import subprocess
 import sys
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_session import cli, nothing_left
 from cosim_fixtures.rate import build_rate_fmu
 from cosim_fixtures.support import Comp, FmuSet, patch_fmu, session_fmus, ssd, ssv, write_ssp
 
@@ -24,33 +24,6 @@ from flexobs.cosim import Master, read_csv_columns
 from flexobs.cosim.ssp import load_ssp
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
-
-
-def cli(
-    *args: object, timeout: float = 120, tmp: Path | None = None
-) -> tuple[int, list[str], list[str], int]:
-    """(exit status, stdout lines, stderr lines, process group) of ``flexobs ...`` in a new
-    session, so that the test can check that nothing of it is left running; ``tmp``: its
-    TMPDIR."""
-    env = dict(os.environ, TMPDIR=str(tmp)) if tmp is not None else None
-    with subprocess.Popen(
-        [sys.executable, "-m", "flexobs.cli", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        env=env,
-    ) as p:
-        stdout, stderr = p.communicate(timeout=timeout)
-    return p.returncode, stdout.splitlines(), stderr.strip().splitlines(), p.pid
-
-
-def nothing_left(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 @pytest.fixture(scope="module")
