@@ -53,31 +53,30 @@ log = logging.getLogger("flexobs.cosim")
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-#: FMI 2.0 type -> (ctypes element type, suffix of fmi2Get*/fmi2Set*)  (FMI 2.0 Sec. 2.1)
-_FMI2_TYPES: dict[str, tuple[Any, str]] = {
-    "Real": (ctypes.c_double, "Real"),
-    "Integer": (ctypes.c_int, "Integer"),
-    "Enumeration": (ctypes.c_int, "Integer"),
-    "Boolean": (ctypes.c_int, "Boolean"),
-    "String": (ctypes.c_char_p, "String"),
-}
 
-#: FMI 3.0 type -> (ctypes element type, suffix of fmi3Get*/fmi3Set*)  (FMI 3.0 Sec. 2.2)
-_FMI3_TYPES: dict[str, tuple[Any, str]] = {
-    "Float64": (ctypes.c_double, "Float64"),
-    "Float32": (ctypes.c_float, "Float32"),
-    "Int8": (ctypes.c_int8, "Int8"),
-    "UInt8": (ctypes.c_uint8, "UInt8"),
-    "Int16": (ctypes.c_int16, "Int16"),
-    "UInt16": (ctypes.c_uint16, "UInt16"),
-    "Int32": (ctypes.c_int32, "Int32"),
-    "UInt32": (ctypes.c_uint32, "UInt32"),
-    "Int64": (ctypes.c_int64, "Int64"),
-    "UInt64": (ctypes.c_uint64, "UInt64"),
-    "Boolean": (ctypes.c_bool, "Boolean"),
-    "Enumeration": (ctypes.c_int64, "Int64"),  # FMI 3 enumerations are accessed as Int64
-    "String": (ctypes.c_char_p, "String"),
-}
+def _accessors(ctypes_by_type: dict[str, Any], enumeration: str) -> dict[str, tuple[Any, str]]:
+    """type -> (ctypes element type, suffix of fmiNGet*/fmiNSet*): each type is read and written
+    by the functions of its own name, an Enumeration by those of ``enumeration``."""
+    table = {name: (ctype, name) for name, ctype in ctypes_by_type.items()}
+    table["Enumeration"] = table[enumeration]
+    return table
+
+
+#: FMI 2.0 types (FMI 2.0 Sec. 2.1); enumerations are accessed as Integer
+_FMI2_TYPES = _accessors(
+    {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
+     "String": ctypes.c_char_p},
+    enumeration="Integer",
+)  # fmt: skip
+
+#: FMI 3.0 types (FMI 3.0 Sec. 2.2); enumerations are accessed as Int64
+_FMI3_TYPES = _accessors(
+    {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes.c_int8,
+     "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16,
+     "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
+     "UInt64": ctypes.c_uint64, "Boolean": ctypes.c_bool, "String": ctypes.c_char_p},
+    enumeration="Int64",
+)  # fmt: skip
 
 
 class Terminated(FMUError):
