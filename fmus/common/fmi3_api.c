@@ -289,16 +289,20 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
     return (fmi3Status)fmu_set_clocks(I, FN, valueReferences, nValueReferences, values);
 }
 
+/* The clock queries' common start: the state, the value references, the output arrays. */
+#define CLOCK_QUERY(name, arrays_given, arrays)                                                    \
+    FmuStatus st;                                                                                  \
+    BEGIN(name, FMU_INIT | FMU_EVENT | FMU_STEP);                                                  \
+    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);                           \
+    if (st != FMU_OK) return (fmi3Status)st;                                                       \
+    if (nValueReferences > 0 && !(arrays_given))                                                   \
+        return (fmi3Status)fmu_fail(I, "%s: NULL " arrays, FN)
+
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                   size_t nValueReferences, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[]) {
     size_t i;
-    FmuStatus st;
-    BEGIN("fmi3GetIntervalDecimal", FMU_INIT | FMU_EVENT | FMU_STEP);
-    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);
-    if (st != FMU_OK) return (fmi3Status)st;
-    if (nValueReferences > 0 && (!intervals || !qualifiers))
-        return (fmi3Status)fmu_fail(I, "%s: NULL intervals or qualifiers", FN);
+    CLOCK_QUERY("fmi3GetIntervalDecimal", intervals && qualifiers, "intervals or qualifiers");
     for (i = 0; i < nValueReferences; i++) {
         /* k * Ts, as the modelDescription's intervalDecimal (k = 1 for tick) */
         intervals[i] = (double)(MODEL_TS_COUNTER * fmu_clock_ticks(valueReferences[i])) /
@@ -313,12 +317,8 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
                                    size_t nValueReferences, fmi3UInt64 counters[],
                                    fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
     size_t i;
-    FmuStatus st;
-    BEGIN("fmi3GetIntervalFraction", FMU_INIT | FMU_EVENT | FMU_STEP);
-    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);
-    if (st != FMU_OK) return (fmi3Status)st;
-    if (nValueReferences > 0 && (!counters || !resolutions || !qualifiers))
-        return (fmi3Status)fmu_fail(I, "%s: NULL counters, resolutions or qualifiers", FN);
+    CLOCK_QUERY("fmi3GetIntervalFraction", counters && resolutions && qualifiers,
+                "counters, resolutions or qualifiers");
     for (i = 0; i < nValueReferences; i++) {
         counters[i] = MODEL_TS_COUNTER * fmu_clock_ticks(valueReferences[i]);
         resolutions[i] = MODEL_TS_RESOLUTION;
@@ -330,11 +330,7 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                size_t nValueReferences, fmi3Float64 shifts[]) {
     size_t i;
-    FmuStatus st;
-    BEGIN("fmi3GetShiftDecimal", FMU_INIT | FMU_EVENT | FMU_STEP);
-    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);
-    if (st != FMU_OK) return (fmi3Status)st;
-    if (nValueReferences > 0 && !shifts) return (fmi3Status)fmu_fail(I, "%s: NULL shifts", FN);
+    CLOCK_QUERY("fmi3GetShiftDecimal", shifts, "shifts");
     for (i = 0; i < nValueReferences; i++) shifts[i] = 0.0;
     return fmi3OK;
 }
@@ -343,12 +339,7 @@ fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
                                 size_t nValueReferences, fmi3UInt64 counters[],
                                 fmi3UInt64 resolutions[]) {
     size_t i;
-    FmuStatus st;
-    BEGIN("fmi3GetShiftFraction", FMU_INIT | FMU_EVENT | FMU_STEP);
-    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);
-    if (st != FMU_OK) return (fmi3Status)st;
-    if (nValueReferences > 0 && (!counters || !resolutions))
-        return (fmi3Status)fmu_fail(I, "%s: NULL counters or resolutions", FN);
+    CLOCK_QUERY("fmi3GetShiftFraction", counters && resolutions, "counters or resolutions");
     for (i = 0; i < nValueReferences; i++) {
         counters[i] = 0;
         resolutions[i] = 1;
