@@ -113,6 +113,13 @@ class Counter(Driver):
     def run(self, seq: list[tuple[float, bool, float]]) -> list[dict[str, float]]:
         return [self.row(*x) for x in seq]
 
+    @classmethod
+    def started(cls, unzipped: Unzipped, parameters: dict | None = None) -> Counter:
+        """An instance out of Initialization Mode (with ``parameters`` set), ready to tick."""
+        d = cls(unzipped)
+        d.initialize(parameters)
+        return d
+
 
 def refused(call: Callable[[], Any]) -> None:
     with pytest.raises(FMICallException):
@@ -331,8 +338,7 @@ def test_tick_by_tick_matches_reference_in_both_versions(unzipped: dict[int, Unz
     expected = reference(seq)
     results = {}
     for version in (3, 2, FMI3_FIXED):
-        d = Counter(unzipped[version])
-        d.initialize()
+        d = Counter.started(unzipped[version])
         results[version] = d.run(seq)
         d.free()
     assert results[3] == expected  # exact: same operations in the same order
@@ -343,8 +349,7 @@ def test_parameters_reach_the_model(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(20)
     expected = reference(seq, gain=2.5, tau=0.001, delay=0)
     for version in (3, 2):
-        d = Counter(unzipped[version])
-        d.initialize({"gain": 2.5, "tau": 0.001, "delay_substeps": 0})
+        d = Counter.started(unzipped[version], {"gain": 2.5, "tau": 0.001, "delay_substeps": 0})
         assert d.run(seq) == expected
         d.free()
 
@@ -352,8 +357,7 @@ def test_parameters_reach_the_model(unzipped: dict[int, Unzipped]) -> None:
 def test_sub_steps_equal_one_whole_step(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(12)
     expected = reference(seq)
-    d = Counter(unzipped[3])
-    d.initialize()
+    d = Counter.started(unzipped[3])
     fmu = d.fmu
     for k, (u, hold, offset) in enumerate(seq):
         d.set({"offset": offset})
@@ -376,8 +380,7 @@ def test_non_finite_input_is_refused(
 ) -> None:
     seq = inputs(8)
     expected = reference(seq)
-    d = Counter(unzipped[version])
-    d.initialize()
+    d = Counter.started(unzipped[version])
     d.run(seq[:5])
     state = d.fmu.getFMUState()
     if version == 3:
@@ -425,8 +428,7 @@ def test_out_of_order_calls_are_refused(unzipped: dict[int, Unzipped]) -> None:
         ),
     ]
     for call, message in cases3:
-        d = Counter(unzipped[3])
-        d.initialize()
+        d = Counter.started(unzipped[3])
         refused(lambda d=d, call=call: call(d))
         assert message in d.log.text, (message, d.log.text)
         d.free()
@@ -442,8 +444,7 @@ def test_out_of_order_calls_are_refused(unzipped: dict[int, Unzipped]) -> None:
         refused(lambda d=d, call=call: call(d))
         assert message in d.log.text, (message, d.log.text)
         d.free()
-    d = Counter(unzipped[2])
-    d.initialize()
+    d = Counter.started(unzipped[2])
     refused(lambda: d.set({"gain": 3.0}))
     assert "fixed parameter" in d.log.text
     d.free()
@@ -464,8 +465,7 @@ def test_invalid_parameters_are_refused(unzipped: dict[int, Unzipped], version: 
 
 @pytest.mark.parametrize("version", [3, 2])
 def test_tunable_parameter_change_is_validated(unzipped: dict[int, Unzipped], version: int) -> None:
-    d = Counter(unzipped[version])
-    d.initialize()
+    d = Counter.started(unzipped[version])
     d.run(inputs(3))
     d.set({"tau": 0.004})  # tunable: accepted in Step Mode
     assert d.get(["tau"]) == [0.004]
@@ -476,19 +476,16 @@ def test_tunable_parameter_change_is_validated(unzipped: dict[int, Unzipped], ve
 
 
 def test_step_sizes_are_checked(unzipped: dict[int, Unzipped]) -> None:
-    d = Counter(unzipped[2])
-    d.initialize()
+    d = Counter.started(unzipped[2])
     refused(lambda: d.fmu.doStep(0.0, TS / 2))
     assert "differs from the fixed communication step Ts" in d.log.text
     d.free()
-    d = Counter(unzipped[2])
-    d.initialize()
+    d = Counter.started(unzipped[2])
     refused(lambda: d.fmu.doStep(TS, TS))
     assert "differs from the FMU's time" in d.log.text
     d.free()
     for step, message in ((1.5 * TS, "crosses the tick"), (TS / 3, "not a positive multiple")):
-        d = Counter(unzipped[3])
-        d.initialize()
+        d = Counter.started(unzipped[3])
         d.fmu.setClock([VR_TICK], [True])
         d.fmu.updateDiscreteStates()
         d.fmu.enterStepMode()
@@ -496,8 +493,7 @@ def test_step_sizes_are_checked(unzipped: dict[int, Unzipped]) -> None:
         assert message in d.log.text
         d.free()
     # a master that accumulates its time in floats is accepted (relative tolerance)
-    d = Counter(unzipped[2])
-    d.initialize()
+    d = Counter.started(unzipped[2])
     t = 0.0
     for _ in range(100):
         d.fmu.doStep(t, TS)
@@ -524,8 +520,7 @@ def test_fifty_instances_are_independent(unzipped: dict[int, Unzipped]) -> None:
 @pytest.mark.parametrize("version", [3, 2])
 def test_fmu_state_replays_bit_identically(unzipped: dict[int, Unzipped], version: int) -> None:
     seq = inputs(30)
-    d = Counter(unzipped[version])
-    d.initialize()
+    d = Counter.started(unzipped[version])
     d.run(seq[:10])
     fmu = d.fmu  # fmpy gives FMI 2 the FMI 3 names too: getFMUState, serializeFMUState, ...
     state = fmu.getFMUState()
@@ -554,8 +549,7 @@ def test_fmu_state_replays_bit_identically(unzipped: dict[int, Unzipped], versio
 def test_reset_starts_over(unzipped: dict[int, Unzipped]) -> None:
     seq = inputs(10)
     for version in (3, 2):
-        d = Counter(unzipped[version])
-        d.initialize()
+        d = Counter.started(unzipped[version])
         first = d.run(seq)
         d.fmu.reset()
         d.k = 0
@@ -566,8 +560,7 @@ def test_reset_starts_over(unzipped: dict[int, Unzipped]) -> None:
 
 @pytest.mark.parametrize("version", [3, 2])
 def test_debug_logging_only_when_asked(unzipped: dict[int, Unzipped], version: int) -> None:
-    quiet = Counter(unzipped[version])
-    quiet.initialize()
+    quiet = Counter.started(unzipped[version])
     quiet.run(inputs(2))
     assert quiet.log.messages == []  # errors are always logged, debug messages not by default
     loud = Counter(unzipped[version])
