@@ -28,7 +28,7 @@ from flexobs.fmu import build as _build
 from flexobs.fmu import model_xml as _xml
 from flexobs.fmu.codegen_c import c_header, c_table, make_token
 from flexobs.fmu.spec import BUILTIN_UNITS, Field, ModelSpec, Variable, load_model
-from flexobs.fmu.spec_checks import Errors, check_keys
+from flexobs.fmu.spec_checks import Errors, check_keys, each_table
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -96,12 +96,9 @@ def load_me(directory: str | os.PathLike[str]) -> MESpec:
     vr = max(v.vr for v in cs.variables) + 1
     deps: dict[str, tuple[str, ...]] = {}
     template = by_name[cs.outputs[0].name] if cs.outputs else None
-    for n, raw in enumerate(raw_states, 1):
-        where = f"state #{n}"
-        if not isinstance(raw, dict):
-            errors.add(where, "must be a table")
-            continue
-        check_keys(errors, where, raw, {"name", "unit", "description", "depends_on"})
+    for where, raw in each_table(
+        errors, raw_states, "state", {"name", "unit", "description", "depends_on"}
+    ):
         name = raw.get("name")
         if not isinstance(name, str) or names.count(name) > 1:
             errors.add(where, f"name {name!r} must be a string, given once")

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from flexobs.errors import FMUError
-from flexobs.fmu.spec_checks import IDENT, Errors, check_identifier, check_keys
+from flexobs.fmu.spec_checks import IDENT, Errors, check_identifier, check_keys, each_table
 from flexobs.fmu.spec_variables import VR_FIRST, VR_TICK, VR_TIME, Field, Variable, parse_variables
 
 if sys.version_info >= (3, 11):
@@ -314,12 +314,8 @@ def _check_packs(errors: Errors, variables: list[Variable], fields: list[Field])
 def _parse_internals(errors: Errors, raw_internals: list[Any], seen: set[str]) -> list[Field]:
     """The [[internal]] tables: model state that is not an FMI variable."""
     fields: list[Field] = []
-    for n, raw in enumerate(raw_internals, 1):
-        where = f"internal #{n}"
-        if not isinstance(raw, dict):
-            errors.add(where, "must be a table")
-            continue
-        check_keys(errors, where, raw, {"name", "type", "shape", "description"})
+    keys = {"name", "type", "shape", "description"}
+    for where, raw in each_table(errors, raw_internals, "internal", keys):
         iname = raw.get("name")
         where = f"internal {iname!r}"
         if not isinstance(iname, str) or not check_identifier(errors, where, iname):

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from flexobs.errors import FMUError, unknown_name
 
-__all__ = ["IDENT", "Errors", "check_identifier", "check_keys"]
+__all__ = ["IDENT", "Errors", "check_identifier", "check_keys", "each_table"]
 
 #: a C identifier: what every model, variable and struct-field name must be
 IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
@@ -41,6 +41,21 @@ def check_keys(errors: Errors, where: str, table: Mapping[str, Any], allowed: se
     for key in table:
         if key not in allowed:
             errors.add(where, unknown_name("key", key, sorted(allowed)))
+
+
+def each_table(
+    errors: Errors, raw_tables: list[Any], kind: str, allowed: set[str] | None = None
+) -> Iterator[tuple[str, dict[str, Any]]]:
+    """(``"kind #n"``, table) for each entry of an array of tables ``[[kind]]``; reports the
+    entries that are no table (and skips them) and, with ``allowed``, the keys outside it."""
+    for n, raw in enumerate(raw_tables, 1):
+        where = f"{kind} #{n}"
+        if not isinstance(raw, dict):
+            errors.add(where, "must be a table")
+            continue
+        if allowed is not None:
+            check_keys(errors, where, raw, allowed)
+        yield where, raw
 
 
 def check_identifier(errors: Errors, where: str, name: Any) -> bool:

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-from flexobs.fmu.spec_checks import IDENT, Errors, check_identifier, check_keys
+from flexobs.fmu.spec_checks import IDENT, Errors, check_identifier, check_keys, each_table
 
 __all__ = ["VR_FIRST", "VR_TICK", "VR_TIME", "Field", "Variable", "parse_variables"]
 
@@ -167,11 +167,7 @@ def parse_variables(
     seen: set[str] = set()
     families: dict[str, tuple[str, ...]] = {}
     parsed: list[tuple[dict[str, Any], str, tuple[str, ...], tuple[int, ...]]] = []
-    for n, raw in enumerate(raw_variables, 1):
-        where = f"variable #{n}"
-        if not isinstance(raw, dict):
-            errors.add(where, "must be a table")
-            continue
+    for where, raw in each_table(errors, raw_variables, "variable"):
         vname = raw.get("name")
         m = _NAME_RE.match(vname) if isinstance(vname, str) else None
         if not m:
