@@ -207,21 +207,10 @@ def _fmi2(me: MESpec, token: str, source_files: Sequence[str]) -> bytes:
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
     flags = {
         "completedIntegratorStepNotNeeded": "true",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "false",
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
+        **_xml.FMI2_CAPABILITIES,
         "providesDirectionalDerivative": "false",
     }
-    root = _xml.document(
-        spec,
-        "2.0",
-        ("guid", token),
-        "ModelExchange",
-        flags,
-        source_files,
-        numberOfEventIndicators="0",
-    )
+    root = _xml.fmi2_document(spec, token, "ModelExchange", flags, source_files)
     _xml.fmi2_variables(root, spec, dict(zip(me.derivatives, me.states, strict=True)))
     structure = ET.SubElement(root, "ModelStructure")
     _structure(me, structure, index, "index", ("Outputs", "Derivatives", "InitialUnknowns"))

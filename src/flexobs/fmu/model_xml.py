@@ -323,25 +323,37 @@ def _schedule_clock(variables: ET.Element, spec: ModelSpec) -> None:
     )
 
 
+#: what every FMI 2.0 flavour of ours can (FMI 2.0 Sec. 3.3.1, 4.3.1): many instances, the
+#: importer's memory functions unused, FMU state get/set and serialization
+FMI2_CAPABILITIES = {
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canNotUseMemoryManagementFunctions": "false",
+    "canGetAndSetFMUstate": "true",
+    "canSerializeFMUstate": "true",
+}
+
+
+def fmi2_document(
+    spec: ModelSpec,
+    token: str,
+    interface: str,
+    flags: Mapping[str, str],
+    source_files: Sequence[str],
+) -> ET.Element:
+    """The FMI 2.0 :func:`document` (``guid`` token, no event indicators) of ``interface``."""
+    return document(
+        spec, "2.0", ("guid", token), interface, flags, source_files, numberOfEventIndicators="0"
+    )
+
+
 def _fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> bytes:
     index = {v.name: i for i, v in enumerate(spec.variables, 1)}
     flags = {
         "canHandleVariableCommunicationStepSize": "false",
         "canInterpolateInputs": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "false",
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
+        **FMI2_CAPABILITIES,
     }
-    root = document(
-        spec,
-        "2.0",
-        ("guid", token),
-        "CoSimulation",
-        flags,
-        source_files,
-        numberOfEventIndicators="0",
-    )
+    root = fmi2_document(spec, token, "CoSimulation", flags, source_files)
     fmi2_variables(root, spec)
     fmi2_model_structure(ET.SubElement(root, "ModelStructure"), spec, index)
     return _to_bytes(root)
