@@ -225,6 +225,16 @@ static void derivative2(const ModelData *m, const double *x, double i2, double i
     dx[7] = dq3m;
 }
 
+/* The outputs that are states as they are (both interfaces), and the friction torque. */
+static void state_outputs(ModelData *m) {
+    m->dq2 = m->x[0];
+    m->dq3 = m->x[1];
+    m->dq2m = m->x[2];
+    m->q2 = m->x[3];
+    m->q3 = m->x[4];
+    m->tau_f = motor_friction(m, m->x[2]);
+}
+
 void model_outputs(ModelData *m, const FmuTime *now) {
     double v = m->x[5];
     if (m->noise_std > 0.0)
@@ -232,12 +242,7 @@ void model_outputs(ModelData *m, const FmuTime *now) {
                                              (uint64_t)now->tick);
     if (m->quantum > 0.0) v = floor(v / m->quantum + 0.5) * m->quantum;
     m->q2m = v;
-    m->dq2 = m->x[0];
-    m->dq3 = m->x[1];
-    m->dq2m = m->x[2];
-    m->q2 = m->x[3];
-    m->q3 = m->x[4];
-    m->tau_f = motor_friction(m, m->x[2]);
+    state_outputs(m);
     /* the axis-3 encoder: quantised like q2m, no noise (TwoAxisPlant.encoder3); 0 while braked */
     v = m->axis3_moving ? m->x[7] : 0.0;
     if (m->axis3_moving && m->quantum > 0.0) v = floor(v / m->quantum + 0.5) * m->quantum;
@@ -328,13 +333,8 @@ void model_me_derivatives(const ModelData *m, const FmuTime *now, double dx[]) {
 void model_me_outputs(ModelData *m, const FmuTime *now) {
     double dx[6];
     model_me_derivatives(m, now, dx);
-    m->dq2 = m->x[0];
-    m->dq3 = m->x[1];
-    m->dq2m = m->x[2];
-    m->q2 = m->x[3];
-    m->q3 = m->x[4];
+    state_outputs(m);
     m->q2m_c = m->x[5];
-    m->tau_f = motor_friction(m, m->x[2]);
     m->der_dq2 = dx[0];
     m->der_dq3 = dx[1];
     m->der_dq2m = dx[2];
