@@ -48,6 +48,14 @@
     if (!I) return fmi3Error;                                                                   \
     if (!(I->s.mode & (modes)) && !fmu_allowed(I, FN, (modes))) return fmi3Error
 
+/* An entry point that checks the state machine and hands the call to the core: the signature
+ * (in parentheses), the modes it is allowed in, the core's call (which sees I and FN). */
+#define DELEGATE(fname, params, modes, ...)                                                    \
+    fmi3Status fname params {                                                                  \
+        BEGIN(#fname, modes);                                                                  \
+        return (fmi3Status)__VA_ARGS__;                                                        \
+    }
+
 #define UNSUPPORTED(name)                                                                       \
     FmuInstance *I = fmu_instance(instance); /* NULL: not a live instance */                    \
     if (!I) return fmi3Error;                                                                   \
@@ -77,11 +85,9 @@ static void log_without_instance(fmi3LogMessageCallback cb, fmi3InstanceEnvironm
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
-fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[]) {
-    BEGIN("fmi3SetDebugLogging", FMU_ANY_MODE);
-    return (fmi3Status)fmu_set_debug_logging(I, FN, loggingOn, nCategories, categories);
-}
+DELEGATE(fmi3SetDebugLogging, (fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[]),
+         FMU_ANY_MODE, fmu_set_debug_logging(I, FN, loggingOn, nCategories, categories))
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
                                           fmi3String resourcePath, fmi3Boolean visible,
@@ -181,127 +187,100 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return (fmi3Status)fmu_enter_event_mode(I, FN);
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN("fmi3Terminate", FMU_EVENT | FMU_STEP);
-    return (fmi3Status)fmu_terminate(I, FN);
-}
+DELEGATE(fmi3Terminate, (fmi3Instance instance),
+         FMU_EVENT | FMU_STEP, fmu_terminate(I, FN))
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
-    BEGIN("fmi3Reset", FMU_ANY_MODE);
-    return (fmi3Status)fmu_reset(I);
-}
+DELEGATE(fmi3Reset, (fmi3Instance instance),
+         FMU_ANY_MODE, fmu_reset(I))
 
 /* ---- getters and setters ------------------------------------------------------------------ */
 
 /* One body for every fmi3Get<Type>/fmi3Set<Type>: the state check, then the core's call.  The
  * name comes stringized by the caller, before fmi3Functions.h's prefix could expand it. */
-#define GETTER(fname, name, ctype, ...)                                                            \
-    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],            \
-                     size_t nValueReferences, ctype values[], size_t nValues) {                    \
-        BEGIN(name, M_GET);                                                                        \
-        return (fmi3Status)__VA_ARGS__;                                                            \
-    }
-
-#define SETTER(fname, name, ctype, ...)                                                            \
-    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],            \
-                     size_t nValueReferences, const ctype values[], size_t nValues) {              \
-        BEGIN(name, M_SET);                                                                        \
-        return (fmi3Status)__VA_ARGS__;                                                            \
+#define ACCESSOR(fname, name, array_type, modes, ...)                                          \
+    fmi3Status fname(fmi3Instance instance, const fmi3ValueReference valueReferences[],        \
+                     size_t nValueReferences, array_type values[], size_t nValues) {           \
+        BEGIN(name, modes);                                                                    \
+        return (fmi3Status)__VA_ARGS__;                                                        \
     }
 
 /* Types this FMU has no variables of: every call with a value reference fails, and says so. */
-#define NO_VARIABLES_GET(fname, ctype, tname)                                                      \
-    GETTER(fname, #fname, ctype,                                                                   \
-           fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
-#define NO_VARIABLES_SET(fname, ctype, tname)                                                      \
-    SETTER(fname, #fname, ctype,                                                                   \
-           fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
+#define NO_VARIABLES_GET(fname, ctype, tname)                                                  \
+    ACCESSOR(fname, #fname, ctype, M_GET,                                                      \
+             fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
+#define NO_VARIABLES_SET(fname, ctype, tname)                                                  \
+    ACCESSOR(fname, #fname, const ctype, M_SET,                                                \
+             fmu_no_variables_of_type(I, FN, tname, valueReferences, nValueReferences))
 
 /* Types it has variables of: the core's typed table access (fmu_packed.c). */
-#define TYPED_GET(fname, ctype, type)                                                              \
-    GETTER(fname, #fname, ctype,                                                                   \
-           fmu_get(I, FN, type, valueReferences, nValueReferences, (void *)values, nValues))
-#define TYPED_SET(fname, ctype, type)                                                              \
-    SETTER(fname, #fname, ctype,                                                                   \
-           fmu_set(I, FN, type, valueReferences, nValueReferences, (const void *)values, nValues))
+#define TYPED_GET(fname, ctype, type)                                                          \
+    ACCESSOR(fname, #fname, ctype, M_GET,                                                      \
+             fmu_get(I, FN, type, valueReferences, nValueReferences, (void *)values, nValues))
+#define TYPED_SET(fname, ctype, type)                                                          \
+    ACCESSOR(fname, #fname, const ctype, M_SET,                                                \
+             fmu_set(I, FN, type, valueReferences, nValueReferences, (const void *)values,     \
+                     nValues))
 
-NO_VARIABLES_GET(fmi3GetFloat32, fmi3Float32, "Float32")
-NO_VARIABLES_GET(fmi3GetInt8, fmi3Int8, "Int8")
-NO_VARIABLES_GET(fmi3GetUInt8, fmi3UInt8, "UInt8")
-NO_VARIABLES_GET(fmi3GetInt16, fmi3Int16, "Int16")
-NO_VARIABLES_GET(fmi3GetUInt16, fmi3UInt16, "UInt16")
-NO_VARIABLES_GET(fmi3GetUInt32, fmi3UInt32, "UInt32")
-NO_VARIABLES_GET(fmi3GetInt64, fmi3Int64, "Int64")
-NO_VARIABLES_GET(fmi3GetUInt64, fmi3UInt64, "UInt64")
+/* fmi3Get<T> and fmi3Set<T> of each type T. */
+#define NO_VARIABLES(T)                                                                        \
+    NO_VARIABLES_GET(fmi3Get##T, fmi3##T, #T)                                                  \
+    NO_VARIABLES_SET(fmi3Set##T, fmi3##T, #T)
+#define TYPED(T, type)                                                                         \
+    TYPED_GET(fmi3Get##T, fmi3##T, type)                                                       \
+    TYPED_SET(fmi3Set##T, fmi3##T, type)
+
+NO_VARIABLES(Float32)
+NO_VARIABLES(Int8)
+NO_VARIABLES(UInt8)
+NO_VARIABLES(Int16)
+NO_VARIABLES(UInt16)
+NO_VARIABLES(UInt32)
+NO_VARIABLES(Int64)
+NO_VARIABLES(UInt64)
+TYPED(Float64, FMU_FLOAT64)
+TYPED(Int32, FMU_INT32)
+TYPED(Boolean, FMU_BOOLEAN)
 #if MODEL_NUM_STRINGS > 0 /* packed tables (fmu_packed.c) */
-TYPED_GET(fmi3GetString, fmi3String, FMU_STRING)
+TYPED(String, FMU_STRING)
 #else
-NO_VARIABLES_GET(fmi3GetString, fmi3String, "String")
-#endif
-NO_VARIABLES_SET(fmi3SetFloat32, fmi3Float32, "Float32")
-NO_VARIABLES_SET(fmi3SetInt8, fmi3Int8, "Int8")
-NO_VARIABLES_SET(fmi3SetUInt8, fmi3UInt8, "UInt8")
-NO_VARIABLES_SET(fmi3SetInt16, fmi3Int16, "Int16")
-NO_VARIABLES_SET(fmi3SetUInt16, fmi3UInt16, "UInt16")
-NO_VARIABLES_SET(fmi3SetUInt32, fmi3UInt32, "UInt32")
-NO_VARIABLES_SET(fmi3SetInt64, fmi3Int64, "Int64")
-NO_VARIABLES_SET(fmi3SetUInt64, fmi3UInt64, "UInt64")
-#if MODEL_NUM_STRINGS > 0
-TYPED_SET(fmi3SetString, fmi3String, FMU_STRING)
-#else
-NO_VARIABLES_SET(fmi3SetString, fmi3String, "String")
+NO_VARIABLES(String)
 #endif
 
-TYPED_GET(fmi3GetFloat64, fmi3Float64, FMU_FLOAT64)
-TYPED_GET(fmi3GetInt32, fmi3Int32, FMU_INT32)
-TYPED_GET(fmi3GetBoolean, fmi3Boolean, FMU_BOOLEAN)
-TYPED_SET(fmi3SetFloat64, fmi3Float64, FMU_FLOAT64)
-TYPED_SET(fmi3SetInt32, fmi3Int32, FMU_INT32)
-TYPED_SET(fmi3SetBoolean, fmi3Boolean, FMU_BOOLEAN)
-
-fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+DELEGATE(fmi3GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[],
-                         size_t nValues) {
-    BEGIN("fmi3GetBinary", M_GET);
-    return (fmi3Status)fmu_no_variables_of_type(I, FN, "Binary", valueReferences,
-                                                nValueReferences);
-}
+                         size_t nValues),
+         M_GET, fmu_no_variables_of_type(I, FN, "Binary", valueReferences, nValueReferences))
 
-fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+DELEGATE(fmi3SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, const size_t valueSizes[],
-                         const fmi3Binary values[], size_t nValues) {
-    BEGIN("fmi3SetBinary", M_SET);
-    return (fmi3Status)fmu_no_variables_of_type(I, FN, "Binary", valueReferences,
-                                                nValueReferences);
-}
+                         const fmi3Binary values[], size_t nValues),
+         M_SET, fmu_no_variables_of_type(I, FN, "Binary", valueReferences, nValueReferences))
 
 /* ---- clocks ------------------------------------------------------------------------------- */
 
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Clock values[]) {
-    BEGIN("fmi3GetClock", FMU_INIT | FMU_EVENT | FMU_STEP);
-    return (fmi3Status)fmu_get_clocks(I, FN, valueReferences, nValueReferences, values);
-}
+DELEGATE(fmi3GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Clock values[]),
+         FMU_INIT | FMU_EVENT | FMU_STEP,
+         fmu_get_clocks(I, FN, valueReferences, nValueReferences, values))
 
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Clock values[]) {
-    BEGIN("fmi3SetClock", FMU_EVENT);
-    return (fmi3Status)fmu_set_clocks(I, FN, valueReferences, nValueReferences, values);
-}
+DELEGATE(fmi3SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Clock values[]),
+         FMU_EVENT, fmu_set_clocks(I, FN, valueReferences, nValueReferences, values))
 
-/* The clock queries' common start: the state, the value references, the output arrays. */
-#define CLOCK_QUERY(name, arrays_given, arrays)                                                    \
-    FmuStatus st;                                                                                  \
-    BEGIN(name, FMU_INIT | FMU_EVENT | FMU_STEP);                                                  \
-    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);                           \
-    if (st != FMU_OK) return (fmi3Status)st;                                                       \
-    if (nValueReferences > 0 && !(arrays_given))                                                   \
+/* The clock queries' common start: the state, the value references, the output arrays (and the
+ * index i of their loop). */
+#define CLOCK_QUERY(name, arrays_given, arrays)                                                \
+    size_t i;                                                                                  \
+    FmuStatus st;                                                                              \
+    BEGIN(name, FMU_INIT | FMU_EVENT | FMU_STEP);                                              \
+    st = fmu_check_clock_refs(I, FN, valueReferences, nValueReferences);                       \
+    if (st != FMU_OK) return (fmi3Status)st;                                                   \
+    if (nValueReferences > 0 && !(arrays_given))                                               \
         return (fmi3Status)fmu_fail(I, "%s: NULL " arrays, FN)
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                   size_t nValueReferences, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[]) {
-    size_t i;
     CLOCK_QUERY("fmi3GetIntervalDecimal", intervals && qualifiers, "intervals or qualifiers");
     for (i = 0; i < nValueReferences; i++) {
         /* k * Ts, as the modelDescription's intervalDecimal (k = 1 for tick) */
@@ -316,7 +295,6 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
                                    const fmi3ValueReference valueReferences[],
                                    size_t nValueReferences, fmi3UInt64 counters[],
                                    fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
-    size_t i;
     CLOCK_QUERY("fmi3GetIntervalFraction", counters && resolutions && qualifiers,
                 "counters, resolutions or qualifiers");
     for (i = 0; i < nValueReferences; i++) {
@@ -329,7 +307,6 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                size_t nValueReferences, fmi3Float64 shifts[]) {
-    size_t i;
     CLOCK_QUERY("fmi3GetShiftDecimal", shifts, "shifts");
     for (i = 0; i < nValueReferences; i++) shifts[i] = 0.0;
     return fmi3OK;
@@ -338,7 +315,6 @@ fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference v
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                 size_t nValueReferences, fmi3UInt64 counters[],
                                 fmi3UInt64 resolutions[]) {
-    size_t i;
     CLOCK_QUERY("fmi3GetShiftFraction", counters && resolutions, "counters or resolutions");
     for (i = 0; i < nValueReferences; i++) {
         counters[i] = 0;
@@ -412,20 +388,14 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
 
 /* ---- FMU state ---------------------------------------------------------------------------- */
 
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN("fmi3GetFMUState", FMU_ANY_MODE);
-    return (fmi3Status)fmu_get_state(I, FN, FMUState);
-}
+DELEGATE(fmi3GetFMUState, (fmi3Instance instance, fmi3FMUState *FMUState),
+         FMU_ANY_MODE, fmu_get_state(I, FN, FMUState))
 
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    BEGIN("fmi3SetFMUState", FMU_ANY_MODE);
-    return (fmi3Status)fmu_set_state(I, FN, FMUState);
-}
+DELEGATE(fmi3SetFMUState, (fmi3Instance instance, fmi3FMUState FMUState),
+         FMU_ANY_MODE, fmu_set_state(I, FN, FMUState))
 
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN("fmi3FreeFMUState", FMU_ANY_MODE);
-    return (fmi3Status)fmu_free_state(I, FN, FMUState);
-}
+DELEGATE(fmi3FreeFMUState, (fmi3Instance instance, fmi3FMUState *FMUState),
+         FMU_ANY_MODE, fmu_free_state(I, FN, FMUState))
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
@@ -435,17 +405,13 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     return fmi3OK;
 }
 
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
-                                 fmi3Byte serializedState[], size_t size) {
-    BEGIN("fmi3SerializeFMUState", FMU_ANY_MODE);
-    return (fmi3Status)fmu_serialize(I, FN, FMUState, serializedState, size);
-}
+DELEGATE(fmi3SerializeFMUState, (fmi3Instance instance, fmi3FMUState FMUState,
+                                 fmi3Byte serializedState[], size_t size),
+         FMU_ANY_MODE, fmu_serialize(I, FN, FMUState, serializedState, size))
 
-fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
-                                   size_t size, fmi3FMUState *FMUState) {
-    BEGIN("fmi3DeserializeFMUState", FMU_ANY_MODE);
-    return (fmi3Status)fmu_deserialize(I, FN, serializedState, size, FMUState);
-}
+DELEGATE(fmi3DeserializeFMUState, (fmi3Instance instance, const fmi3Byte serializedState[],
+                                   size_t size, fmi3FMUState *FMUState),
+         FMU_ANY_MODE, fmu_deserialize(I, FN, serializedState, size, FMUState))
 
 /* ---- Co-Simulation ------------------------------------------------------------------------ */
 
@@ -531,10 +497,8 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 /* Model Exchange only */
 
 #if defined(MODEL_NX) /* ---- Model Exchange (FMI 3.0 Sec. 3) ---- */
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    BEGIN("fmi3EnterContinuousTimeMode", FMU_EVENT);
-    return (fmi3Status)fmu_me_enter_continuous_time(I, FN);
-}
+DELEGATE(fmi3EnterContinuousTimeMode, (fmi3Instance instance),
+         FMU_EVENT, fmu_me_enter_continuous_time(I, FN))
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
@@ -548,40 +512,28 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
     return fmi3OK;
 }
 
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    BEGIN("fmi3SetTime", FMU_EVENT | FMU_STEP);
-    return (fmi3Status)fmu_me_set_time(I, FN, time);
-}
+DELEGATE(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time),
+         FMU_EVENT | FMU_STEP, fmu_me_set_time(I, FN, time))
 
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    BEGIN("fmi3SetContinuousStates", FMU_EVENT | FMU_STEP);
-    return (fmi3Status)fmu_me_set_states(I, FN, continuousStates, nContinuousStates);
-}
+DELEGATE(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates),
+         FMU_EVENT | FMU_STEP, fmu_me_set_states(I, FN, continuousStates, nContinuousStates))
 
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates) {
-    BEGIN("fmi3GetContinuousStateDerivatives", M_GET);
-    return (fmi3Status)fmu_me_get_derivatives(I, FN, derivatives, nContinuousStates);
-}
+DELEGATE(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates),
+         M_GET, fmu_me_get_derivatives(I, FN, derivatives, nContinuousStates))
 
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
-                                  size_t nEventIndicators) {
-    BEGIN("fmi3GetEventIndicators", M_GET);
-    return (fmi3Status)fmu_me_check_no_indicators(I, FN, nEventIndicators);
-}
+DELEGATE(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators),
+         M_GET, fmu_me_check_no_indicators(I, FN, nEventIndicators))
 
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    BEGIN("fmi3GetContinuousStates", M_GET);
-    return (fmi3Status)fmu_me_get_states(I, FN, continuousStates, nContinuousStates);
-}
+DELEGATE(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates),
+         M_GET, fmu_me_get_states(I, FN, continuousStates, nContinuousStates))
 
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
-                                             size_t nContinuousStates) {
-    BEGIN("fmi3GetNominalsOfContinuousStates", M_GET);
-    return (fmi3Status)fmu_me_get_nominals(I, FN, nominals, nContinuousStates);
-}
+DELEGATE(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates),
+         M_GET, fmu_me_get_nominals(I, FN, nominals, nContinuousStates))
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
     BEGIN("fmi3GetNumberOfEventIndicators", FMU_ANY_MODE);
