@@ -271,10 +271,19 @@ def test_compiler_error_is_reported(tmp_path: Path) -> None:
         build_fmus(tmp_path / "out", [model], fmi_versions=(2,))
 
 
-def test_description_errors_are_all_reported(tmp_path: Path) -> None:
+def _description_errors(tmp_path: Path, description: str) -> str:
+    """The message load_model refuses a model with this description.toml with."""
     model = tmp_path / "bad"
     model.mkdir()
-    (model / "description.toml").write_text(
+    (model / "description.toml").write_text(description)
+    with pytest.raises(FMUError) as info:
+        load_model(model)
+    return str(info.value)
+
+
+def test_description_errors_are_all_reported(tmp_path: Path) -> None:
+    text = _description_errors(
+        tmp_path,
         """
 [model]
 name = "Bad"
@@ -300,15 +309,28 @@ name = "P[i,j]"
 shape = [2]
 causality = "parameter"
 start = 1.0
-"""
+""",
     )
-    with pytest.raises(FMUError) as info:
-        load_model(model)
-    text = str(info.value)
     assert "'y'" in text and "must declare depends_on" in text
     assert "is a output, not input" in text
     assert "'P[i,j]'" in text and "shape" in text
     assert "unknown key 'unti' (did you mean 'unit'?)" in text
+
+
+def test_entries_that_are_no_table_are_reported_by_their_place(tmp_path: Path) -> None:
+    text = _description_errors(
+        tmp_path,
+        """
+variable = [1, {name = "y", causality = "output"}]
+internal = ["x", {name = "s", size = 2}]
+
+[model]
+name = "Bad"
+sample_time = 0.0004
+""",
+    )
+    assert "variable #1: must be a table" in text and "internal #1: must be a table" in text
+    assert "internal #2: unknown key 'size'" in text
 
 
 def test_family_names_and_starts() -> None:
