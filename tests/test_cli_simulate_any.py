@@ -7,7 +7,6 @@ running."""
 
 from __future__ import annotations
 
-import inspect
 import signal
 import subprocess
 import sys
@@ -21,7 +20,6 @@ from cosim_fixtures.rate import build_rate_fmu
 from cosim_fixtures.support import Comp, FmuSet, patch_fmu, session_fmus, ssd, ssv, write_ssp
 
 from flexobs.cosim import Master, read_csv_columns
-from flexobs.cosim.ssp import load_ssp
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="rate.c is built for linux64")
 
@@ -213,10 +211,6 @@ def test_interrupting_the_parent_leaves_no_child(vendor_ssp: Path, tmp_path: Pat
     assert nothing_left(p.pid)
 
 
-@pytest.mark.skipif(
-    "system" not in inspect.signature(load_ssp).parameters,
-    reason="load_ssp(system=...) comes with the nested-SSP loader (issue 24 part 3, branch i24b)",
-)
 def test_system_and_lenient_are_passed_to_the_loader(vendor_ssp: Path) -> None:
     code, _, err, _ = cli("simulate", vendor_ssp, "--system", "Test", "--lenient")
     assert code == 0, err

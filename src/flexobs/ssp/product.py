@@ -71,17 +71,21 @@ def build_all(
         build_pythonfmus(out, force=force)
     _me_system(out, built["Plant"][ME_FOLDERS[2]])
     flavours = [*NATIVE_FLAVOURS, "me", *(["pythonfmu"] if pythonfmu else [])]
-    packs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f) for f in flavours]
+    # (file, flavour, ssd, key, SSP 2.0?): the FMI 3 system once more as SSP 2.0, its clock
+    # connections stated (ssp.ssp2)
+    packs = [(f"flexobs-{f}.ssp", f, "SystemStructure.ssd", f, False) for f in flavours]
     packs += [
-        (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}")
+        (f"flexobs-two-axis-{f}.ssp", f, "two-axis.ssd", f"two-axis-{f}", False)
         for f in flavours
         if f != "me"
     ]
-    # the FMI 3 system once more as SSP 2.0, its clock connections stated (ssp.ssp2)
-    packs.append(("flexobs-fmi3-ssp2.ssp", "fmi3", "SystemStructure.ssd", "fmi3-ssp2"))
+    packs.append(("flexobs-fmi3-ssp2.ssp", "fmi3", "SystemStructure.ssd", "fmi3-ssp2", True))
     workers = min(len(packs), jobs or os.cpu_count() or 1)
     with ThreadPoolExecutor(max_workers=workers) as pool:  # zlib runs without the GIL
-        futures = [pool.submit(_package_if_stale, out, *p[:3], force) for p in packs]
+        futures = [
+            pool.submit(_package_if_stale, out, name, flavour, ssd, force, ssp2)
+            for name, flavour, ssd, _, ssp2 in packs
+        ]
         return {p[3]: f.result() for p, f in zip(packs, futures, strict=True)}
 
 
@@ -94,15 +98,17 @@ def build_demo(out_dir: str | os.PathLike[str] = "build") -> Path:
     return _package_if_stale(out, "flexobs-fmi3.ssp", "fmi3", "SystemStructure.ssd", False)
 
 
-def _package_if_stale(out: Path, name: str, flavour: str, ssd: str, force: bool) -> Path:
-    """``out/name``: the SSP of ``out/flavour``'s FMUs, repackaged when one of its inputs is
-    newer than it."""
+def _package_if_stale(
+    out: Path, name: str, flavour: str, ssd: str, force: bool, ssp2: bool = False
+) -> Path:
+    """``out/name``: the SSP (``ssp2``: the SSP 2.0 one) of ``out/flavour``'s FMUs, repackaged
+    when one of its inputs is newer than it."""
     target = out / name
     sources = [p for p in (out / flavour).glob("*.fmu")]
     sources += [ssp_folder() / ssd, *ssp_folder().glob("*.ssv")]
     newest = max(p.stat().st_mtime for p in sources)
     if force or not target.is_file() or target.stat().st_mtime < newest:
-        if name.endswith("-ssp2.ssp"):
+        if ssp2:
             package_ssp2(target, out / flavour, ssp_folder())
         else:
             package_ssp(target, out / flavour, ssp_folder(), ssd)
